@@ -1,0 +1,93 @@
+cmake_minimum_required(VERSION 3.25)
+project(trailbvh VERSION 0.1.0 LANGUAGES CXX
+        DESCRIPTION "BVH spatial queries with stackless restart-trail traversal")
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+
+option(TRAILBVH_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(TRAILBVH_BUILD_APPS "Build the command-line tools" ON)
+option(TRAILBVH_WERROR "Treat warnings in trailbvh's own code as errors" ON)
+option(TRAILBVH_NATIVE "Compile for the build machine's CPU (-march=native)" OFF)
+set(TRAILBVH_SANITIZE "" CACHE STRING "Sanitizers for the build, e.g. address,undefined")
+
+# ---- dependencies -----------------------------------------------------------------------------
+# The core needs only Eigen. Everything else is an optional target, on when found.
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(Threads REQUIRED)
+find_package(OpenMesh CONFIG QUIET)   # CONFIG: CGAL ships a FindOpenMesh.cmake that fails here
+find_package(PNG QUIET)
+find_package(CLI11 CONFIG QUIET)
+find_package(fmt CONFIG QUIET)
+option(TRAILBVH_WITH_OPENMESH "Mesh input (OBJ, PLY, OFF, STL) through OpenMesh" ${OpenMesh_FOUND})
+
+# ---- warnings and sanitizers for our own targets -------------------------------------------------
+add_library(trailbvh_warnings INTERFACE)
+target_compile_options(trailbvh_warnings INTERFACE -Wall -Wextra -Wpedantic
+                       $<$<BOOL:${TRAILBVH_WERROR}>:-Werror>)
+if(TRAILBVH_NATIVE)
+  add_compile_options(-march=native)
+endif()
+if(TRAILBVH_SANITIZE)
+  add_compile_options(-fsanitize=${TRAILBVH_SANITIZE} -fno-omit-frame-pointer -fno-sanitize-recover=all)
+  add_link_options(-fsanitize=${TRAILBVH_SANITIZE})
+endif()
+
+# ---- the core library ---------------------------------------------------------------------------
+add_library(trailbvh
+  src/build.cpp
+  src/mesh.cpp
+  src/procedural.cpp)
+add_library(trailbvh::trailbvh ALIAS trailbvh)
+target_include_directories(trailbvh PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(trailbvh PUBLIC Eigen3::Eigen Threads::Threads PRIVATE $<BUILD_INTERFACE:trailbvh_warnings>)
+target_compile_features(trailbvh PUBLIC cxx_std_20)
+set_target_properties(trailbvh PROPERTIES POSITION_INDEPENDENT_CODE ON EXPORT_NAME trailbvh)
+set(_trailbvh_targets trailbvh)
+
+# ---- optional: mesh input through OpenMesh --------------------------------------------------
+if(TRAILBVH_WITH_OPENMESH)
+  add_library(trailbvh_io src/io/mesh_io.cpp)
+  add_library(trailbvh::io ALIAS trailbvh_io)
+  target_link_libraries(trailbvh_io PUBLIC trailbvh PRIVATE OpenMeshCore $<BUILD_INTERFACE:trailbvh_warnings>)
+  set_target_properties(trailbvh_io PROPERTIES POSITION_INDEPENDENT_CODE ON EXPORT_NAME io)
+  # The headers of trailbvh::io do not expose OpenMesh; the library links it privately.
+  list(APPEND _trailbvh_targets trailbvh_io)
+  # trailbvh::trailbvh carries mesh input when it is built, so users need one target.
+  target_compile_definitions(trailbvh_io PUBLIC TRAILBVH_HAS_MESH_IO=1)
+endif()
+
+# ---- apps and tests -----------------------------------------------------------------------------
+if(TRAILBVH_BUILD_APPS)
+  add_subdirectory(apps)
+endif()
+if(TRAILBVH_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+
+# ---- install and package --------------------------------------------------------------------
+install(TARGETS ${_trailbvh_targets} EXPORT trailbvhTargets
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(EXPORT trailbvhTargets NAMESPACE trailbvh:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/trailbvh)
+set(TRAILBVH_PACKAGE_HAS_IO ${TRAILBVH_WITH_OPENMESH})
+configure_package_config_file(cmake/trailbvhConfig.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/trailbvhConfig.cmake
+  INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/trailbvh)
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/trailbvhConfigVersion.cmake
+  COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/trailbvhConfig.cmake
+              ${CMAKE_CURRENT_BINARY_DIR}/trailbvhConfigVersion.cmake
+        DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/trailbvh)

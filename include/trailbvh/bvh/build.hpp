@@ -1,0 +1,32 @@
+#pragma once
+// Binned SAH construction of the binary BVH.
+#include <cstdint>
+#include <span>
+
+#include "trailbvh/bvh/bvh.hpp"
+
+namespace trailbvh {
+
+struct BuildOptions {
+  int bins = 16;             ///< SAH bins per axis, 2 to 64 (16 to 32 is customary)
+  int max_leaf_size = 4;     ///< leaves hold at most this many primitives, unless the depth bound forces more
+  int max_depth = kMaxTrailDepth;  ///< deepest level a leaf may sit at; at most kMaxTrailDepth
+  int threads = 0;           ///< 0: all hardware threads; 1: build on the calling thread
+  float traversal_cost = 1.0f;     ///< SAH cost of a node visit, relative to one primitive test
+};
+
+/// Builds a BVH over primitives given by their bounds and centroids (same length). For points pass
+/// each point as both a degenerate box and its centroid.
+///
+/// Splits are chosen by the binned SAH over centroids. When the centroids of a node cannot be
+/// binned (all identical along every axis) or the SAH split would leave a side too deep for the
+/// depth bound, the node is split at the object median along its widest centroid axis (by index
+/// when all centroids coincide), which halves the count and so always fits; at max_depth a leaf
+/// takes whatever is left. Every tree therefore has depth <= max_depth, whatever the input.
+/// The result does not depend on the thread count.
+///
+/// Throws InvalidInput for mismatched spans, non-finite bounds or centroids, or bad options.
+Bvh build_bvh(std::span<const Box> bounds, std::span<const Vec3> centroids,
+              const BuildOptions& options = {});
+
+}  // namespace trailbvh

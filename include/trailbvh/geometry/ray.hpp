@@ -1,0 +1,96 @@
+#pragma once
+// Rays, and what the traversal precomputes from them.
+#include <cmath>
+#include <limits>
+#include <sstream>
+
+#include "trailbvh/error.hpp"
+#include "trailbvh/geometry/box.hpp"
+
+namespace trailbvh {
+
+/// gamma(n) = n eps / (1 - n eps): the relative error bound of n float operations (pbrt's notation,
+/// eps = unit roundoff = 2^-24).
+constexpr float gamma_bound(int n) {
+  constexpr float eps = std::numeric_limits<float>::epsilon() * 0.5f;
+  return (static_cast<float>(n) * eps) / (1.0f - static_cast<float>(n) * eps);
+}
+
+/// A ray origin + t * direction for t in [tmin, tmax]. The direction need not be normalised; t is
+/// measured in units of it. Constructing a ray checks it: finite origin, finite non-zero direction,
+/// 0 <= tmin <= tmax (tmax may be +infinity). A bad ray throws InvalidInput.
+struct Ray {
+  Vec3 origin;
+  Vec3 direction;
+  float tmin = 0.0f;
+  float tmax = std::numeric_limits<float>::infinity();
+
+  Ray(const Vec3& o, const Vec3& d, float t0 = 0.0f,
+      float t1 = std::numeric_limits<float>::infinity())
+      : origin(o), direction(d), tmin(t0), tmax(t1) {
+    validate();
+  }
+
+  void validate() const {
+    auto fail = [&](const char* what) {
+      std::ostringstream s;
+      s << "invalid ray: " << what << " (origin " << origin.transpose() << ", direction "
+        << direction.transpose() << ", tmin " << tmin << ", tmax " << tmax << ")";
+      throw InvalidInput(s.str());
+    };
+    if (!origin.allFinite()) fail("origin is not finite");
+    if (!direction.allFinite()) fail("direction is not finite");
+    if (direction.x() == 0.0f && direction.y() == 0.0f && direction.z() == 0.0f)
+      fail("zero-length direction");
+    if (!std::isfinite(tmin) || tmin < 0.0f) fail("tmin must be finite and >= 0");
+    if (std::isnan(tmax) || tmax < tmin) fail("tmax must be >= tmin");
+  }
+};
+
+/// What a traversal precomputes once per ray: reciprocal direction for the slab test, and the
+/// permutation and shear of the watertight triangle test (Woop, Benthin and Wald 2013).
+struct RayData {
+  Vec3 origin;
+  Vec3 direction;
+  Vec3 inv_direction;
+  float tmin;
+  float tmax;
+  int kx, ky, kz;
+  float sx, sy, sz;
+
+  explicit RayData(const Ray& r)
+      : origin(r.origin), direction(r.direction), tmin(r.tmin), tmax(r.tmax) {
+    for (int i = 0; i < 3; ++i) inv_direction[i] = 1.0f / direction[i];  // +-inf for a zero component
+    const Vec3 a = direction.cwiseAbs();
+    kz = a.x() >= a.y() ? (a.x() >= a.z() ? 0 : 2) : (a.y() >= a.z() ? 1 : 2);
+    kx = kz == 2 ? 0 : kz + 1;
+    ky = kx == 2 ? 0 : kx + 1;
+    if (direction[kz] < 0.0f) std::swap(kx, ky);  // keep the winding of the projected triangle
+    sx = direction[kx] / direction[kz];
+    sy = direction[ky] / direction[kz];
+    sz = 1.0f / direction[kz];
+  }
+};
+
+/// Entry distance of a ray into a box: max(tmin, slab entry) when the ray's line meets the box at
+/// some t >= tmin, else NaN (culled under every bound). The result does not depend on tmax — the
+/// restart trail needs child keys that do not change while the ray shortens (TRAILS.md, point 1).
+/// The exit distance is scaled by 1 + 2 gamma(3) as in pbrt's robust slab test, so rounding never
+/// makes a box that contains a hit point look missed.
+inline float ray_box_entry(const RayData& r, const Vec3& lo, const Vec3& hi) {
+  float t0 = r.tmin;
+  float t1 = std::numeric_limits<float>::infinity();
+  for (int a = 0; a < 3; ++a) {
+    float tn = (lo[a] - r.origin[a]) * r.inv_direction[a];
+    float tf = (hi[a] - r.origin[a]) * r.inv_direction[a];
+    if (tn > tf) std::swap(tn, tf);
+    tf *= 1.0f + 2.0f * gamma_bound(3);
+    // NaN (0 * inf: origin on a slab plane of a zero direction component) leaves the interval as
+    // it is, because every comparison with NaN is false.
+    t0 = tn > t0 ? tn : t0;
+    t1 = tf < t1 ? tf : t1;
+  }
+  return t0 <= t1 ? t0 : std::numeric_limits<float>::quiet_NaN();
+}
+
+}  // namespace trailbvh
