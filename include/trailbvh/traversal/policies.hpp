@@ -1,0 +1,198 @@
+#pragma once
+// Traversal policies: the full stack (the baseline), and the restart trail with a short stack of
+// StackSize entries (StackSize = 0: stackless, exactly Laine's algorithm).
+#include <array>
+#include <cstdint>
+#include <limits>
+
+#include "trailbvh/bvh/bvh.hpp"
+#include "trailbvh/traversal/concepts.hpp"
+#include "trailbvh/traversal/trail.hpp"
+
+namespace trailbvh {
+
+/// A stack holding every pending child: the reference every other policy is measured against.
+/// Its capacity covers the deepest tree the builder makes ((Arity - 1) entries per level).
+template <int Arity, class NodeId = std::uint32_t>
+class FullStackPolicy {
+ public:
+  static constexpr NodeId kNone = std::numeric_limits<NodeId>::max();
+  static constexpr int kCapacity = (Arity - 1) * kMaxTrailDepth + 1;
+  static constexpr const char* name() { return "stack"; }
+  /// Bytes of traversal state a query keeps (the stack at its deepest is what matters; this is
+  /// the reserved size).
+  static constexpr std::size_t state_bytes() { return sizeof(Entry) * kCapacity; }
+
+  void begin(NodeId) { size_ = 0; }
+
+  template <class O>
+  NodeId descend(const Children<NodeId, Arity>& ch, O& obs) {
+    if (ch.count == 0) return kNone;
+    for (int i = ch.count - 1; i > 0; --i) {
+      stack_[size_++] = Entry{ch.id[i], ch.key[i]};
+      obs.push(size_);
+    }
+    return ch.id[0];
+  }
+
+  template <class O>
+  bool finish(NodeId& node, float bound, O& obs) {
+    while (size_ > 0) {
+      const Entry e = stack_[--size_];
+      obs.pop();
+      if (culled(e.key, bound)) continue;  // the bound shrank past it: not a visit
+      node = e.node;
+      return true;
+    }
+    return false;
+  }
+
+ private:
+  struct Entry {
+    NodeId node;
+    float key;
+  };
+  std::array<Entry, kCapacity> stack_;
+  std::uint32_t size_ = 0;
+};
+
+/// Restart-trail traversal with a short stack of StackSize entries (0 = stackless).
+///
+/// State: the trail and level registers (trail.hpp), the pop level (the level last incremented),
+/// and a ring of the StackSize most recently pushed pending children; pushing onto a full ring
+/// drops the oldest entry, which a restart from the root recovers later.
+///
+/// At an entered inner node with m sorted survivors, let c be the node's trail field:
+///  - at the pop level, c counts the finished children: enter survivor c if c < m; otherwise the
+///    bound shrank and culled the rest, so the node is finished (the paper's fix for shortened
+///    rays; FixShrunkBound = false removes it, for the test that shows it is needed);
+///  - elsewhere the trail steers: survivor c, or the last survivor when c is "last" (on a fresh
+///    level c is 0, so this is the nearest child);
+///  - entering the last survivor sets the field to "last"; the survivors after the one entered
+///    are pushed, farthest first.
+/// When a subtree is finished the trail advances; if the stack's top entry is at the new pop level
+/// it is the next sibling: a culled one ends its node (set "last", advance again), otherwise it is
+/// entered. An empty stack means a restart from the root: the stack only ever holds the top of
+/// what a full stack would hold, so when the next sibling is not on top, nothing is.
+template <int Arity, int StackSize, class NodeId = std::uint32_t, bool FixShrunkBound = true>
+class TrailPolicy {
+ public:
+  using Code = TrailCode<kTrailBits<Arity>>;
+  using Word = typename Code::Word;
+  static constexpr NodeId kNone = std::numeric_limits<NodeId>::max();
+  static constexpr int kStackSize = StackSize;
+  static constexpr const char* name() { return StackSize == 0 ? "trail" : "short"; }
+  static constexpr std::size_t state_bytes() {
+    return 3 * sizeof(Word) + StackSize * sizeof(Entry) + (StackSize ? 2 * sizeof(std::uint32_t) : 0);
+  }
+
+  void begin(NodeId root) {
+    root_ = root;
+    trail_ = 0;
+    level_ = Code::root_level();
+    pop_ = 0;
+    if constexpr (StackSize > 0) size_ = 0;
+  }
+
+  template <class O>
+  NodeId descend(const Children<NodeId, Arity>& ch, O& obs) {
+    const Word cl = Code::child_level(level_);
+    const int c = static_cast<int>(Code::field(trail_, cl));
+    const int m = ch.count;
+    constexpr int last = static_cast<int>(Code::kLast);
+    int pick;
+    if (FixShrunkBound && cl == pop_) {
+      pick = c < m ? c : -1;  // c >= m: culling removed the unfinished children
+    } else {
+      pick = c == last ? m - 1 : c;
+      if (pick >= m) pick = -1;  // nothing left (or a key above the bound: nothing to find there)
+    }
+    if (pick < 0) return kNone;
+    if (pick == m - 1) Code::set_last(trail_, cl);
+    if constexpr (StackSize > 0) {
+      for (int i = m - 1; i > pick; --i) push(Entry{ch.id[i], ch.key[i], cl, i == m - 1}, obs);
+    } else {
+      (void)obs;
+    }
+    level_ = cl;
+    return ch.id[pick];
+  }
+
+  template <class O>
+  bool finish(NodeId& node, float bound, O& obs) {
+    Word lvl = level_;
+    for (;;) {
+      if (!Code::advance(trail_, lvl)) return false;
+      pop_ = lvl;
+      if constexpr (StackSize > 0) {
+        if (size_ > 0 && top().level == lvl) {
+          const Entry e = top();
+          drop_top();
+          obs.pop();
+          if (culled(e.key, bound)) {
+            // Culling removes a suffix of the ordering: the siblings pushed with it go too.
+            while (size_ > 0 && top().level == lvl) {
+              drop_top();
+              obs.pop();
+            }
+            Code::set_last(trail_, lvl);
+            continue;
+          }
+          if (e.last) Code::set_last(trail_, lvl);
+          level_ = lvl;
+          node = e.node;
+          return true;
+        }
+        size_ = 0;  // never anything here: the ring holds the top of the full stack
+      }
+      level_ = Code::root_level();
+      node = root_;
+      obs.restart();
+      return true;
+    }
+  }
+
+  Word trail() const { return trail_; }
+
+ private:
+  struct Entry {
+    NodeId node;
+    float key;
+    Word level;
+    bool last;  // the last (farthest) pushed sibling: entering it sets the field to "last"
+  };
+
+  template <class O>
+  void push(const Entry& e, O& obs) {
+    if constexpr (StackSize > 0) {
+      std::uint32_t slot = head_ + size_;
+      if (slot >= StackSize) slot -= StackSize;
+      ring_[slot] = e;
+      if (size_ == StackSize) {
+        head_ = head_ + 1 == StackSize ? 0 : head_ + 1;  // overwrote the oldest
+      } else {
+        ++size_;
+      }
+      obs.push(size_);
+    }
+  }
+  const Entry& top() const {
+    std::uint32_t slot = head_ + size_ - 1;
+    if (slot >= StackSize) slot -= StackSize;
+    return ring_[slot];
+  }
+  void drop_top() { --size_; }
+
+  NodeId root_{};
+  Word trail_ = 0, level_ = 0, pop_ = 0;
+  struct Empty {};
+  [[no_unique_address]] std::conditional_t<(StackSize > 0), std::array<Entry, (StackSize > 0 ? StackSize : 1)>, Empty> ring_{};
+  std::uint32_t head_ = 0, size_ = 0;
+};
+
+template <int Arity>
+using StacklessTrail = TrailPolicy<Arity, 0>;
+template <int Arity, int N>
+using ShortStackTrail = TrailPolicy<Arity, N>;
+
+}  // namespace trailbvh

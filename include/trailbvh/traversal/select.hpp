@@ -1,0 +1,50 @@
+#pragma once
+// Choosing a traversal policy at run time: stack, short1 ... short8, trail.
+#include <array>
+#include <string>
+#include <string_view>
+
+#include "trailbvh/error.hpp"
+#include "trailbvh/traversal/policies.hpp"
+
+namespace trailbvh {
+
+enum class Traversal { stack, short1, short2, short3, short4, short5, short6, short7, short8, trail };
+
+inline constexpr std::array<Traversal, 10> kAllTraversals = {
+    Traversal::stack,  Traversal::short1, Traversal::short2, Traversal::short3, Traversal::short4,
+    Traversal::short5, Traversal::short6, Traversal::short7, Traversal::short8, Traversal::trail};
+
+inline std::string to_string(Traversal t) {
+  if (t == Traversal::stack) return "stack";
+  if (t == Traversal::trail) return "trail";
+  return "short" + std::to_string(static_cast<int>(t));
+}
+
+/// Parses "stack", "short1" ... "short8" or "trail"; anything else throws InvalidInput.
+inline Traversal parse_traversal(std::string_view s) {
+  for (Traversal t : kAllTraversals)
+    if (s == to_string(t)) return t;
+  throw InvalidInput("unknown traversal '" + std::string(s) +
+                     "' (expected stack, short1 ... short8 or trail)");
+}
+
+/// Calls f(policy) with a default-constructed policy object of the chosen kind.
+template <int Arity, class F>
+decltype(auto) with_policy(Traversal t, F&& f) {
+  switch (t) {
+    case Traversal::stack: return f(FullStackPolicy<Arity>{});
+    case Traversal::short1: return f(TrailPolicy<Arity, 1>{});
+    case Traversal::short2: return f(TrailPolicy<Arity, 2>{});
+    case Traversal::short3: return f(TrailPolicy<Arity, 3>{});
+    case Traversal::short4: return f(TrailPolicy<Arity, 4>{});
+    case Traversal::short5: return f(TrailPolicy<Arity, 5>{});
+    case Traversal::short6: return f(TrailPolicy<Arity, 6>{});
+    case Traversal::short7: return f(TrailPolicy<Arity, 7>{});
+    case Traversal::short8: return f(TrailPolicy<Arity, 8>{});
+    case Traversal::trail: break;
+  }
+  return f(TrailPolicy<Arity, 0>{});
+}
+
+}  // namespace trailbvh

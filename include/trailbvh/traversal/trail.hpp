@@ -1,0 +1,68 @@
+#pragma once
+// The restart trail register (Laine, HPG 2010), for binary and wide trees.
+//
+// One 64-bit `trail` register holds a field of Bits bits per inner level: 1 bit for a binary tree,
+// 2 for 4 children, 3 for 8. A `level` register is a single set bit: the lowest bit of the field
+// that the current node's parent uses for its decision. The root's level is bit 63, the sentinel:
+// when a carry reaches it, traversal is over. Descending one level shifts `level` right by Bits.
+//
+// Meaning of a field (binary: Laine's bit): the number of the node's ordered, non-culled children
+// already finished, with "last" (all ones) once the last surviving child has been entered. For one
+// bit: 0 = not visited, or two children and the near one unfinished; 1 = one child, or the near
+// one finished.
+//
+// When the subtree under `level` is finished:   trail &= -level; trail += level;
+// clears every field below and adds one at this level, the carry running up through "last" fields;
+// then the new level is the field of the lowest set bit — for one bit, the paper's
+// t = trail >> 1; level = ((t - 1) ^ t) + 1. Bit 0 of a binary trail is never a level (the paper's
+// formula needs it free), which leaves 62 levels under the sentinel; 31 for Bits = 2, 21 for 3.
+#include <bit>
+#include <cstdint>
+
+namespace trailbvh {
+
+template <int Bits>
+struct TrailCode {
+  static_assert(Bits >= 1 && Bits <= 3);
+  using Word = std::uint64_t;
+  static constexpr Word kLast = (Word{1} << Bits) - 1;
+  static constexpr Word kSentinel = Word{1} << 63;  ///< the root's level
+  /// Inner levels (depth 0 .. kLevels - 1) that have a field under the sentinel.
+  static constexpr int kLevels = (Bits == 1 ? 62 : 63 / Bits);
+
+  static constexpr Word root_level() { return kSentinel; }
+  static constexpr Word child_level(Word level) { return level >> Bits; }
+  /// Level of the field that a node at `depth` writes (its children's level).
+  static constexpr Word decision_level(int depth) { return kSentinel >> (Bits * (depth + 1)); }
+
+  static constexpr unsigned field(Word trail, Word level) {
+    if constexpr (Bits == 1) return (trail & level) != 0;
+    return static_cast<unsigned>((trail >> std::countr_zero(level)) & kLast);
+  }
+  static constexpr void set_last(Word& trail, Word level) { trail |= level * kLast; }
+
+  /// The subtree entered at `level` is finished: advance the trail. Returns false when the carry
+  /// reached the sentinel (traversal over); else sets `level` to the level of the field that was
+  /// incremented — the level of the next node to visit.
+  static constexpr bool advance(Word& trail, Word& level) {
+    trail &= -level;
+    trail += level;
+    if (trail & kSentinel) return false;
+    if constexpr (Bits == 1) {
+      const Word t = trail >> 1;
+      level = ((t - 1) ^ t) + 1;
+    } else {
+      // Round the lowest set bit's distance from the sentinel up to a whole field.
+      const int from_top = 63 - std::countr_zero(trail);
+      const int fields = (from_top + Bits - 1) / Bits;
+      level = kSentinel >> (Bits * fields);
+    }
+    return true;
+  }
+};
+
+/// Trail bits per level for a tree with `Arity` children per node.
+template <int Arity>
+inline constexpr int kTrailBits = Arity <= 2 ? 1 : Arity <= 4 ? 2 : 3;
+
+}  // namespace trailbvh

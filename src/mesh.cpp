@@ -1,0 +1,66 @@
+#include <sstream>
+
+#include "trailbvh/error.hpp"
+#include "trailbvh/mesh_bvh.hpp"
+
+namespace trailbvh {
+
+void TriangleMesh::validate() const {
+  for (std::size_t i = 0; i < vertices.size(); ++i) {
+    if (!vertices[i].allFinite()) {
+      std::ostringstream s;
+      s << "mesh vertex " << i << " is not finite (" << vertices[i].x() << ", " << vertices[i].y()
+        << ", " << vertices[i].z() << ")";
+      throw InvalidInput(s.str());
+    }
+  }
+  for (std::size_t t = 0; t < triangles.size(); ++t) {
+    for (std::uint32_t idx : triangles[t]) {
+      if (idx >= vertices.size()) {
+        throw InvalidInput("mesh triangle " + std::to_string(t) + " refers to vertex " +
+                           std::to_string(idx) + " but the mesh has " +
+                           std::to_string(vertices.size()) + " vertices");
+      }
+    }
+  }
+}
+
+TriangleMesh TriangleMesh::from_eigen(
+    const Eigen::Ref<const Eigen::Matrix<float, Eigen::Dynamic, 3>>& v,
+    const Eigen::Ref<const Eigen::Matrix<int, Eigen::Dynamic, 3>>& f) {
+  TriangleMesh m;
+  m.vertices.reserve(static_cast<std::size_t>(v.rows()));
+  for (Eigen::Index i = 0; i < v.rows(); ++i) m.vertices.emplace_back(v(i, 0), v(i, 1), v(i, 2));
+  m.triangles.reserve(static_cast<std::size_t>(f.rows()));
+  for (Eigen::Index i = 0; i < f.rows(); ++i) {
+    std::array<std::uint32_t, 3> t{};
+    for (int k = 0; k < 3; ++k) {
+      if (f(i, k) < 0)
+        throw InvalidInput("mesh triangle " + std::to_string(i) + " has a negative vertex index");
+      t[static_cast<std::size_t>(k)] = static_cast<std::uint32_t>(f(i, k));
+    }
+    m.triangles.push_back(t);
+  }
+  return m;
+}
+
+MeshBvh::MeshBvh(const TriangleMesh& mesh, const BuildOptions& options) {
+  mesh.validate();
+  std::vector<Box> bounds(mesh.size());
+  std::vector<Vec3> centroids(mesh.size());
+  for (std::size_t i = 0; i < mesh.size(); ++i) {
+    const auto& t = mesh.triangles[i];
+    Box b;
+    for (std::uint32_t idx : t) b.extend(mesh.vertices[idx]);
+    bounds[i] = b;
+    centroids[i] = b.center();
+  }
+  bvh_ = build_bvh(bounds, centroids, options);
+  tris_.resize(mesh.size());
+  for (std::size_t i = 0; i < bvh_.prim_index.size(); ++i) {
+    const auto& t = mesh.triangles[bvh_.prim_index[i]];
+    tris_[i] = LeafTriangle{mesh.vertices[t[0]], mesh.vertices[t[1]], mesh.vertices[t[2]]};
+  }
+}
+
+}  // namespace trailbvh

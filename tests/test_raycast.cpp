@@ -1,0 +1,356 @@
+// Ray casting under every traversal policy against the full stack and a brute-force loop, the
+// trail's invariants, the shortened-ray case, and bad input.
+#include <gtest/gtest.h>
+
+#include <map>
+
+#include "trailbvh/error.hpp"
+#include "trailbvh/mesh_bvh.hpp"
+#include "trailbvh/random.hpp"
+#include "trailbvh/scene/procedural.hpp"
+
+using namespace trailbvh;
+
+namespace {
+
+Hit brute_force(const TriangleMesh& m, const Ray& ray) {
+  const RayData r(ray);
+  Hit best;
+  best.t = ray.tmax;
+  for (std::size_t i = 0; i < m.size(); ++i) {
+    const auto& f = m.triangles[i];
+    const auto h = intersect_triangle(r, m.vertices[f[0]], m.vertices[f[1]], m.vertices[f[2]], best.t);
+    if (h && (h->t < best.t || best.prim < 0 || static_cast<std::int32_t>(i) < best.prim))
+      best = Hit{static_cast<std::int32_t>(i), h->t, h->u, h->v};
+  }
+  return best;
+}
+
+bool brute_force_any(const TriangleMesh& m, const Ray& ray) {
+  const RayData r(ray);
+  for (const auto& f : m.triangles)
+    if (intersect_triangle(r, m.vertices[f[0]], m.vertices[f[1]], m.vertices[f[2]], ray.tmax)) return true;
+  return false;
+}
+
+Box mesh_box(const TriangleMesh& m) {
+  Box b;
+  for (const auto& v : m.vertices) b.extend(v);
+  return b;
+}
+
+Vec3 random_in(Rng& rng, const Box& b) {
+  return {rng.uniform(b.min.x(), b.max.x()), rng.uniform(b.min.y(), b.max.y()),
+          rng.uniform(b.min.z(), b.max.z())};
+}
+
+Vec3 random_dir(Rng& rng) {
+  for (;;) {
+    Vec3 d(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1));
+    if (d.squaredNorm() > 1e-3f && d.squaredNorm() <= 1.0f) return d.normalized();
+  }
+}
+
+// Rays of every awkward kind the issue lists.
+std::vector<Ray> test_rays(const TriangleMesh& m, std::uint64_t seed, int per_kind) {
+  Rng rng(seed);
+  const Box b = mesh_box(m);
+  const Vec3 c = b.center();
+  const float r = b.extent().norm();
+  std::vector<Ray> rays;
+  for (int i = 0; i < per_kind; ++i) {
+    // From outside towards a random point in the scene.
+    const Vec3 o = c + random_dir(rng) * r * 1.5f;
+    rays.emplace_back(o, random_in(rng, b) - o);
+    // Starting inside the scene, any direction.
+    rays.emplace_back(random_in(rng, b), random_dir(rng));
+    // Axis-parallel, from inside, both signs.
+    Vec3 d = Vec3::Zero();
+    d[static_cast<int>(rng.below(3))] = rng.uniform() < 0.5f ? -1.0f : 1.0f;
+    rays.emplace_back(random_in(rng, b), d);
+    // Through a vertex and through an edge's midpoint (shared ones on meshes), from outside.
+    const auto& f = m.triangles[rng.below(m.size())];
+    const Vec3 v = m.vertices[f[rng.below(3)]];
+    rays.emplace_back(o, v - o);
+    const Vec3 e = 0.5f * (m.vertices[f[0]] + m.vertices[f[1]]);
+    rays.emplace_back(o, e - o);
+    // Grazing: along a triangle's edge, starting a little before it.
+    const Vec3 dir = m.vertices[f[1]] - m.vertices[f[0]];
+    if (dir.squaredNorm() > 0) rays.emplace_back(m.vertices[f[0]] - 0.5f * dir, dir);
+    // Limited interval.
+    const float t0 = rng.uniform(0.0f, 0.3f) * r, t1 = t0 + rng.uniform(0.0f, 0.5f) * r;
+    rays.emplace_back(o, (random_in(rng, b) - o).normalized(), t0, t1);
+  }
+  return rays;
+}
+
+// Counts how often each node is entered.
+struct RecordingStats : Stats {
+  std::map<std::uint32_t, int> entered, leaves;
+  void enter(std::uint32_t node, bool leaf) {
+    Stats::enter(node, leaf);
+    ++entered[node];
+    if (leaf) ++leaves[node];
+  }
+  int max_leaf_visits() const {
+    int m = 0;
+    for (auto [n, c] : leaves) m = std::max(m, c);
+    return m;
+  }
+  int max_node_visits() const {
+    int m = 0;
+    for (auto [n, c] : entered) m = std::max(m, c);
+    return m;
+  }
+};
+
+struct NamedScene {
+  std::string name;
+  TriangleMesh mesh;
+};
+
+std::vector<NamedScene> scenes() {
+  std::vector<NamedScene> s;
+  s.push_back({"random5000", scene::random_triangles(5000, 11, 0.04f)});
+  s.push_back({"demo", scene::demo_scene()});
+  s.push_back({"grid", scene::grid(40, 40, Vec3(0, 0, 0), Vec3(1, 0, 0), Vec3(0, 1, 0))});
+  TriangleMesh spheres;
+  for (int i = 0; i < 4; ++i)
+    scene::append(spheres, scene::sphere(Vec3(float(i) * 0.7f, 0.2f * float(i), 0), 0.5f, 24, 48));
+  s.push_back({"spheres", spheres});
+  return s;
+}
+
+template <class Policy>
+void check_policy_on(const NamedScene& sc, const MeshBvh& bvh, const std::vector<Ray>& rays,
+                     const std::vector<Hit>& expected, const std::vector<bool>& expected_any,
+                     const char* label) {
+  std::uint64_t visits = 0;
+  for (std::size_t i = 0; i < rays.size(); ++i) {
+    Policy p;
+    RecordingStats st;
+    const Hit h = bvh.intersect(rays[i], p, st);
+    ASSERT_EQ(h.prim, expected[i].prim) << sc.name << " " << label << " ray " << i;
+    if (h) {
+      ASSERT_EQ(h.t, expected[i].t) << sc.name << " " << label << " ray " << i;
+    }
+    ASSERT_LE(st.max_leaf_visits(), 1) << sc.name << " " << label << " ray " << i << ": a leaf twice";
+    visits += st.s.nodes_visited;
+    Policy q;
+    RecordingStats so;
+    ASSERT_EQ(bvh.occluded(rays[i], q, so), expected_any[i]) << sc.name << " " << label << " ray " << i;
+    ASSERT_LE(so.max_leaf_visits(), 1) << sc.name << " " << label << " occlusion ray " << i;
+  }
+  EXPECT_GT(visits, 0u);
+}
+
+template <int... N>
+void check_short_stacks(const NamedScene& sc, const MeshBvh& bvh, const std::vector<Ray>& rays,
+                        const std::vector<Hit>& expected, const std::vector<bool>& any,
+                        std::integer_sequence<int, N...>) {
+  (check_policy_on<TrailPolicy<2, N>>(sc, bvh, rays, expected, any, ("short" + std::to_string(N)).c_str()), ...);
+}
+
+}  // namespace
+
+TEST(RayCast, EveryPolicyMatchesFullStackAndBruteForce) {
+  for (const auto& sc : scenes()) {
+    const MeshBvh bvh(sc.mesh);
+    const auto rays = test_rays(sc.mesh, 5, 150);
+    std::vector<Hit> expected;
+    std::vector<bool> any;
+    std::size_t hits = 0;
+    for (std::size_t i = 0; i < rays.size(); ++i) {
+      const Hit bf = brute_force(sc.mesh, rays[i]);
+      FullStackPolicy<2> p;
+      RecordingStats st;
+      const Hit fs = bvh.intersect(rays[i], p, st);
+      ASSERT_EQ(fs.prim, bf.prim) << sc.name << " ray " << i;
+      if (bf) {
+        ASSERT_EQ(fs.t, bf.t) << sc.name << " ray " << i;
+      }
+      ASSERT_LE(st.max_node_visits(), 1) << sc.name << " ray " << i << ": full stack entered a node twice";
+      expected.push_back(fs);
+      any.push_back(brute_force_any(sc.mesh, rays[i]));
+      hits += bool(bf);
+    }
+    EXPECT_GT(hits, rays.size() / 4) << sc.name << ": the rays should mostly hit";
+    check_policy_on<FullStackPolicy<2>>(sc, bvh, rays, expected, any, "stack");
+    check_policy_on<TrailPolicy<2, 0>>(sc, bvh, rays, expected, any, "trail");
+    check_short_stacks(sc, bvh, rays, expected, any, std::integer_sequence<int, 1, 2, 3, 4, 5, 6, 7, 8>{});
+  }
+}
+
+TEST(RayCast, RuntimeSelectionMatchesAndCountsSensibly) {
+  const TriangleMesh m = scene::demo_scene();
+  const MeshBvh bvh(m);
+  const auto rays = test_rays(m, 9, 100);
+  std::map<Traversal, TraversalStats> stats;
+  for (Traversal t : kAllTraversals)
+    for (const Ray& r : rays) {
+      const Hit h = bvh.intersect(r, t, &stats[t]);
+      const Hit ref = bvh.intersect(r, Traversal::stack);
+      ASSERT_EQ(h.prim, ref.prim);
+    }
+  const auto& full = stats[Traversal::stack];
+  const auto& trail = stats[Traversal::trail];
+  EXPECT_EQ(full.queries, rays.size());
+  EXPECT_EQ(full.restarts, 0u);
+  EXPECT_EQ(trail.stack_pushes, 0u);
+  EXPECT_GT(trail.restarts, 0u);
+  EXPECT_GT(trail.nodes_visited, full.nodes_visited);  // restarts revisit the path from the root
+  EXPECT_GE(stats[Traversal::short1].nodes_visited, stats[Traversal::short8].nodes_visited);
+  EXPECT_LE(stats[Traversal::short3].max_stack_depth, 3u);
+  EXPECT_EQ(full.leaves_visited, trail.leaves_visited);  // no leaf twice, none skipped wrongly
+}
+
+TEST(RayCast, ShortenedRayFixIsNeeded) {
+  // Two triangles facing the ray at x = 1 and x = 3, one per leaf under the root. The near leaf's
+  // hit at t = 1 culls the far leaf; on the restart the root has one child left at the toggled
+  // level. With the fix the root is finished there; without it the near leaf is entered again.
+  TriangleMesh m;
+  m.vertices = {{1, -1, -1}, {1, 1, -1}, {1, 0, 1}, {3, -1, -1}, {3, 1, -1}, {3, 0, 1}};
+  m.triangles = {{0, 1, 2}, {3, 4, 5}};
+  BuildOptions o;
+  o.max_leaf_size = 1;
+  const MeshBvh bvh(m, o);
+  ASSERT_EQ(bvh.bvh().nodes.size(), 3u);
+  const Ray ray(Vec3(0, 0, 0), Vec3(1, 0, 0));
+
+  TrailPolicy<2, 0> fixed;
+  RecordingStats with_fix;
+  const Hit h = bvh.intersect(ray, fixed, with_fix);
+  EXPECT_EQ(h.prim, 0);
+  EXPECT_FLOAT_EQ(h.t, 1.0f);
+  EXPECT_EQ(with_fix.max_leaf_visits(), 1);
+  EXPECT_EQ(with_fix.s.restarts, 1u);
+
+  TrailPolicy<2, 0, std::uint32_t, /*FixShrunkBound=*/false> broken;
+  RecordingStats without_fix;
+  (void)bvh.intersect(ray, broken, without_fix);
+  EXPECT_EQ(without_fix.max_leaf_visits(), 2) << "the scene no longer exercises the fix";
+}
+
+TEST(RayCast, ShortenedRaysOnLargeScenesNeverRevisitLeaves) {
+  // Many triangles lying exactly on box faces (the walls of the demo room are axis-aligned grids):
+  // a hit computed a hair before its box's entry would break the trail without the conservative
+  // bound; count leaf visits under the stackless trail.
+  const TriangleMesh m = scene::demo_scene();
+  BuildOptions o;
+  o.max_leaf_size = 1;
+  const MeshBvh bvh(m, o);
+  Rng rng(3);
+  for (int i = 0; i < 3000; ++i) {
+    const Vec3 org(rng.uniform(-0.95f, 0.95f), rng.uniform(-0.95f, 0.95f), rng.uniform(-0.95f, 2.0f));
+    const Ray ray(org, random_dir(rng));
+    TrailPolicy<2, 0> p;
+    RecordingStats st;
+    const Hit h = bvh.intersect(ray, p, st);
+    ASSERT_LE(st.max_leaf_visits(), 1) << "ray " << i;
+    ASSERT_EQ(h.prim, brute_force(m, ray).prim) << "ray " << i;
+  }
+}
+
+TEST(RayCast, WatertightThroughSharedEdgesAndVertices) {
+  // Rays from outside a closed sphere through its vertices and edge midpoints must hit.
+  const TriangleMesh s = scene::sphere(Vec3(0.1f, 0.2f, 0.3f), 1.0f, 20, 40);
+  const MeshBvh bvh(s);
+  const Vec3 eye(0.3f, -0.2f, 5.0f);
+  int misses = 0, tried = 0;
+  for (const auto& f : s.triangles) {
+    for (int k = 0; k < 3; ++k) {
+      const Vec3 a = s.vertices[f[static_cast<std::size_t>(k)]];
+      const Vec3 b = s.vertices[f[static_cast<std::size_t>((k + 1) % 3)]];
+      for (const Vec3& target : {a, Vec3(0.5f * (a + b))}) {
+        const Vec3 toward = target - eye;
+        // Only targets well inside the silhouette: a line that merely touches the polyhedron at
+        // a silhouette vertex may round to either side of it.
+        if ((target - Vec3(0.1f, 0.2f, 0.3f)).normalized().dot(-toward.normalized()) < 0.2f) continue;
+        ++tried;
+        misses += !bvh.intersect(Ray(eye, toward), Traversal::trail);
+      }
+    }
+  }
+  EXPECT_GT(tried, 1000);
+  EXPECT_EQ(misses, 0);
+}
+
+TEST(RayCast, IntervalIsHonoured) {
+  TriangleMesh m;
+  m.vertices = {{2, -1, -1}, {2, 1, -1}, {2, 0, 1}};
+  m.triangles = {{0, 1, 2}};
+  const MeshBvh bvh(m);
+  const Vec3 o(0, 0, 0), d(1, 0, 0);
+  for (Traversal t : kAllTraversals) {
+    EXPECT_TRUE(bvh.intersect(Ray(o, d, 0.0f, 2.0f), t)) << to_string(t);   // tmax inclusive
+    EXPECT_FALSE(bvh.intersect(Ray(o, d, 0.0f, 1.99f), t)) << to_string(t);
+    EXPECT_TRUE(bvh.intersect(Ray(o, d, 2.0f, 5.0f), t)) << to_string(t);   // tmin inclusive
+    EXPECT_FALSE(bvh.intersect(Ray(o, d, 2.01f, 5.0f), t)) << to_string(t);
+    EXPECT_FALSE(bvh.intersect(Ray(o, -d), t)) << to_string(t);
+    EXPECT_TRUE(bvh.occluded(Ray(o, d, 0.0f, 3.0f), t));
+    EXPECT_FALSE(bvh.occluded(Ray(o, d, 0.0f, 1.0f), t));
+  }
+  const Hit h = bvh.intersect(Ray(o, d));
+  EXPECT_FLOAT_EQ(h.t, 2.0f);
+  // The hit point rebuilt from the barycentrics is on the ray.
+  const Vec3 p = (1 - h.u - h.v) * m.vertices[0] + h.u * m.vertices[1] + h.v * m.vertices[2];
+  EXPECT_NEAR((p - Vec3(2, 0, 0)).norm(), 0.0f, 1e-6f);
+}
+
+TEST(RayCast, TiesGoToTheLowestPrimitiveIndex) {
+  // Three copies of one triangle: every policy reports the lowest index.
+  TriangleMesh m;
+  m.vertices = {{2, -1, -1}, {2, 1, -1}, {2, 0, 1}};
+  m.triangles = {{0, 1, 2}, {0, 1, 2}, {0, 1, 2}};
+  for (int leaf : {1, 4}) {
+    BuildOptions o;
+    o.max_leaf_size = leaf;
+    const MeshBvh bvh(m, o);
+    for (Traversal t : kAllTraversals) EXPECT_EQ(bvh.intersect(Ray({0, 0, 0}, {1, 0, 0}), t).prim, 0);
+  }
+}
+
+TEST(RayCast, DegenerateTrianglesAreNeverHit) {
+  TriangleMesh m;
+  m.vertices = {{2, -1, 0}, {2, 1, 0}, {2, 0, 0}, {2, 0, 0}};
+  m.triangles = {{0, 1, 2}, {2, 3, 2}};  // collinear, and a point
+  const MeshBvh bvh(m);
+  EXPECT_FALSE(bvh.intersect(Ray({0, 0, 0}, {1, 0, 0})));
+}
+
+TEST(RayCast, EmptyMeshEveryRayMisses) {
+  const MeshBvh bvh(TriangleMesh{});
+  EXPECT_TRUE(bvh.bvh().empty());
+  Rng rng(1);
+  for (Traversal t : kAllTraversals) {
+    TraversalStats s;
+    for (int i = 0; i < 10; ++i) {
+      const Ray r(Vec3(rng.uniform(), rng.uniform(), rng.uniform()), random_dir(rng));
+      EXPECT_FALSE(bvh.intersect(r, t, &s));
+      EXPECT_FALSE(bvh.occluded(r, t, &s));
+    }
+    EXPECT_EQ(s.nodes_visited, 0u);
+  }
+}
+
+TEST(RayCast, BadRaysAreRejected) {
+  const float nan = std::nanf(""), inf = std::numeric_limits<float>::infinity();
+  EXPECT_THROW(Ray(Vec3(0, 0, 0), Vec3(0, 0, 0)), InvalidInput);
+  try {
+    Ray(Vec3(0, 0, 0), Vec3(0, 0, 0));
+  } catch (const InvalidInput& e) {
+    EXPECT_NE(std::string(e.what()).find("zero-length direction"), std::string::npos);
+  }
+  EXPECT_THROW(Ray(Vec3(nan, 0, 0), Vec3(1, 0, 0)), InvalidInput);
+  EXPECT_THROW(Ray(Vec3(0, 0, 0), Vec3(inf, 0, 0)), InvalidInput);
+  EXPECT_THROW(Ray(Vec3(0, 0, 0), Vec3(1, 0, 0), 2.0f, 1.0f), InvalidInput);
+  EXPECT_THROW(Ray(Vec3(0, 0, 0), Vec3(1, 0, 0), -1.0f, 1.0f), InvalidInput);
+  EXPECT_THROW(Ray(Vec3(0, 0, 0), Vec3(1, 0, 0), 0.0f, nan), InvalidInput);
+  EXPECT_NO_THROW(Ray(Vec3(0, 0, 0), Vec3(0, 1e-30f, 0)));
+}
+
+TEST(RayCast, ParseTraversal) {
+  for (Traversal t : kAllTraversals) EXPECT_EQ(parse_traversal(to_string(t)), t);
+  EXPECT_THROW(parse_traversal("short9"), InvalidInput);
+  EXPECT_THROW(parse_traversal(""), InvalidInput);
+}
