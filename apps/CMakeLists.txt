@@ -1,0 +1,15 @@
+# Command-line tools. They need CLI11, fmt and libpng (and OpenMesh for mesh files).
+if(NOT (CLI11_FOUND AND fmt_FOUND AND PNG_FOUND AND TARGET trailbvh_io))
+  message(STATUS "trailbvh: apps off (need CLI11, fmt, libpng and OpenMesh)")
+  return()
+endif()
+
+add_library(trailbvh_appkit STATIC appkit.cpp)
+target_link_libraries(trailbvh_appkit PUBLIC trailbvh trailbvh_io fmt::fmt PNG::PNG
+                      PRIVATE trailbvh_warnings)
+target_include_directories(trailbvh_appkit PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+
+add_executable(trailbvh_cli trailbvh.cpp)
+set_target_properties(trailbvh_cli PROPERTIES OUTPUT_NAME trailbvh)
+target_link_libraries(trailbvh_cli PRIVATE trailbvh_appkit CLI11::CLI11 trailbvh_warnings)
+install(TARGETS trailbvh_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -1,0 +1,43 @@
+#pragma once
+// What the command-line tools share: PNG output, CSV input, JSON stats, a parallel for, timing.
+#include <chrono>
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "trailbvh/geometry/ray.hpp"
+#include "trailbvh/traversal/stats.hpp"
+
+namespace trailbvh::app {
+
+/// Writes an 8-bit RGB image (rows top to bottom). Throws IoError.
+void write_png(const std::filesystem::path& path, int width, int height,
+               const std::vector<std::uint8_t>& rgb);
+
+/// Reads a rays CSV: header ox,oy,oz,dx,dy,dz optionally followed by tmin,tmax. Throws IoError
+/// naming the file and line for malformed content, InvalidInput for a bad ray (zero direction ...).
+std::vector<Ray> read_rays_csv(const std::filesystem::path& path);
+
+/// The counters as one JSON object, with build and query wall times.
+std::string stats_json(const TraversalStats& s, double build_seconds, double query_seconds);
+void write_text(const std::filesystem::path& path, const std::string& text);
+
+/// Runs body(begin, end, thread) over [0, n) in contiguous chunks on `threads` threads
+/// (0 = all hardware threads). Deterministic: the chunking does not affect results.
+void parallel_for(std::size_t n, int threads, const std::function<void(std::size_t, std::size_t, int)>& body);
+int resolve_threads(int threads);
+
+class Timer {
+ public:
+  Timer() : start_(std::chrono::steady_clock::now()) {}
+  [[nodiscard]] double seconds() const {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+  }
+
+ private:
+  std::chrono::steady_clock::time_point start_;
+};
+
+}  // namespace trailbvh::app

@@ -1,0 +1,189 @@
+// trailbvh: the command-line tool. Subcommands: raycast, render.
+#include <fmt/format.h>
+
+#include <CLI/CLI.hpp>
+#include <cmath>
+#include <fstream>
+#include <iostream>
+#include <numbers>
+
+#include "appkit.hpp"
+#include "trailbvh/error.hpp"
+#include "trailbvh/io/mesh_io.hpp"
+#include "trailbvh/mesh_bvh.hpp"
+#include "trailbvh/scene/procedural.hpp"
+
+namespace tb = trailbvh;
+
+namespace {
+
+struct Common {
+  std::string traversal = "trail";
+  int threads = 0;
+  std::string stats_json;
+};
+
+void add_common(CLI::App* cmd, Common& c) {
+  cmd->add_option("--traversal", c.traversal, "stack, short1 ... short8 or trail")
+      ->capture_default_str();
+  cmd->add_option("--threads", c.threads, "worker threads (0: all cores)")->capture_default_str();
+  cmd->add_option("--stats-json", c.stats_json, "write traversal counters summed over all queries");
+}
+
+// Casts every ray; per-thread stats are summed afterwards, so results do not depend on threads.
+std::vector<tb::Hit> cast_all(const tb::MeshBvh& bvh, const std::vector<tb::Ray>& rays,
+                              tb::Traversal traversal, int threads, tb::TraversalStats* stats) {
+  std::vector<tb::Hit> hits(rays.size());
+  const int t = tb::app::resolve_threads(threads);
+  std::vector<tb::TraversalStats> per(static_cast<std::size_t>(t));
+  tb::app::parallel_for(rays.size(), t, [&](std::size_t b, std::size_t e, int th) {
+    tb::TraversalStats* s = stats ? &per[static_cast<std::size_t>(th)] : nullptr;
+    for (std::size_t i = b; i < e; ++i) hits[i] = bvh.intersect(rays[i], traversal, s);
+  });
+  if (stats)
+    for (const auto& s : per) *stats += s;
+  return hits;
+}
+
+int run_raycast(const std::string& mesh_path, const std::string& rays_path, const std::string& out,
+                const Common& c) {
+  const tb::Traversal traversal = tb::parse_traversal(c.traversal);
+  const tb::TriangleMesh mesh = tb::io::load_mesh(mesh_path);
+  const auto rays = tb::app::read_rays_csv(rays_path);
+  tb::app::Timer build_timer;
+  const tb::MeshBvh bvh(mesh);
+  const double build_s = build_timer.seconds();
+  tb::TraversalStats stats;
+  tb::app::Timer query_timer;
+  const auto hits = cast_all(bvh, rays, traversal, c.threads, c.stats_json.empty() ? nullptr : &stats);
+  const double query_s = query_timer.seconds();
+
+  std::string text = "ray,prim,t,u,v\n";
+  for (std::size_t i = 0; i < hits.size(); ++i) {
+    const auto& h = hits[i];
+    if (h)
+      text += fmt::format("{},{},{:.9g},{:.9g},{:.9g}\n", i, h.prim, h.t, h.u, h.v);
+    else
+      text += fmt::format("{},-1,,,\n", i);
+  }
+  tb::app::write_text(out, text);
+  if (!c.stats_json.empty()) tb::app::write_text(c.stats_json, tb::app::stats_json(stats, build_s, query_s));
+  fmt::print("{} rays, {} hits, {} triangles; build {:.3f} s, queries {:.3f} s ({})\n", rays.size(),
+             std::count_if(hits.begin(), hits.end(), [](const tb::Hit& h) { return bool(h); }),
+             mesh.size(), build_s, query_s, tb::to_string(traversal));
+  return 0;
+}
+
+// A ray-cast picture: Lambert shading from a point light with shadow rays, plus a little ambient.
+int run_render(const std::string& mesh_path, int width, int height, const std::string& out,
+               const Common& c) {
+  if (width <= 0 || height <= 0) throw tb::InvalidInput("--width and --height must be positive");
+  const tb::Traversal traversal = tb::parse_traversal(c.traversal);
+  const tb::TriangleMesh mesh = mesh_path.empty() ? tb::scene::demo_scene() : tb::io::load_mesh(mesh_path);
+  tb::app::Timer build_timer;
+  const tb::MeshBvh bvh(mesh);
+  const double build_s = build_timer.seconds();
+
+  tb::Vec3 eye(0.0f, 0.0f, 3.7f), target(0.0f, 0.0f, 0.0f), light(0.0f, 0.9f, 0.4f);
+  if (!mesh_path.empty() && !bvh.bvh().empty()) {
+    const tb::Box b = bvh.bvh().nodes[0].box();
+    target = b.center();
+    const float r = 0.5f * b.extent().norm();
+    eye = target + tb::Vec3(0.3f, 0.25f, 1.0f).normalized() * (r * 2.6f);
+    light = target + tb::Vec3(0.2f, 1.0f, 0.6f).normalized() * (r * 1.5f);
+  }
+  const tb::Vec3 fwd = (target - eye).normalized();
+  const tb::Vec3 right = fwd.cross(tb::Vec3(0, 1, 0)).normalized();
+  const tb::Vec3 up = right.cross(fwd);
+  const float tan_half = std::tan(0.5f * 40.0f * std::numbers::pi_v<float> / 180.0f);
+  const float aspect = static_cast<float>(width) / static_cast<float>(height);
+
+  std::vector<std::uint8_t> rgb(static_cast<std::size_t>(width) * static_cast<std::size_t>(height) * 3);
+  const int t = tb::app::resolve_threads(c.threads);
+  std::vector<tb::TraversalStats> per(static_cast<std::size_t>(t));
+  tb::app::Timer query_timer;
+  tb::app::parallel_for(static_cast<std::size_t>(width) * static_cast<std::size_t>(height), t,
+                        [&](std::size_t b, std::size_t e, int th) {
+    tb::TraversalStats* s = &per[static_cast<std::size_t>(th)];
+    for (std::size_t p = b; p < e; ++p) {
+      const int x = static_cast<int>(p % static_cast<std::size_t>(width));
+      const int y = static_cast<int>(p / static_cast<std::size_t>(width));
+      const float sx = (2.0f * (static_cast<float>(x) + 0.5f) / static_cast<float>(width) - 1.0f) * tan_half * aspect;
+      const float sy = (1.0f - 2.0f * (static_cast<float>(y) + 0.5f) / static_cast<float>(height)) * tan_half;
+      const tb::Ray ray(eye, (fwd + sx * right + sy * up).normalized());
+      const tb::Hit h = bvh.intersect(ray, traversal, s);
+      tb::Vec3 color(0.05f, 0.06f, 0.08f);
+      if (h) {
+        const auto& f = mesh.triangles[static_cast<std::size_t>(h.prim)];
+        const tb::Vec3 &a = mesh.vertices[f[0]], &bv = mesh.vertices[f[1]], &cv = mesh.vertices[f[2]];
+        tb::Vec3 n = (bv - a).cross(cv - a).normalized();
+        if (n.dot(ray.direction) > 0) n = -n;
+        const tb::Vec3 pos = ray.origin + h.t * ray.direction;
+        const tb::Vec3 to_light = light - pos;
+        const float dist = to_light.norm();
+        const tb::Vec3 l = to_light / dist;
+        float direct = std::max(0.0f, n.dot(l));
+        if (direct > 0.0f) {
+          const tb::Ray shadow(pos + 1e-4f * n, l, 0.0f, dist * 0.999f);
+          if (bvh.occluded(shadow, traversal, s)) direct = 0.0f;
+        }
+        // Albedo by orientation: warm walls one way, cool the other, so the picture reads.
+        const tb::Vec3 albedo = 0.55f * tb::Vec3(0.9f, 0.85f, 0.8f) + 0.35f * n.cwiseAbs();
+        color = albedo * (0.12f + 0.95f * direct / (1.0f + 0.15f * dist * dist));
+      }
+      for (int k = 0; k < 3; ++k) {
+        const float g = std::pow(std::clamp(color[k], 0.0f, 1.0f), 1.0f / 2.2f);
+        rgb[p * 3 + static_cast<std::size_t>(k)] = static_cast<std::uint8_t>(std::lround(g * 255.0f));
+      }
+    }
+  });
+  const double query_s = query_timer.seconds();
+  tb::TraversalStats stats;
+  for (const auto& s : per) stats += s;
+  tb::app::write_png(out, width, height, rgb);
+  if (!c.stats_json.empty()) tb::app::write_text(c.stats_json, tb::app::stats_json(stats, build_s, query_s));
+  fmt::print("rendered {}x{} of {} triangles with '{}' traversal: build {:.3f} s, rays {:.3f} s, "
+             "{:.2f} nodes and {:.3f} restarts per ray\n", width, height, mesh.size(),
+             tb::to_string(traversal), build_s, query_s,
+             double(stats.nodes_visited) / double(std::max<std::uint64_t>(stats.queries, 1)),
+             double(stats.restarts) / double(std::max<std::uint64_t>(stats.queries, 1)));
+  fmt::print("picture: {}\n", std::filesystem::absolute(out).string());
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"trailbvh: BVH spatial queries with restart-trail traversal"};
+  app.require_subcommand(1);
+
+  Common rc;
+  std::string mesh, rays, out;
+  auto* raycast = app.add_subcommand("raycast", "closest hit of every ray in a CSV file on a mesh");
+  raycast->add_option("--mesh", mesh, "mesh file (OBJ, PLY, OFF, STL)")->required();
+  raycast->add_option("--rays", rays, "rays CSV: ox,oy,oz,dx,dy,dz[,tmin,tmax]")->required();
+  raycast->add_option("--out", out, "output CSV: ray,prim,t,u,v")->required();
+  add_common(raycast, rc);
+
+  Common rr;
+  std::string rmesh, rout = "trailbvh.png";
+  int width = 640, height = 480;
+  auto* render = app.add_subcommand("render", "ray-cast picture of the built-in scene or a mesh, as PNG");
+  render->add_option("--mesh", rmesh, "mesh file (default: the built-in scene)");
+  render->add_option("--width", width, "image width")->capture_default_str();
+  render->add_option("--height", height, "image height")->capture_default_str();
+  render->add_option("--out", rout, "output PNG")->capture_default_str();
+  add_common(render, rr);
+
+  try {
+    app.parse(argc, argv);
+    if (*raycast) return run_raycast(mesh, rays, out, rc);
+    if (*render) return run_render(rmesh, width, height, rout, rr);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  } catch (const std::exception& e) {
+    std::cerr << "trailbvh: error: " << e.what() << "\n";
+    return 1;
+  }
+  return 0;
+}

@@ -1,0 +1,33 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+add_executable(trailbvh_tests
+  test_trail.cpp
+  test_build.cpp
+  test_raycast.cpp)
+target_link_libraries(trailbvh_tests PRIVATE trailbvh GTest::gtest_main trailbvh_warnings)
+gtest_discover_tests(trailbvh_tests DISCOVERY_TIMEOUT 60)
+
+if(TARGET trailbvh_io)
+  add_executable(trailbvh_io_tests test_io.cpp)
+  target_link_libraries(trailbvh_io_tests PRIVATE trailbvh_io GTest::gtest_main trailbvh_warnings)
+  gtest_discover_tests(trailbvh_io_tests DISCOVERY_TIMEOUT 60)
+endif()
+
+if(TARGET trailbvh_cli)
+  add_executable(trailbvh_cli_tests test_cli.cpp)
+  target_link_libraries(trailbvh_cli_tests PRIVATE trailbvh_io GTest::gtest_main trailbvh_warnings)
+  target_compile_definitions(trailbvh_cli_tests PRIVATE
+    TRAILBVH_CLI="$<TARGET_FILE:trailbvh_cli>")
+  gtest_discover_tests(trailbvh_cli_tests DISCOVERY_TIMEOUT 60)
+endif()
+
+# The README's C++ example, built as written against the installed package. (Not in sanitizer
+# builds: the installed package does not carry the sanitizer link flags.)
+if(NOT TRAILBVH_SANITIZE)
+add_test(NAME readme_example_against_installed_package
+  COMMAND ${CMAKE_COMMAND}
+    -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DBINARY_DIR=${PROJECT_BINARY_DIR}
+    -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/install_test
+    -P ${CMAKE_CURRENT_SOURCE_DIR}/install_test.cmake)
+endif()

@@ -1,0 +1,129 @@
+// The trailbvh command-line tool: raycast as specified, errors with a non-zero exit.
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "trailbvh/io/mesh_io.hpp"
+#include "trailbvh/mesh_bvh.hpp"
+#include "trailbvh/random.hpp"
+#include "trailbvh/scene/procedural.hpp"
+
+using namespace trailbvh;
+namespace fs = std::filesystem;
+
+namespace {
+
+fs::path dir() {
+  const fs::path d = fs::temp_directory_path() / "trailbvh_cli_tests";
+  fs::create_directories(d);
+  return d;
+}
+
+int run(const std::string& args) {
+  const std::string cmd = std::string(TRAILBVH_CLI) + " " + args + " > " + (dir() / "log.txt").string() + " 2>&1";
+  const int rc = std::system(cmd.c_str());
+  return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+}
+
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+void write_obj(const TriangleMesh& m, const fs::path& p) {
+  std::ofstream out(p);
+  out.precision(9);
+  for (const auto& v : m.vertices) out << "v " << v.x() << " " << v.y() << " " << v.z() << "\n";
+  for (const auto& t : m.triangles) out << "f " << t[0] + 1 << " " << t[1] + 1 << " " << t[2] + 1 << "\n";
+}
+
+}  // namespace
+
+TEST(Cli, RaycastMatchesTheLibraryUnderEveryTraversal) {
+  const TriangleMesh m = scene::demo_scene();
+  write_obj(m, dir() / "scene.obj");
+  const TriangleMesh loaded = io::load_mesh(dir() / "scene.obj");
+  const MeshBvh bvh(loaded);
+  Rng rng(4);
+  std::vector<Ray> rays;
+  std::ofstream csv(dir() / "rays.csv");
+  csv.precision(9);
+  csv << "ox,oy,oz,dx,dy,dz,tmin,tmax\n";
+  for (int i = 0; i < 300; ++i) {
+    const Vec3 o(rng.uniform(-0.9f, 0.9f), rng.uniform(-0.9f, 0.9f), 3.0f);
+    const Vec3 d(rng.uniform(-0.3f, 0.3f), rng.uniform(-0.3f, 0.3f), -1.0f);
+    const float tmax = i % 10 == 0 ? 1.5f : 1e30f;
+    rays.emplace_back(o, d, 0.0f, tmax);
+    csv << o.x() << "," << o.y() << "," << o.z() << "," << d.x() << "," << d.y() << "," << d.z()
+        << ",0," << tmax << "\n";
+  }
+  csv.close();
+  for (const char* t : {"stack", "short1", "short3", "short8", "trail"}) {
+    const fs::path out = dir() / (std::string("out_") + t + ".csv");
+    const fs::path stats = dir() / (std::string("stats_") + t + ".json");
+    ASSERT_EQ(run("raycast --mesh " + (dir() / "scene.obj").string() + " --rays " +
+                  (dir() / "rays.csv").string() + " --traversal " + t + " --threads 2 --stats-json " +
+                  stats.string() + " --out " + out.string()), 0)
+        << slurp(dir() / "log.txt");
+    std::ifstream in(out);
+    std::string line;
+    std::getline(in, line);
+    EXPECT_EQ(line, "ray,prim,t,u,v");
+    std::size_t n = 0, misses = 0;
+    while (std::getline(in, line)) {
+      const Hit h = bvh.intersect(rays[n], Traversal::stack);
+      std::stringstream s(line);
+      std::string cell;
+      std::getline(s, cell, ',');
+      EXPECT_EQ(std::stoul(cell), n);
+      std::getline(s, cell, ',');
+      EXPECT_EQ(std::stoi(cell), h.prim) << "ray " << n;
+      if (h) {
+        std::getline(s, cell, ',');
+        EXPECT_EQ(std::stof(cell), h.t) << "ray " << n;
+      } else {
+        EXPECT_EQ(line, std::to_string(n) + ",-1,,,");
+        ++misses;
+      }
+      ++n;
+    }
+    EXPECT_EQ(n, rays.size());
+    EXPECT_LT(misses, n);
+    const std::string js = slurp(stats);
+    for (const char* key : {"\"queries\": 300", "\"nodes_visited\"", "\"box_tests\"", "\"leaves_visited\"",
+                            "\"prim_tests\"", "\"restarts\"", "\"stack_pushes\"", "\"stack_pops\"",
+                            "\"max_stack_depth\"", "\"build_seconds\"", "\"query_seconds\""})
+      EXPECT_NE(js.find(key), std::string::npos) << key << " in " << js;
+  }
+}
+
+TEST(Cli, ErrorsGoToStderrWithNonZeroExit) {
+  write_obj(scene::box(Vec3(0, 0, 0), Vec3(1, 1, 1)), dir() / "box.obj");
+  std::ofstream(dir() / "zero.csv") << "ox,oy,oz,dx,dy,dz\n0,0,0,0,0,0\n";
+  std::ofstream(dir() / "header.csv") << "x,y,z\n1,2,3\n";
+  std::ofstream(dir() / "ok.csv") << "ox,oy,oz,dx,dy,dz\n0.5,0.5,-1,0,0,1\n";
+  const std::string box = (dir() / "box.obj").string();
+  const std::string out = (dir() / "o.csv").string();
+  EXPECT_NE(run("raycast --mesh " + box + " --rays " + (dir() / "zero.csv").string() + " --out " + out), 0);
+  EXPECT_NE(slurp(dir() / "log.txt").find("zero-length direction"), std::string::npos);
+  EXPECT_NE(run("raycast --mesh " + box + " --rays " + (dir() / "header.csv").string() + " --out " + out), 0);
+  EXPECT_NE(run("raycast --mesh /no/such.obj --rays " + (dir() / "ok.csv").string() + " --out " + out), 0);
+  EXPECT_NE(slurp(dir() / "log.txt").find("/no/such.obj"), std::string::npos);
+  EXPECT_NE(run("raycast --mesh " + box + " --rays " + (dir() / "ok.csv").string() + " --traversal short9 --out " + out), 0);
+  EXPECT_EQ(run("raycast --mesh " + box + " --rays " + (dir() / "ok.csv").string() + " --out " + out), 0);
+  EXPECT_EQ(slurp(out).substr(0, 17), "ray,prim,t,u,v\n0,");
+}
+
+TEST(Cli, RenderWritesAPng) {
+  const fs::path png = dir() / "small.png";
+  fs::remove(png);
+  ASSERT_EQ(run("render --width 64 --height 48 --out " + png.string()), 0) << slurp(dir() / "log.txt");
+  const std::string bytes = slurp(png);
+  ASSERT_GT(bytes.size(), 8u);
+  EXPECT_EQ(bytes.substr(1, 3), "PNG");
+}
