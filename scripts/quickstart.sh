@@ -1,0 +1,51 @@
+#!/usr/bin/env bash
+# Sets up, builds and runs trailbvh on a fresh Debian 12 machine (as root, or with sudo).
+#   scripts/quickstart.sh demo   installs what is missing, builds, renders the demo picture
+#   scripts/quickstart.sh test   installs what is missing, builds, runs the whole test suite,
+#                                then again under AddressSanitizer and UndefinedBehaviorSanitizer
+# Running either twice does no needless work: packages are installed only when missing, build
+# folders are configured once and rebuilt incrementally.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+mode=${1:-}
+jobs=${JOBS:-2}
+
+packages=(build-essential cmake ninja-build pkg-config libeigen3-dev libopenmesh-dev libcli11-dev
+          libfmt-dev libpng-dev libgtest-dev)
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "== installing: ${missing[*]}"
+  sudo=""; [ "$(id -u)" -eq 0 ] || sudo=sudo
+  export DEBIAN_FRONTEND=noninteractive
+  $sudo apt-get update -qq
+  $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
+
+# build DIR [cmake options...]: configure once, then build incrementally.
+build() {
+  local dir=$1; shift
+  if [ ! -f "$dir/build.ninja" ]; then
+    cmake -S . -B "$dir" -G Ninja "$@"
+  fi
+  cmake --build "$dir" -j "$jobs"
+}
+
+case "$mode" in
+  demo)
+    build build -DCMAKE_BUILD_TYPE=Release
+    ./build/apps/trailbvh render --width 800 --height 600 --out trailbvh.png
+    ;;
+  test)
+    build build -DCMAKE_BUILD_TYPE=Release
+    (cd build && ctest -j "$jobs" --output-on-failure)
+    build build-sanitize -DCMAKE_BUILD_TYPE=RelWithDebInfo -DTRAILBVH_SANITIZE=address,undefined
+    (cd build-sanitize && ctest -j "$jobs" --output-on-failure)
+    ;;
+  *)
+    echo "usage: $0 demo|test" >&2
+    exit 2
+    ;;
+esac
