@@ -51,6 +51,10 @@ target_include_directories(trailbvh PUBLIC
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(trailbvh PUBLIC Eigen3::Eigen Threads::Threads PRIVATE $<BUILD_INTERFACE:trailbvh_warnings>)
 target_compile_features(trailbvh PUBLIC cxx_std_20)
+# No fused multiply-adds behind our back: a restart must compute every key exactly as the first
+# descent did, and a primitive's distance with the same rounding as its box's (TRAILS.md, 2-3).
+# PUBLIC, because the traversal code is in headers compiled by the user.
+target_compile_options(trailbvh PUBLIC $<$<CXX_COMPILER_ID:GNU,Clang>:-ffp-contract=off>)
 set_target_properties(trailbvh PROPERTIES POSITION_INDEPENDENT_CODE ON EXPORT_NAME trailbvh)
 set(_trailbvh_targets trailbvh)
 

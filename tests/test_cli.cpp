@@ -16,8 +16,10 @@ namespace fs = std::filesystem;
 
 namespace {
 
+// One folder per test: ctest runs the tests of this file in parallel processes.
 fs::path dir() {
-  const fs::path d = fs::temp_directory_path() / "trailbvh_cli_tests";
+  const fs::path d = fs::temp_directory_path() / "trailbvh_cli_tests" /
+                     ::testing::UnitTest::GetInstance()->current_test_info()->name();
   fs::create_directories(d);
   return d;
 }
