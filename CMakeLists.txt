@@ -26,7 +26,18 @@ find_package(OpenMesh CONFIG QUIET)   # CONFIG: CGAL ships a FindOpenMesh.cmake 
 find_package(PNG QUIET)
 find_package(CLI11 CONFIG QUIET)
 find_package(fmt CONFIG QUIET)
-option(TRAILBVH_WITH_OPENMESH "Mesh input (OBJ, PLY, OFF, STL) through OpenMesh" ${OpenMesh_FOUND})
+option(TRAILBVH_WITH_OPENMESH "Mesh and point input (OBJ, PLY, OFF, STL) through OpenMesh" ${OpenMesh_FOUND})
+# PCL: only pcl_io and pcl_common are needed. PCL's own CMake config drags in VTK (whose config
+# fails here without MPI's C target) and takes seconds, so find the two libraries directly.
+find_path(TRAILBVH_PCL_INCLUDE_DIR pcl/io/pcd_io.h PATH_SUFFIXES pcl-1.14 pcl-1.13 pcl-1.12 pcl-1.11 pcl-1.10)
+find_library(TRAILBVH_PCL_IO_LIBRARY pcl_io)
+find_library(TRAILBVH_PCL_COMMON_LIBRARY pcl_common)
+find_package(Boost QUIET)
+set(_pcl_found OFF)
+if(TRAILBVH_PCL_INCLUDE_DIR AND TRAILBVH_PCL_IO_LIBRARY AND TRAILBVH_PCL_COMMON_LIBRARY AND Boost_FOUND)
+  set(_pcl_found ON)
+endif()
+option(TRAILBVH_WITH_PCL "PCD point input through PCL" ${_pcl_found})
 
 # ---- warnings and sanitizers for our own targets -------------------------------------------------
 add_library(trailbvh_warnings INTERFACE)
@@ -44,6 +55,7 @@ endif()
 add_library(trailbvh
   src/build.cpp
   src/mesh.cpp
+  src/points.cpp
   src/procedural.cpp)
 add_library(trailbvh::trailbvh ALIAS trailbvh)
 target_include_directories(trailbvh PUBLIC
@@ -58,16 +70,20 @@ target_compile_options(trailbvh PUBLIC $<$<CXX_COMPILER_ID:GNU,Clang>:-ffp-contr
 set_target_properties(trailbvh PROPERTIES POSITION_INDEPENDENT_CODE ON EXPORT_NAME trailbvh)
 set(_trailbvh_targets trailbvh)
 
-# ---- optional: mesh input through OpenMesh --------------------------------------------------
+# ---- optional: mesh and point input through OpenMesh (and PCL for PCD) ---------------------
+# A shared library, so that OpenMesh and PCL stay private: users of trailbvh::io need neither.
 if(TRAILBVH_WITH_OPENMESH)
-  add_library(trailbvh_io src/io/mesh_io.cpp)
+  add_library(trailbvh_io SHARED src/io/mesh_io.cpp src/io/point_io.cpp
+              $<IF:$<BOOL:${TRAILBVH_WITH_PCL}>,src/io/pcd_io.cpp,src/io/no_pcd.cpp>)
   add_library(trailbvh::io ALIAS trailbvh_io)
   target_link_libraries(trailbvh_io PUBLIC trailbvh PRIVATE OpenMeshCore $<BUILD_INTERFACE:trailbvh_warnings>)
-  set_target_properties(trailbvh_io PROPERTIES POSITION_INDEPENDENT_CODE ON EXPORT_NAME io)
-  # The headers of trailbvh::io do not expose OpenMesh; the library links it privately.
+  if(TRAILBVH_WITH_PCL)
+    target_include_directories(trailbvh_io SYSTEM PRIVATE ${TRAILBVH_PCL_INCLUDE_DIR} ${Boost_INCLUDE_DIRS})
+    target_link_libraries(trailbvh_io PRIVATE ${TRAILBVH_PCL_IO_LIBRARY} ${TRAILBVH_PCL_COMMON_LIBRARY})
+  endif()
+  set_target_properties(trailbvh_io PROPERTIES EXPORT_NAME io VERSION ${PROJECT_VERSION}
+                        SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR})
   list(APPEND _trailbvh_targets trailbvh_io)
-  # trailbvh::trailbvh carries mesh input when it is built, so users need one target.
-  target_compile_definitions(trailbvh_io PUBLIC TRAILBVH_HAS_MESH_IO=1)
 endif()
 
 # ---- apps and tests -----------------------------------------------------------------------------

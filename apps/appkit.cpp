@@ -4,13 +4,12 @@
 #include <png.h>
 
 #include <algorithm>
-#include <atomic>
 #include <cstdio>
 #include <fstream>
 #include <sstream>
-#include <thread>
 
 #include "trailbvh/error.hpp"
+#include "trailbvh/io/point_io.hpp"
 
 namespace trailbvh::app {
 
@@ -116,30 +115,10 @@ void write_text(const std::filesystem::path& path, const std::string& text) {
   if (!out) throw IoError("cannot write '" + path.string() + "'");
 }
 
-int resolve_threads(int threads) {
-  if (threads > 0) return threads;
-  return std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
-}
-
-void parallel_for(std::size_t n, int threads, const std::function<void(std::size_t, std::size_t, int)>& body) {
-  const int t = static_cast<int>(std::min<std::size_t>(static_cast<std::size_t>(resolve_threads(threads)), std::max<std::size_t>(n, 1)));
-  if (t <= 1) {
-    body(0, n, 0);
-    return;
-  }
-  std::vector<std::thread> pool;
-  // Small interleaved chunks balance the load; each chunk's results go to its own slots.
-  const std::size_t chunk = std::max<std::size_t>(64, n / (static_cast<std::size_t>(t) * 16));
-  std::atomic<std::size_t> next{0};
-  for (int i = 0; i < t; ++i)
-    pool.emplace_back([&, i] {
-      for (;;) {
-        const std::size_t b = next.fetch_add(chunk);
-        if (b >= n) return;
-        body(b, std::min(n, b + chunk), i);
-      }
-    });
-  for (auto& th : pool) th.join();
+std::vector<Vec3> read_points(const std::filesystem::path& path, bool drop_non_finite) {
+  io::PointLoadOptions o;
+  o.drop_non_finite = drop_non_finite;
+  return io::load_points(path, o);
 }
 
 }  // namespace trailbvh::app

@@ -3,7 +3,6 @@
 #include <chrono>
 #include <cstdint>
 #include <filesystem>
-#include <functional>
 #include <string>
 #include <vector>
 
@@ -24,10 +23,8 @@ std::vector<Ray> read_rays_csv(const std::filesystem::path& path);
 std::string stats_json(const TraversalStats& s, double build_seconds, double query_seconds);
 void write_text(const std::filesystem::path& path, const std::string& text);
 
-/// Runs body(begin, end, thread) over [0, n) in contiguous chunks on `threads` threads
-/// (0 = all hardware threads). Deterministic: the chunking does not affect results.
-void parallel_for(std::size_t n, int threads, const std::function<void(std::size_t, std::size_t, int)>& body);
-int resolve_threads(int threads);
+/// Reads a point or query file (XYZ, PLY, PCD: see io/point_io.hpp).
+std::vector<Vec3> read_points(const std::filesystem::path& path, bool drop_non_finite);
 
 class Timer {
  public:

@@ -1,8 +1,10 @@
-// trailbvh: the command-line tool. Subcommands: raycast, render.
+// trailbvh: the command-line tool. Subcommands: raycast, knn, radius, closest, render.
 #include <fmt/format.h>
 
 #include <CLI/CLI.hpp>
 #include <cmath>
+#include <functional>
+#include <limits>
 #include <fstream>
 #include <iostream>
 #include <numbers>
@@ -11,6 +13,8 @@
 #include "trailbvh/error.hpp"
 #include "trailbvh/io/mesh_io.hpp"
 #include "trailbvh/mesh_bvh.hpp"
+#include "trailbvh/parallel.hpp"
+#include "trailbvh/point_bvh.hpp"
 #include "trailbvh/scene/procedural.hpp"
 
 namespace tb = trailbvh;
@@ -30,20 +34,11 @@ void add_common(CLI::App* cmd, Common& c) {
   cmd->add_option("--stats-json", c.stats_json, "write traversal counters summed over all queries");
 }
 
-// Casts every ray; per-thread stats are summed afterwards, so results do not depend on threads.
-std::vector<tb::Hit> cast_all(const tb::MeshBvh& bvh, const std::vector<tb::Ray>& rays,
-                              tb::Traversal traversal, int threads, tb::TraversalStats* stats) {
-  std::vector<tb::Hit> hits(rays.size());
-  const int t = tb::app::resolve_threads(threads);
-  std::vector<tb::TraversalStats> per(static_cast<std::size_t>(t));
-  tb::app::parallel_for(rays.size(), t, [&](std::size_t b, std::size_t e, int th) {
-    tb::TraversalStats* s = stats ? &per[static_cast<std::size_t>(th)] : nullptr;
-    for (std::size_t i = b; i < e; ++i) hits[i] = bvh.intersect(rays[i], traversal, s);
-  });
-  if (stats)
-    for (const auto& s : per) *stats += s;
-  return hits;
+void write_stats(const Common& c, const tb::TraversalStats& stats, double build_s, double query_s) {
+  if (!c.stats_json.empty()) tb::app::write_text(c.stats_json, tb::app::stats_json(stats, build_s, query_s));
 }
+
+tb::TraversalStats* stats_if(const Common& c, tb::TraversalStats& s) { return c.stats_json.empty() ? nullptr : &s; }
 
 int run_raycast(const std::string& mesh_path, const std::string& rays_path, const std::string& out,
                 const Common& c) {
@@ -55,7 +50,7 @@ int run_raycast(const std::string& mesh_path, const std::string& rays_path, cons
   const double build_s = build_timer.seconds();
   tb::TraversalStats stats;
   tb::app::Timer query_timer;
-  const auto hits = cast_all(bvh, rays, traversal, c.threads, c.stats_json.empty() ? nullptr : &stats);
+  const auto hits = bvh.intersect_batch(rays, traversal, c.threads, stats_if(c, stats));
   const double query_s = query_timer.seconds();
 
   std::string text = "ray,prim,t,u,v\n";
@@ -67,10 +62,75 @@ int run_raycast(const std::string& mesh_path, const std::string& rays_path, cons
       text += fmt::format("{},-1,,,\n", i);
   }
   tb::app::write_text(out, text);
-  if (!c.stats_json.empty()) tb::app::write_text(c.stats_json, tb::app::stats_json(stats, build_s, query_s));
+  write_stats(c, stats, build_s, query_s);
   fmt::print("{} rays, {} hits, {} triangles; build {:.3f} s, queries {:.3f} s ({})\n", rays.size(),
              std::count_if(hits.begin(), hits.end(), [](const tb::Hit& h) { return bool(h); }),
              mesh.size(), build_s, query_s, tb::to_string(traversal));
+  return 0;
+}
+
+struct PointArgs {
+  std::string points, queries, out;
+  bool drop_non_finite = false;
+};
+
+// Rows query,rank,index,distance for every list.
+std::string neighbor_csv(const tb::NeighborLists& lists) {
+  std::string text = "query,rank,index,distance\n";
+  for (std::size_t q = 0; q < lists.size(); ++q) {
+    std::size_t rank = 0;
+    for (const auto& n : lists[q]) text += fmt::format("{},{},{},{:.9g}\n", q, rank++, n.index, n.distance());
+  }
+  return text;
+}
+
+int run_point_query(const PointArgs& a, const Common& c, const char* what,
+                    const std::function<tb::NeighborLists(const tb::PointBvh&, const std::vector<tb::Vec3>&,
+                                                          tb::Traversal, tb::TraversalStats*)>& query) {
+  const tb::Traversal traversal = tb::parse_traversal(c.traversal);
+  const auto points = tb::app::read_points(a.points, a.drop_non_finite);
+  const auto queries = tb::app::read_points(a.queries, a.drop_non_finite);
+  tb::app::Timer build_timer;
+  const tb::PointBvh bvh(points);
+  const double build_s = build_timer.seconds();
+  tb::TraversalStats stats;
+  tb::app::Timer query_timer;
+  const tb::NeighborLists lists = query(bvh, queries, traversal, stats_if(c, stats));
+  const double query_s = query_timer.seconds();
+  tb::app::write_text(a.out, neighbor_csv(lists));
+  write_stats(c, stats, build_s, query_s);
+  fmt::print("{}: {} queries on {} points, {} neighbours; build {:.3f} s, queries {:.3f} s ({})\n", what,
+             queries.size(), points.size(), lists.neighbors.size(), build_s, query_s, tb::to_string(traversal));
+  return 0;
+}
+
+int run_closest(const std::string& mesh_path, const PointArgs& a, double max_distance, const Common& c) {
+  tb::ClosestPointOptions o;
+  o.traversal = tb::parse_traversal(c.traversal);
+  o.max_distance = max_distance;
+  const tb::TriangleMesh mesh = tb::io::load_mesh(mesh_path);
+  const auto queries = tb::app::read_points(a.queries, a.drop_non_finite);
+  tb::app::Timer build_timer;
+  const tb::MeshBvh bvh(mesh);
+  const double build_s = build_timer.seconds();
+  tb::TraversalStats stats;
+  o.stats = stats_if(c, stats);
+  tb::app::Timer query_timer;
+  const auto results = bvh.closest_points(queries, o, c.threads);
+  const double query_s = query_timer.seconds();
+  std::string text = "query,prim,distance,x,y,z,u,v\n";
+  for (std::size_t q = 0; q < results.size(); ++q) {
+    const auto& r = results[q];
+    if (r)
+      text += fmt::format("{},{},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g}\n", q, r.prim, r.distance(),
+                          r.point.x(), r.point.y(), r.point.z(), r.u, r.v);
+    else
+      text += fmt::format("{},-1,,,,,,\n", q);
+  }
+  tb::app::write_text(a.out, text);
+  write_stats(c, stats, build_s, query_s);
+  fmt::print("closest: {} queries on {} triangles; build {:.3f} s, queries {:.3f} s ({})\n", queries.size(),
+             mesh.size(), build_s, query_s, tb::to_string(o.traversal));
   return 0;
 }
 
@@ -99,10 +159,10 @@ int run_render(const std::string& mesh_path, int width, int height, const std::s
   const float aspect = static_cast<float>(width) / static_cast<float>(height);
 
   std::vector<std::uint8_t> rgb(static_cast<std::size_t>(width) * static_cast<std::size_t>(height) * 3);
-  const int t = tb::app::resolve_threads(c.threads);
+  const int t = tb::resolve_threads(c.threads);
   std::vector<tb::TraversalStats> per(static_cast<std::size_t>(t));
   tb::app::Timer query_timer;
-  tb::app::parallel_for(static_cast<std::size_t>(width) * static_cast<std::size_t>(height), t,
+  tb::parallel_for(static_cast<std::size_t>(width) * static_cast<std::size_t>(height), t,
                         [&](std::size_t b, std::size_t e, int th) {
     tb::TraversalStats* s = &per[static_cast<std::size_t>(th)];
     for (std::size_t p = b; p < e; ++p) {
@@ -141,7 +201,7 @@ int run_render(const std::string& mesh_path, int width, int height, const std::s
   tb::TraversalStats stats;
   for (const auto& s : per) stats += s;
   tb::app::write_png(out, width, height, rgb);
-  if (!c.stats_json.empty()) tb::app::write_text(c.stats_json, tb::app::stats_json(stats, build_s, query_s));
+  write_stats(c, stats, build_s, query_s);
   fmt::print("rendered {}x{} of {} triangles with '{}' traversal: build {:.3f} s, rays {:.3f} s, "
              "{:.2f} nodes and {:.3f} restarts per ray\n", width, height, mesh.size(),
              tb::to_string(traversal), build_s, query_s,
@@ -165,6 +225,43 @@ int main(int argc, char** argv) {
   raycast->add_option("--out", out, "output CSV: ray,prim,t,u,v")->required();
   add_common(raycast, rc);
 
+  Common kc;
+  PointArgs ka;
+  long long k = 0;
+  float knn_max_radius = std::numeric_limits<float>::infinity();
+  auto* knn = app.add_subcommand("knn", "k nearest points of every query point");
+  knn->add_option("--points", ka.points, "point file (XYZ, PLY, PCD)")->required();
+  knn->add_option("--queries", ka.queries, "query points (same formats)")->required();
+  knn->add_option("-k", k, "neighbours per query (k > number of points returns them all)")->required();
+  knn->add_option("--max-radius", knn_max_radius, "only neighbours within this distance");
+  knn->add_option("--out", ka.out, "output CSV: query,rank,index,distance")->required();
+  knn->add_flag("--drop-nonfinite", ka.drop_non_finite, "drop NaN/inf points (organized PCD) instead of failing");
+  add_common(knn, kc);
+
+  Common rdc;
+  PointArgs ra;
+  float r = -1.0f;
+  long long max_count = 0;
+  auto* radius = app.add_subcommand("radius", "every point within r of every query point");
+  radius->add_option("--points", ra.points, "point file (XYZ, PLY, PCD)")->required();
+  radius->add_option("--queries", ra.queries, "query points (same formats)")->required();
+  radius->add_option("-r", r, "radius (Euclidean, inclusive)")->required();
+  radius->add_option("--max-count", max_count, "at most this many per query, the nearest ones");
+  radius->add_option("--out", ra.out, "output CSV: query,rank,index,distance")->required();
+  radius->add_flag("--drop-nonfinite", ra.drop_non_finite, "drop NaN/inf points (organized PCD) instead of failing");
+  add_common(radius, rdc);
+
+  Common cc;
+  PointArgs ca;
+  std::string cmesh;
+  double max_distance = std::numeric_limits<double>::infinity();
+  auto* closest = app.add_subcommand("closest", "closest point of a mesh to every query point");
+  closest->add_option("--mesh", cmesh, "mesh file (OBJ, PLY, OFF, STL)")->required();
+  closest->add_option("--queries", ca.queries, "query points (XYZ, PLY, PCD)")->required();
+  closest->add_option("--max-distance", max_distance, "only points within this distance");
+  closest->add_option("--out", ca.out, "output CSV: query,prim,distance,x,y,z,u,v")->required();
+  add_common(closest, cc);
+
   Common rr;
   std::string rmesh, rout = "trailbvh.png";
   int width = 640, height = 480;
@@ -178,6 +275,29 @@ int main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
     if (*raycast) return run_raycast(mesh, rays, out, rc);
+    if (*knn) {
+      if (k <= 0) throw tb::InvalidInput("-k must be >= 1 (got " + std::to_string(k) + ")");
+      return run_point_query(ka, kc, "knn", [&](const tb::PointBvh& b, const std::vector<tb::Vec3>& q,
+                                                tb::Traversal t, tb::TraversalStats* s) {
+        tb::KnnOptions o;
+        o.max_radius = knn_max_radius;
+        o.traversal = t;
+        o.stats = s;
+        return b.knn_batch(q, static_cast<std::size_t>(k), o, kc.threads);
+      });
+    }
+    if (*radius) {
+      if (max_count < 0) throw tb::InvalidInput("--max-count must be >= 0");
+      return run_point_query(ra, rdc, "radius", [&](const tb::PointBvh& b, const std::vector<tb::Vec3>& q,
+                                                    tb::Traversal t, tb::TraversalStats* s) {
+        tb::RadiusOptions o;
+        o.max_count = static_cast<std::size_t>(max_count);
+        o.traversal = t;
+        o.stats = s;
+        return b.radius_batch(q, r, o, rdc.threads);
+      });
+    }
+    if (*closest) return run_closest(cmesh, ca, max_distance, cc);
     if (*render) return run_render(rmesh, width, height, rout, rr);
   } catch (const CLI::ParseError& e) {
     return app.exit(e);

@@ -1,7 +1,9 @@
+#include <cmath>
 #include <sstream>
 
 #include "trailbvh/error.hpp"
 #include "trailbvh/mesh_bvh.hpp"
+#include "trailbvh/queries/batch.hpp"
 
 namespace trailbvh {
 
@@ -61,6 +63,49 @@ MeshBvh::MeshBvh(const TriangleMesh& mesh, const BuildOptions& options) {
     const auto& t = mesh.triangles[bvh_.prim_index[i]];
     tris_[i] = LeafTriangle{mesh.vertices[t[0]], mesh.vertices[t[1]], mesh.vertices[t[2]]};
   }
+}
+
+}  // namespace trailbvh
+
+namespace trailbvh {
+namespace {
+void check_max_distance(double d) {
+  if (std::isnan(d) || d < 0.0)
+    throw InvalidInput("max_distance must be >= 0 (got " + std::to_string(d) + ")");
+}
+}  // namespace
+
+ClosestPoint MeshBvh::closest_point(const Vec3& q, const ClosestPointOptions& o) const {
+  detail::check_query_point(q, "closest-point query");
+  check_max_distance(o.max_distance);
+  return run_query<2>(o.traversal, o.stats, [&](auto& policy, auto& obs) {
+    return closest_point(q, o.max_distance, policy, obs);
+  });
+}
+
+std::vector<ClosestPoint> MeshBvh::closest_points(std::span<const Vec3> queries,
+                                                  const ClosestPointOptions& o, int threads) const {
+  check_max_distance(o.max_distance);
+  detail::check_query_points(queries);
+  return detail::run_batch<ClosestPoint>(queries, threads, o.stats, [&](const Vec3& q, TraversalStats* s) {
+    return run_query<2>(o.traversal, s, [&](auto& policy, auto& obs) {
+      return closest_point(q, o.max_distance, policy, obs);
+    });
+  });
+}
+
+std::vector<Hit> MeshBvh::intersect_batch(std::span<const Ray> rays, Traversal traversal, int threads,
+                                          TraversalStats* stats) const {
+  return detail::run_batch<Hit>(rays, threads, stats, [&](const Ray& r, TraversalStats* s) {
+    return intersect(r, traversal, s);
+  });
+}
+
+std::vector<std::uint8_t> MeshBvh::occluded_batch(std::span<const Ray> rays, Traversal traversal,
+                                                  int threads, TraversalStats* stats) const {
+  return detail::run_batch<std::uint8_t>(rays, threads, stats, [&](const Ray& r, TraversalStats* s) {
+    return static_cast<std::uint8_t>(occluded(r, traversal, s));
+  });
 }
 
 }  // namespace trailbvh

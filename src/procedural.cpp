@@ -1,5 +1,6 @@
 #include "trailbvh/scene/procedural.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <numbers>
 
@@ -102,6 +103,62 @@ TriangleMesh demo_scene() {
     append(m, box(c + Vec3(-s, 0, -s), c + Vec3(s, 2 * s, s)));
   }
   return m;
+}
+
+const char* to_string(PointDistribution d) {
+  switch (d) {
+    case PointDistribution::uniform: return "uniform";
+    case PointDistribution::clustered: return "clustered";
+    case PointDistribution::planar: return "planar";
+    case PointDistribution::collinear: return "collinear";
+    case PointDistribution::duplicates: return "duplicates";
+    case PointDistribution::far_from_origin: return "far_from_origin";
+  }
+  return "?";
+}
+
+std::vector<Vec3> points(PointDistribution d, std::size_t n, std::uint64_t seed) {
+  Rng rng(seed);
+  std::vector<Vec3> p;
+  p.reserve(n);
+  auto gauss = [&] {  // Box-Muller
+    const float u1 = std::max(rng.uniform(), 1e-7f), u2 = rng.uniform();
+    return std::sqrt(-2.0f * std::log(u1)) * std::cos(2.0f * std::numbers::pi_v<float> * u2);
+  };
+  switch (d) {
+    case PointDistribution::uniform:
+      for (std::size_t i = 0; i < n; ++i) p.emplace_back(rng.uniform(), rng.uniform(), rng.uniform());
+      break;
+    case PointDistribution::clustered: {
+      std::vector<Vec3> centres(std::max<std::size_t>(1, n / 100));
+      for (auto& c : centres) c = Vec3(rng.uniform(), rng.uniform(), rng.uniform());
+      for (std::size_t i = 0; i < n; ++i) {
+        const Vec3& c = centres[rng.below(centres.size())];
+        p.push_back(c + 0.005f * Vec3(gauss(), gauss(), gauss()));
+      }
+      break;
+    }
+    case PointDistribution::planar:
+      for (std::size_t i = 0; i < n; ++i) p.emplace_back(rng.uniform(), rng.uniform(), 0.5f);
+      break;
+    case PointDistribution::collinear:
+      for (std::size_t i = 0; i < n; ++i) {
+        const float t = rng.uniform();
+        p.emplace_back(t, 0.5f * t + 0.25f, 1.0f - t);
+      }
+      break;
+    case PointDistribution::duplicates: {
+      std::vector<Vec3> base(std::max<std::size_t>(1, n / 20));
+      for (auto& b : base) b = Vec3(rng.uniform(), rng.uniform(), rng.uniform());
+      for (std::size_t i = 0; i < n; ++i) p.push_back(base[rng.below(base.size())]);
+      break;
+    }
+    case PointDistribution::far_from_origin:
+      for (std::size_t i = 0; i < n; ++i)
+        p.emplace_back(1e6f + rng.uniform(), 1e6f + rng.uniform(), 1e6f + rng.uniform());
+      break;
+  }
+  return p;
 }
 
 }  // namespace trailbvh::scene

@@ -4,7 +4,8 @@ include(GoogleTest)
 add_executable(trailbvh_tests
   test_trail.cpp
   test_build.cpp
-  test_raycast.cpp)
+  test_raycast.cpp
+  test_points.cpp)
 target_link_libraries(trailbvh_tests PRIVATE trailbvh GTest::gtest_main trailbvh_warnings)
 gtest_discover_tests(trailbvh_tests DISCOVERY_TIMEOUT 60)
 
@@ -30,4 +31,19 @@ add_test(NAME readme_example_against_installed_package
     -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DBINARY_DIR=${PROJECT_BINARY_DIR}
     -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/install_test
     -P ${CMAKE_CURRENT_SOURCE_DIR}/install_test.cmake)
+endif()
+
+# Oracles: FLANN and CGAL, in a target of their own (CGAL adds -frounding-math to what links it).
+find_package(PkgConfig QUIET)
+if(PkgConfig_FOUND)
+  pkg_check_modules(FLANN QUIET IMPORTED_TARGET flann)
+endif()
+find_package(CGAL CONFIG QUIET)
+if(FLANN_FOUND AND CGAL_FOUND)
+  add_executable(trailbvh_oracle_tests test_oracles.cpp)
+  target_link_libraries(trailbvh_oracle_tests PRIVATE trailbvh CGAL::CGAL PkgConfig::FLANN
+                        GTest::gtest_main trailbvh_warnings)
+  gtest_discover_tests(trailbvh_oracle_tests DISCOVERY_TIMEOUT 60)
+else()
+  message(WARNING "trailbvh: FLANN or CGAL not found, the oracle tests are not built")
 endif()

@@ -7,7 +7,9 @@
 #include <sstream>
 
 #include "trailbvh/io/mesh_io.hpp"
+#include "trailbvh/io/point_io.hpp"
 #include "trailbvh/mesh_bvh.hpp"
+#include "trailbvh/point_bvh.hpp"
 #include "trailbvh/random.hpp"
 #include "trailbvh/scene/procedural.hpp"
 
@@ -128,4 +130,130 @@ TEST(Cli, RenderWritesAPng) {
   const std::string bytes = slurp(png);
   ASSERT_GT(bytes.size(), 8u);
   EXPECT_EQ(bytes.substr(1, 3), "PNG");
+}
+
+namespace {
+
+void write_xyz(const std::vector<Vec3>& pts, const fs::path& p) {
+  std::ofstream out(p);
+  out.precision(9);
+  out << "# points\n";
+  for (const auto& v : pts) out << v.x() << " " << v.y() << " " << v.z() << "\n";
+}
+
+// Rows of a query,rank,index,distance CSV.
+std::vector<std::vector<std::string>> read_rows(const fs::path& p, std::string* header) {
+  std::ifstream in(p);
+  std::string line;
+  std::getline(in, line);
+  *header = line;
+  std::vector<std::vector<std::string>> rows;
+  while (std::getline(in, line)) {
+    std::vector<std::string> cells;
+    std::stringstream s(line);
+    std::string c;
+    while (std::getline(s, c, ',')) cells.push_back(c);
+    if (!line.empty() && line.back() == ',') cells.emplace_back();
+    rows.push_back(cells);
+  }
+  return rows;
+}
+
+}  // namespace
+
+TEST(Cli, KnnAndRadiusMatchTheLibrary) {
+  const auto pts = scene::points(scene::PointDistribution::clustered, 5000, 3);
+  const auto qs = scene::points(scene::PointDistribution::uniform, 50, 4);
+  write_xyz(pts, dir() / "pts.xyz");
+  write_xyz(qs, dir() / "q.xyz");
+  const PointBvh bvh(io::load_points(dir() / "pts.xyz"));
+  const auto queries = io::load_points(dir() / "q.xyz");
+  for (const char* t : {"stack", "short2", "trail"}) {
+    const std::string common = " --points " + (dir() / "pts.xyz").string() + " --queries " +
+                               (dir() / "q.xyz").string() + " --threads 2 --traversal " + t;
+    ASSERT_EQ(run("knn" + common + " -k 7 --stats-json " + (dir() / "s.json").string() + " --out " +
+                  (dir() / "knn.csv").string()), 0) << slurp(dir() / "log.txt");
+    std::string header;
+    auto rows = read_rows(dir() / "knn.csv", &header);
+    EXPECT_EQ(header, "query,rank,index,distance");
+    ASSERT_EQ(rows.size(), 7 * queries.size());
+    for (std::size_t i = 0; i < rows.size(); ++i) {
+      const std::size_t q = i / 7, rank = i % 7;
+      const auto expect = bvh.knn(queries[q], 7);
+      ASSERT_EQ(std::stoul(rows[i][0]), q);
+      ASSERT_EQ(std::stoul(rows[i][1]), rank);
+      ASSERT_EQ(std::stoul(rows[i][2]), expect[rank].index);
+      ASSERT_FLOAT_EQ(std::stof(rows[i][3]), expect[rank].distance());
+    }
+    EXPECT_NE(slurp(dir() / "s.json").find("\"queries\": 50"), std::string::npos);
+
+    ASSERT_EQ(run("radius" + common + " -r 0.05 --max-count 20 --out " + (dir() / "r.csv").string()), 0)
+        << slurp(dir() / "log.txt");
+    rows = read_rows(dir() / "r.csv", &header);
+    std::size_t at = 0;
+    RadiusOptions o;
+    o.max_count = 20;
+    for (std::size_t q = 0; q < queries.size(); ++q) {
+      const auto expect = bvh.radius(queries[q], 0.05f, o);
+      for (std::size_t rank = 0; rank < expect.size(); ++rank, ++at) {
+        ASSERT_LT(at, rows.size());
+        ASSERT_EQ(std::stoul(rows[at][0]), q);
+        ASSERT_EQ(std::stoul(rows[at][2]), expect[rank].index);
+      }
+    }
+    EXPECT_EQ(at, rows.size());
+    EXPECT_GT(at, 0u);
+  }
+}
+
+TEST(Cli, ClosestMatchesTheLibrary) {
+  const TriangleMesh m = scene::demo_scene();
+  write_obj(m, dir() / "scene.obj");
+  const MeshBvh bvh(io::load_mesh(dir() / "scene.obj"));
+  auto qs = scene::points(scene::PointDistribution::uniform, 60, 9);
+  for (auto& q : qs) q = 2.4f * q - Vec3::Constant(1.2f);
+  write_xyz(qs, dir() / "q.xyz");
+  const auto queries = io::load_points(dir() / "q.xyz");
+  ASSERT_EQ(run("closest --mesh " + (dir() / "scene.obj").string() + " --queries " + (dir() / "q.xyz").string() +
+                " --max-distance 0.1 --traversal short3 --out " + (dir() / "c.csv").string()), 0)
+      << slurp(dir() / "log.txt");
+  std::string header;
+  const auto rows = read_rows(dir() / "c.csv", &header);
+  EXPECT_EQ(header, "query,prim,distance,x,y,z,u,v");
+  ASSERT_EQ(rows.size(), queries.size());
+  std::size_t found = 0;
+  for (std::size_t q = 0; q < rows.size(); ++q) {
+    ClosestPointOptions o;
+    o.max_distance = 0.1;
+    const ClosestPoint c = bvh.closest_point(queries[q], o);
+    ASSERT_EQ(std::stoi(rows[q][1]), c.prim) << q;
+    ASSERT_EQ(rows[q].size(), 8u);
+    if (c) {
+      ++found;
+      ASSERT_NEAR(std::stod(rows[q][2]), c.distance(), 1e-6);
+    } else {
+      ASSERT_TRUE(rows[q][2].empty());
+    }
+  }
+  EXPECT_GT(found, 0u);
+  EXPECT_LT(found, rows.size());
+}
+
+TEST(Cli, PointQueryErrors) {
+  write_xyz({{0, 0, 0}, {1, 1, 1}}, dir() / "p.xyz");
+  std::ofstream(dir() / "bad.xyz") << "0 0\n";
+  std::ofstream(dir() / "nan.xyz") << "0 nan 0\n";
+  const std::string p = (dir() / "p.xyz").string(), out = (dir() / "o.csv").string();
+  EXPECT_NE(run("knn --points " + p + " --queries " + p + " -k 0 --out " + out), 0);
+  EXPECT_NE(slurp(dir() / "log.txt").find("k must be >= 1"), std::string::npos) << slurp(dir() / "log.txt");
+  EXPECT_NE(run("knn --points " + p + " --queries " + (dir() / "bad.xyz").string() + " -k 1 --out " + out), 0);
+  EXPECT_NE(slurp(dir() / "log.txt").find("bad.xyz"), std::string::npos);
+  EXPECT_NE(run("knn --points " + (dir() / "nan.xyz").string() + " --queries " + p + " -k 1 --out " + out), 0);
+  EXPECT_NE(slurp(dir() / "log.txt").find("point 0"), std::string::npos);
+  EXPECT_NE(run("radius --points " + p + " --queries " + p + " -r -1 --out " + out), 0);
+  EXPECT_NE(run("radius --points " + p + " --queries " + p + " -r nan --out " + out), 0);
+  EXPECT_NE(run("closest --mesh /no/mesh.obj --queries " + p + " --out " + out), 0);
+  EXPECT_EQ(run("knn --points " + p + " --queries " + p + " -k 5 --out " + out), 0);  // k > n: all
+  std::string header;
+  EXPECT_EQ(read_rows(out, &header).size(), 4u);
 }

@@ -6,6 +6,7 @@
 
 #include "trailbvh/error.hpp"
 #include "trailbvh/io/mesh_io.hpp"
+#include "trailbvh/io/point_io.hpp"
 
 using namespace trailbvh;
 namespace fs = std::filesystem;
@@ -129,6 +130,77 @@ TEST(MeshIo, MalformedFilesNameTheFile) {
       const TriangleMesh m = io::load_mesh(p);
       FAIL() << name << " was accepted with " << m.triangles.size() << " triangles";
     } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find(p.string()), std::string::npos) << e.what();
+    }
+  }
+}
+
+TEST(PointIo, XyzWithCommentsAndExtraColumns) {
+  const fs::path p = write_file("pts.xyz", "# a comment\n1 2 3\n\n  4.5\t5 6 0.7 extra\n-1e3 0 1e-3\n");
+  const auto pts = io::load_points(p);
+  ASSERT_EQ(pts.size(), 3u);
+  EXPECT_EQ(pts[1], Vec3(4.5f, 5, 6));
+  EXPECT_EQ(pts[2], Vec3(-1e3f, 0, 1e-3f));
+}
+
+TEST(PointIo, XyzErrorsNameFileAndLine) {
+  const fs::path two = write_file("two.xyz", "1 2 3\n1 2\n");
+  try {
+    io::load_points(two);
+    FAIL();
+  } catch (const IoError& e) {
+    EXPECT_NE(std::string(e.what()).find(two.string() + "', line 2"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(io::load_points(write_file("word.xyz", "1 two 3\n")), IoError);
+  EXPECT_THROW(io::load_points("/no/such/points.xyz"), IoError);
+  EXPECT_THROW(io::load_points(write_file("pts.unknown", "1 2 3\n")), IoError);
+  const fs::path nan = write_file("nan.xyz", "1 2 3\nnan 0 0\n");
+  try {
+    io::load_points(nan);
+    FAIL();
+  } catch (const InvalidInput& e) {
+    EXPECT_NE(std::string(e.what()).find("point 1"), std::string::npos) << e.what();
+  }
+  io::PointLoadOptions drop;
+  drop.drop_non_finite = true;
+  EXPECT_EQ(io::load_points(nan, drop).size(), 1u);
+}
+
+TEST(PointIo, PlyVerticesOnly) {
+  const std::string ply =
+      "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+      "end_header\n0 0 0\n1 2 3\n-1 -2 -3\n";
+  const auto pts = io::load_points(write_file("pts.ply", ply));
+  ASSERT_EQ(pts.size(), 3u);
+  EXPECT_EQ(pts[2], Vec3(-1, -2, -3));
+}
+
+TEST(PointIo, PcdAsciiAndBinary) {
+  ASSERT_TRUE(io::has_pcd()) << "this build has no PCL; install libpcl-dev";
+  const std::string header =
+      "# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 3\nHEIGHT 1\n"
+      "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 3\n";
+  const auto ascii = io::load_points(write_file("pts.pcd", header + "DATA ascii\n0 0 0\n1 2 3\n-1 -2 -3.5\n"));
+  ASSERT_EQ(ascii.size(), 3u);
+  EXPECT_EQ(ascii[2], Vec3(-1, -2, -3.5f));
+  std::string bin = header + "DATA binary\n";
+  const float raw[9] = {0, 0, 0, 1, 2, 3, -1, -2, -3.5f};
+  bin.append(reinterpret_cast<const char*>(raw), sizeof(raw));
+  EXPECT_EQ(io::load_points(write_file("bin.pcd", bin)), ascii);
+  // Malformed files PCL itself would crash on or misread: clear errors naming the file.
+  const std::vector<std::pair<std::string, std::string>> bad = {
+      {"garbage.pcd", "not a pcd\n"},
+      {"short_ascii.pcd", header + "DATA ascii\n0 0 0\n"},
+      {"short_binary.pcd", header + "DATA binary\n" + std::string(20, '\0')},
+      {"bad_compressed.pcd", header + "DATA binary_compressed\n" + std::string(6, '\0')},
+      {"no_data.pcd", "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nPOINTS 3\n"},
+  };
+  for (const auto& [name, text] : bad) {
+    const fs::path p = write_file(name, text);
+    try {
+      io::load_points(p);
+      FAIL() << name;
+    } catch (const IoError& e) {
       EXPECT_NE(std::string(e.what()).find(p.string()), std::string::npos) << e.what();
     }
   }

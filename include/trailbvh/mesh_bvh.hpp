@@ -1,15 +1,24 @@
 #pragma once
 // Ray casting on a triangle mesh: the BVH, the triangles in leaf order, and the queries.
 #include <cstdint>
+#include <limits>
+#include <span>
 #include <vector>
 
 #include "trailbvh/bvh/build.hpp"
 #include "trailbvh/mesh.hpp"
+#include "trailbvh/queries/point_queries.hpp"
 #include "trailbvh/queries/ray_queries.hpp"
 #include "trailbvh/traversal/engine.hpp"
 #include "trailbvh/traversal/select.hpp"
 
 namespace trailbvh {
+
+struct ClosestPointOptions {
+  double max_distance = std::numeric_limits<double>::infinity();  ///< inclusive
+  Traversal traversal = Traversal::trail;
+  TraversalStats* stats = nullptr;  ///< added to when given (batch calls: summed over queries)
+};
 
 /// A BVH over a triangle mesh. The triangles are copied into leaf order, so the mesh need not
 /// outlive it. Building validates the mesh (InvalidInput names the first non-finite vertex); an
@@ -25,13 +34,27 @@ class MeshBvh {
   /// Closest hit under the chosen traversal. Stats, when given, are added to.
   [[nodiscard]] Hit intersect(const Ray& ray, Traversal traversal = Traversal::trail,
                               TraversalStats* stats = nullptr) const {
-    return with_policy<2>(traversal, [&](auto policy) { return dispatch_intersect(ray, policy, stats); });
+    return run_query<2>(traversal, stats, [&](auto& policy, auto& obs) { return intersect(ray, policy, obs); });
   }
   /// Any hit in [tmin, tmax] under the chosen traversal.
   [[nodiscard]] bool occluded(const Ray& ray, Traversal traversal = Traversal::trail,
                               TraversalStats* stats = nullptr) const {
-    return with_policy<2>(traversal, [&](auto policy) { return dispatch_occluded(ray, policy, stats); });
+    return run_query<2>(traversal, stats, [&](auto& policy, auto& obs) { return occluded(ray, policy, obs); });
   }
+  /// Batch forms, on `threads` threads (0: all); entry i equals the single query on rays[i].
+  /// Rays are checked when constructed, so these do not throw.
+  [[nodiscard]] std::vector<Hit> intersect_batch(std::span<const Ray> rays, Traversal traversal = Traversal::trail,
+                                                 int threads = 0, TraversalStats* stats = nullptr) const;
+  [[nodiscard]] std::vector<std::uint8_t> occluded_batch(std::span<const Ray> rays,
+                                                         Traversal traversal = Traversal::trail,
+                                                         int threads = 0, TraversalStats* stats = nullptr) const;
+  /// The closest point of the mesh to q within max_distance (inclusive; +inf: no limit).
+  /// Throws InvalidInput for a non-finite query or a negative or NaN max_distance.
+  [[nodiscard]] ClosestPoint closest_point(const Vec3& q, const ClosestPointOptions& options = {}) const;
+  /// One closest point per query, on `threads` threads (0: all); the same as one call each.
+  [[nodiscard]] std::vector<ClosestPoint> closest_points(std::span<const Vec3> queries,
+                                                         const ClosestPointOptions& options = {},
+                                                         int threads = 0) const;
 
   /// The same with a policy type of your own and an observer (see traversal/stats.hpp).
   template <class Policy, class Observer>
@@ -46,36 +69,18 @@ class MeshBvh {
     traverse(bvh_, v, policy, obs);
     return v.found();
   }
+  template <class Policy, class Observer>
+  [[nodiscard]] ClosestPoint closest_point(const Vec3& q, double max_distance, Policy& policy,
+                                           Observer& obs) const {
+    ClosestPointVisitor v(q, max_distance * max_distance, tris_.data(), bvh_.prim_index.data());
+    traverse(bvh_, v, policy, obs);
+    return v.result();
+  }
 
   /// Triangles in leaf order (what visitors read), and the original index of each.
   [[nodiscard]] const std::vector<LeafTriangle>& leaf_triangles() const { return tris_; }
 
  private:
-  template <class Policy>
-  Hit dispatch_intersect(const Ray& ray, Policy& policy, TraversalStats* stats) const {
-    if (stats) {
-      Stats s;
-      const Hit h = intersect(ray, policy, s);
-      s.s.queries = 1;
-      *stats += s.s;
-      return h;
-    }
-    NoStats none;
-    return intersect(ray, policy, none);
-  }
-  template <class Policy>
-  bool dispatch_occluded(const Ray& ray, Policy& policy, TraversalStats* stats) const {
-    if (stats) {
-      Stats s;
-      const bool h = occluded(ray, policy, s);
-      s.s.queries = 1;
-      *stats += s.s;
-      return h;
-    }
-    NoStats none;
-    return occluded(ray, policy, none);
-  }
-
   Bvh bvh_;
   std::vector<LeafTriangle> tris_;
 };

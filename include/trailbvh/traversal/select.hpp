@@ -48,3 +48,24 @@ decltype(auto) with_policy(Traversal t, F&& f) {
 }
 
 }  // namespace trailbvh
+
+namespace trailbvh {
+
+/// Runs one query under the chosen traversal: calls f(policy, observer) with a fresh policy and
+/// with a counting observer when `stats` is given (added to it, queries += 1), else with NoStats.
+template <int Arity, class F>
+decltype(auto) run_query(Traversal t, TraversalStats* stats, F&& f) {
+  return with_policy<Arity>(t, [&](auto policy) {
+    if (stats) {
+      Stats s;
+      auto result = f(policy, s);
+      s.s.queries = 1;
+      *stats += s.s;
+      return result;
+    }
+    NoStats none;
+    return f(policy, none);
+  });
+}
+
+}  // namespace trailbvh

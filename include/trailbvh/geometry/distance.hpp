@@ -1,0 +1,95 @@
+#pragma once
+// Distances for point queries.
+//
+// The restart trail needs a box's key never to exceed the distance of anything inside it, in
+// floating point too (TRAILS.md, point 2). point_box_distance_squared and distance_squared use the
+// same operations in the same order (with FMA contraction off): for a point inside the box each
+// per-axis difference rounds to at least the box's, squares and sums are monotone, so the box's key
+// is never larger than the point's distance.
+#include <algorithm>
+#include <Eigen/Core>
+
+#include "trailbvh/geometry/box.hpp"
+
+namespace trailbvh {
+
+/// Squared Euclidean distance between two points, in float.
+inline float distance_squared(const Vec3& a, const Vec3& b) {
+  const float dx = a.x() - b.x(), dy = a.y() - b.y(), dz = a.z() - b.z();
+  return dx * dx + dy * dy + dz * dz;
+}
+
+/// Squared distance from q to the box [lo, hi] (0 inside).
+inline float point_box_distance_squared(const Vec3& q, const Vec3& lo, const Vec3& hi) {
+  // Per axis the gap is lo - q, q - hi or 0, written like distance_squared's differences.
+  const float gx = q.x() < lo.x() ? lo.x() - q.x() : (q.x() > hi.x() ? q.x() - hi.x() : 0.0f);
+  const float gy = q.y() < lo.y() ? lo.y() - q.y() : (q.y() > hi.y() ? q.y() - hi.y() : 0.0f);
+  const float gz = q.z() < lo.z() ? lo.z() - q.z() : (q.z() > hi.z() ? q.z() - hi.z() : 0.0f);
+  return gx * gx + gy * gy + gz * gz;
+}
+
+/// The closest point of a triangle to a query point, computed in double (single precision gets
+/// long thin triangles wrong). u and v are the weights of the second and third vertex.
+struct TrianglePoint {
+  Eigen::Vector3d point;
+  double u, v;
+  double distance_squared;
+};
+
+inline TrianglePoint closest_point_on_segment(const Eigen::Vector3d& p, const Eigen::Vector3d& a,
+                                              const Eigen::Vector3d& b) {
+  const Eigen::Vector3d ab = b - a;
+  const double len2 = ab.squaredNorm();
+  const double t = len2 > 0.0 ? std::clamp((p - a).dot(ab) / len2, 0.0, 1.0) : 0.0;
+  const Eigen::Vector3d c = a + t * ab;
+  return {c, t, 0.0, (p - c).squaredNorm()};
+}
+
+/// Ericson's region test (Real-Time Collision Detection, 5.1.5); a zero-area triangle falls back to
+/// its three edges.
+inline TrianglePoint closest_point_on_triangle(const Eigen::Vector3d& p, const Eigen::Vector3d& a,
+                                               const Eigen::Vector3d& b, const Eigen::Vector3d& c) {
+  const Eigen::Vector3d ab = b - a, ac = c - a, ap = p - a;
+  if (ab.cross(ac).squaredNorm() == 0.0) {
+    TrianglePoint e0 = closest_point_on_segment(p, a, b);  // u = t
+    TrianglePoint e1 = closest_point_on_segment(p, a, c);  // v = t
+    TrianglePoint e2 = closest_point_on_segment(p, b, c);  // b -> c: u = 1 - t, v = t
+    e1 = {e1.point, 0.0, e1.u, e1.distance_squared};
+    e2 = {e2.point, 1.0 - e2.u, e2.u, e2.distance_squared};
+    TrianglePoint best = e0;
+    if (e1.distance_squared < best.distance_squared) best = e1;
+    if (e2.distance_squared < best.distance_squared) best = e2;
+    return best;
+  }
+  auto make = [&](const Eigen::Vector3d& x, double u, double v) {
+    return TrianglePoint{x, u, v, (p - x).squaredNorm()};
+  };
+  const double d1 = ab.dot(ap), d2 = ac.dot(ap);
+  if (d1 <= 0.0 && d2 <= 0.0) return make(a, 0.0, 0.0);
+  const Eigen::Vector3d bp = p - b;
+  const double d3 = ab.dot(bp), d4 = ac.dot(bp);
+  if (d3 >= 0.0 && d4 <= d3) return make(b, 1.0, 0.0);
+  const double vc = d1 * d4 - d3 * d2;
+  if (vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0) {
+    const double v = d1 / (d1 - d3);
+    return make(a + v * ab, v, 0.0);
+  }
+  const Eigen::Vector3d cp = p - c;
+  const double d5 = ab.dot(cp), d6 = ac.dot(cp);
+  if (d6 >= 0.0 && d5 <= d6) return make(c, 0.0, 1.0);
+  const double vb = d5 * d2 - d1 * d6;
+  if (vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0) {
+    const double w = d2 / (d2 - d6);
+    return make(a + w * ac, 0.0, w);
+  }
+  const double va = d3 * d6 - d5 * d4;
+  if (va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0) {
+    const double w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+    return make(b + w * (c - b), 1.0 - w, w);
+  }
+  const double denom = 1.0 / (va + vb + vc);
+  const double v = vb * denom, w = vc * denom;
+  return make(a + ab * v + ac * w, v, w);
+}
+
+}  // namespace trailbvh
