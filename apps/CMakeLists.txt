@@ -13,3 +13,11 @@ add_executable(trailbvh_cli trailbvh.cpp)
 set_target_properties(trailbvh_cli PROPERTIES OUTPUT_NAME trailbvh)
 target_link_libraries(trailbvh_cli PRIVATE trailbvh_appkit CLI11::CLI11 trailbvh_warnings)
 install(TARGETS trailbvh_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+
+# Photon density estimation: a library (tested) and the demo app.
+add_library(trailbvh_photon STATIC photon/photon.cpp)
+target_link_libraries(trailbvh_photon PUBLIC trailbvh PRIVATE trailbvh_warnings)
+target_include_directories(trailbvh_photon PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+add_executable(photon_demo photon_demo.cpp)
+target_link_libraries(photon_demo PRIVATE trailbvh_photon trailbvh_appkit CLI11::CLI11 trailbvh_warnings)
+install(TARGETS photon_demo RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Sets up, builds and runs trailbvh on a fresh Debian 12 machine (as root, or with sudo).
-#   scripts/quickstart.sh demo   installs what is missing, builds, renders the demo picture
+#   scripts/quickstart.sh demo   installs what is missing, builds, runs the photon density demo
 #   scripts/quickstart.sh test   installs what is missing, builds, runs the whole test suite,
 #                                then again under AddressSanitizer and UndefinedBehaviorSanitizer
 # Running either twice does no needless work: packages are installed only when missing, build
@@ -37,7 +37,7 @@ build() {
 case "$mode" in
   demo)
     build build -DCMAKE_BUILD_TYPE=Release
-    ./build/apps/trailbvh render --width 800 --height 600 --out trailbvh.png
+    ./build/apps/photon_demo --out photon.png
     ;;
   test)
     build build -DCMAKE_BUILD_TYPE=Release
