@@ -17,6 +17,11 @@ option(TRAILBVH_BUILD_APPS "Build the command-line tools" ON)
 option(TRAILBVH_WERROR "Treat warnings in trailbvh's own code as errors" ON)
 option(TRAILBVH_NATIVE "Compile for the build machine's CPU (-march=native)" OFF)
 set(TRAILBVH_SANITIZE "" CACHE STRING "Sanitizers for the build, e.g. address,undefined")
+# The wide-node test (geometry/wide_box.hpp): AUTO uses what the compiler targets (SSE on every
+# x86-64, AVX too with TRAILBVH_NATIVE on a CPU that has it); AVX2 adds -mavx2; PORTABLE forces
+# the plain loops.
+set(TRAILBVH_SIMD AUTO CACHE STRING "Wide-node test: AUTO, AVX2, SSE or PORTABLE")
+set_property(CACHE TRAILBVH_SIMD PROPERTY STRINGS AUTO AVX2 SSE PORTABLE)
 
 # ---- dependencies -----------------------------------------------------------------------------
 # The core needs only Eigen. Everything else is an optional target, on when found.
@@ -54,6 +59,7 @@ endif()
 # ---- the core library ---------------------------------------------------------------------------
 add_library(trailbvh
   src/build.cpp
+  src/collapse.cpp
   src/mesh.cpp
   src/points.cpp
   src/procedural.cpp)
@@ -67,6 +73,13 @@ target_compile_features(trailbvh PUBLIC cxx_std_20)
 # descent did, and a primitive's distance with the same rounding as its box's (TRAILS.md, 2-3).
 # PUBLIC, because the traversal code is in headers compiled by the user.
 target_compile_options(trailbvh PUBLIC $<$<CXX_COMPILER_ID:GNU,Clang>:-ffp-contract=off>)
+if(TRAILBVH_SIMD STREQUAL "AVX2")
+  target_compile_options(trailbvh PUBLIC -mavx2)
+elseif(TRAILBVH_SIMD STREQUAL "PORTABLE")
+  target_compile_definitions(trailbvh PUBLIC TRAILBVH_PORTABLE)
+elseif(NOT TRAILBVH_SIMD MATCHES "^(AUTO|SSE)$")
+  message(FATAL_ERROR "TRAILBVH_SIMD must be AUTO, AVX2, SSE or PORTABLE (got ${TRAILBVH_SIMD})")
+endif()
 set_target_properties(trailbvh PROPERTIES POSITION_INDEPENDENT_CODE ON EXPORT_NAME trailbvh)
 set(_trailbvh_targets trailbvh)
 

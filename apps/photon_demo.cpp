@@ -80,7 +80,8 @@ int main(int argc, char** argv) {
   app.add_option("--width", o.width, "image width")->capture_default_str();
   app.add_option("--height", o.height, "image height")->capture_default_str();
   app.add_option("--light-samples", o.light_samples, "shadow rays per pixel")->capture_default_str();
-  app.add_option("--traversal", traversal, "stack, short1 ... short8 or trail")->capture_default_str();
+  app.add_option("--traversal", traversal, "stack, short1 ... short8, trail or trail2 (arity 2)")->capture_default_str();
+  app.add_option("--arity", o.arity, "children per node: 2, 4 or 8")->capture_default_str();
   app.add_option("--threads", o.threads, "worker threads (0: all cores)")->capture_default_str();
   app.add_option("--seed", o.seed, "random seed")->capture_default_str();
   app.add_option("--exposure", o.exposure, "scale before tone mapping")->capture_default_str();
@@ -104,8 +105,8 @@ int main(int argc, char** argv) {
                                          : parse_vec3(light, "--light");
       scene = ph::mesh_scene(std::move(mesh), pos, light_power);
     }
-    fmt::print("photon_demo: {} triangles, {} photons, k = {}, {}x{}, traversal {}, {} threads\n",
-               scene.mesh.size(), o.photons, o.k, o.width, o.height, tb::to_string(o.traversal),
+    fmt::print("photon_demo: {} triangles, {} photons, k = {}, {}x{}, traversal {}, arity {}, {} threads\n",
+               scene.mesh.size(), o.photons, o.k, o.width, o.height, tb::to_string(o.traversal), o.arity,
                tb::resolve_threads(o.threads));
     ProgressBar bar;
     ph::Report r;

@@ -23,12 +23,29 @@ namespace {
 
 struct Common {
   std::string traversal = "trail";
+  int arity = 2;
   int threads = 0;
   std::string stats_json;
+
+  // The traversal, checked against the arity (trail2 is for binary trees only).
+  [[nodiscard]] tb::Traversal checked_traversal() const {
+    const tb::Traversal t = tb::parse_traversal(traversal);
+    if (!tb::applies(t, arity))
+      throw tb::InvalidInput("--traversal " + traversal + " (the 2-bit trail) applies to --arity 2 only");
+    return t;
+  }
+  [[nodiscard]] tb::BuildOptions build_options(tb::BuildOptions o = {}) const {
+    o.arity = arity;
+    o.threads = threads;
+    return o;
+  }
 };
 
 void add_common(CLI::App* cmd, Common& c) {
-  cmd->add_option("--traversal", c.traversal, "stack, short1 ... short8 or trail")
+  cmd->add_option("--traversal", c.traversal, "stack, short1 ... short8, trail or trail2 (binary only)")
+      ->capture_default_str();
+  cmd->add_option("--arity", c.arity, "children per node: 2, 4 or 8")
+      ->check(CLI::IsMember({2, 4, 8}))
       ->capture_default_str();
   cmd->add_option("--threads", c.threads, "worker threads (0: all cores)")->capture_default_str();
   cmd->add_option("--stats-json", c.stats_json, "write traversal counters summed over all queries");
@@ -42,11 +59,11 @@ tb::TraversalStats* stats_if(const Common& c, tb::TraversalStats& s) { return c.
 
 int run_raycast(const std::string& mesh_path, const std::string& rays_path, const std::string& out,
                 const Common& c) {
-  const tb::Traversal traversal = tb::parse_traversal(c.traversal);
+  const tb::Traversal traversal = c.checked_traversal();
   const tb::TriangleMesh mesh = tb::io::load_mesh(mesh_path);
   const auto rays = tb::app::read_rays_csv(rays_path);
   tb::app::Timer build_timer;
-  const tb::MeshBvh bvh(mesh);
+  const tb::MeshBvh bvh(mesh, c.build_options());
   const double build_s = build_timer.seconds();
   tb::TraversalStats stats;
   tb::app::Timer query_timer;
@@ -63,9 +80,9 @@ int run_raycast(const std::string& mesh_path, const std::string& rays_path, cons
   }
   tb::app::write_text(out, text);
   write_stats(c, stats, build_s, query_s);
-  fmt::print("{} rays, {} hits, {} triangles; build {:.3f} s, queries {:.3f} s ({})\n", rays.size(),
+  fmt::print("{} rays, {} hits, {} triangles; build {:.3f} s, queries {:.3f} s ({}, arity {})\n", rays.size(),
              std::count_if(hits.begin(), hits.end(), [](const tb::Hit& h) { return bool(h); }),
-             mesh.size(), build_s, query_s, tb::to_string(traversal));
+             mesh.size(), build_s, query_s, tb::to_string(traversal), c.arity);
   return 0;
 }
 
@@ -87,11 +104,11 @@ std::string neighbor_csv(const tb::NeighborLists& lists) {
 int run_point_query(const PointArgs& a, const Common& c, const char* what,
                     const std::function<tb::NeighborLists(const tb::PointBvh&, const std::vector<tb::Vec3>&,
                                                           tb::Traversal, tb::TraversalStats*)>& query) {
-  const tb::Traversal traversal = tb::parse_traversal(c.traversal);
+  const tb::Traversal traversal = c.checked_traversal();
   const auto points = tb::app::read_points(a.points, a.drop_non_finite);
   const auto queries = tb::app::read_points(a.queries, a.drop_non_finite);
   tb::app::Timer build_timer;
-  const tb::PointBvh bvh(points);
+  const tb::PointBvh bvh(points, c.build_options(tb::PointBvh::default_build_options()));
   const double build_s = build_timer.seconds();
   tb::TraversalStats stats;
   tb::app::Timer query_timer;
@@ -106,12 +123,12 @@ int run_point_query(const PointArgs& a, const Common& c, const char* what,
 
 int run_closest(const std::string& mesh_path, const PointArgs& a, double max_distance, const Common& c) {
   tb::ClosestPointOptions o;
-  o.traversal = tb::parse_traversal(c.traversal);
+  o.traversal = c.checked_traversal();
   o.max_distance = max_distance;
   const tb::TriangleMesh mesh = tb::io::load_mesh(mesh_path);
   const auto queries = tb::app::read_points(a.queries, a.drop_non_finite);
   tb::app::Timer build_timer;
-  const tb::MeshBvh bvh(mesh);
+  const tb::MeshBvh bvh(mesh, c.build_options());
   const double build_s = build_timer.seconds();
   tb::TraversalStats stats;
   o.stats = stats_if(c, stats);
@@ -138,10 +155,10 @@ int run_closest(const std::string& mesh_path, const PointArgs& a, double max_dis
 int run_render(const std::string& mesh_path, int width, int height, const std::string& out,
                const Common& c) {
   if (width <= 0 || height <= 0) throw tb::InvalidInput("--width and --height must be positive");
-  const tb::Traversal traversal = tb::parse_traversal(c.traversal);
+  const tb::Traversal traversal = c.checked_traversal();
   const tb::TriangleMesh mesh = mesh_path.empty() ? tb::scene::demo_scene() : tb::io::load_mesh(mesh_path);
   tb::app::Timer build_timer;
-  const tb::MeshBvh bvh(mesh);
+  const tb::MeshBvh bvh(mesh, c.build_options());
   const double build_s = build_timer.seconds();
 
   tb::Vec3 eye(0.0f, 0.0f, 3.7f), target(0.0f, 0.0f, 0.0f), light(0.0f, 0.9f, 0.4f);

@@ -57,10 +57,10 @@ MeshBvh::MeshBvh(const TriangleMesh& mesh, const BuildOptions& options) {
     bounds[i] = b;
     centroids[i] = b.center();
   }
-  bvh_ = build_bvh(bounds, centroids, options);
+  trees_ = Trees(bounds, centroids, options);
   tris_.resize(mesh.size());
-  for (std::size_t i = 0; i < bvh_.prim_index.size(); ++i) {
-    const auto& t = mesh.triangles[bvh_.prim_index[i]];
+  for (std::size_t i = 0; i < bvh().prim_index.size(); ++i) {
+    const auto& t = mesh.triangles[bvh().prim_index[i]];
     tris_[i] = LeafTriangle{mesh.vertices[t[0]], mesh.vertices[t[1]], mesh.vertices[t[2]]};
   }
 }
@@ -78,8 +78,8 @@ void check_max_distance(double d) {
 ClosestPoint MeshBvh::closest_point(const Vec3& q, const ClosestPointOptions& o) const {
   detail::check_query_point(q, "closest-point query");
   check_max_distance(o.max_distance);
-  return run_query<2>(o.traversal, o.stats, [&](auto& policy, auto& obs) {
-    return closest_point(q, o.max_distance, policy, obs);
+  return trees_.query(o.traversal, o.stats, [&](const auto& tree, auto& policy, auto& obs) {
+    return closest_point_on(tree, q, o.max_distance, policy, obs);
   });
 }
 
@@ -88,8 +88,8 @@ std::vector<ClosestPoint> MeshBvh::closest_points(std::span<const Vec3> queries,
   check_max_distance(o.max_distance);
   detail::check_query_points(queries);
   return detail::run_batch<ClosestPoint>(queries, threads, o.stats, [&](const Vec3& q, TraversalStats* s) {
-    return run_query<2>(o.traversal, s, [&](auto& policy, auto& obs) {
-      return closest_point(q, o.max_distance, policy, obs);
+    return trees_.query(o.traversal, s, [&](const auto& tree, auto& policy, auto& obs) {
+      return closest_point_on(tree, q, o.max_distance, policy, obs);
     });
   });
 }

@@ -24,9 +24,9 @@ std::vector<Neighbor> knn_query(const PointBvh& bvh, const Vec3& q, std::size_t 
                                 TraversalStats* stats) {
   const bool heap = o.candidates == Candidates::heap ||
                     (o.candidates == Candidates::automatic && k > kSortedCandidatesMaxK);
-  return run_query<2>(o.traversal, stats, [&](auto& policy, auto& obs) {
-    return heap ? bvh.knn<HeapCandidates>(q, k, squared(o.max_radius), policy, obs)
-                : bvh.knn<SortedCandidates>(q, k, squared(o.max_radius), policy, obs);
+  return bvh.trees().query(o.traversal, stats, [&](const auto& tree, auto& policy, auto& obs) {
+    return heap ? bvh.knn_on<HeapCandidates>(tree, q, k, squared(o.max_radius), policy, obs)
+                : bvh.knn_on<SortedCandidates>(tree, q, k, squared(o.max_radius), policy, obs);
   });
 }
 
@@ -39,8 +39,8 @@ std::vector<Neighbor> radius_query(const PointBvh& bvh, const Vec3& q, float r, 
     k.traversal = o.traversal;
     return knn_query(bvh, q, o.max_count, k, stats);
   }
-  return run_query<2>(o.traversal, stats, [&](auto& policy, auto& obs) {
-    return bvh.radius(q, squared(r), policy, obs);
+  return bvh.trees().query(o.traversal, stats, [&](const auto& tree, auto& policy, auto& obs) {
+    return bvh.radius_on(tree, q, squared(r), policy, obs);
   });
 }
 
@@ -73,9 +73,9 @@ PointBvh::PointBvh(std::span<const Vec3> points, const BuildOptions& options) {
   for (std::size_t i = 0; i < points.size(); ++i) detail::check_query_point(points[i], "point " + std::to_string(i));
   std::vector<Box> bounds(points.size());
   for (std::size_t i = 0; i < points.size(); ++i) bounds[i] = Box(points[i], points[i]);
-  bvh_ = build_bvh(bounds, points, options);
+  trees_ = Trees(bounds, points, options);
   points_.resize(points.size());
-  for (std::size_t i = 0; i < points.size(); ++i) points_[i] = points[bvh_.prim_index[i]];
+  for (std::size_t i = 0; i < points.size(); ++i) points_[i] = points[bvh().prim_index[i]];
 }
 
 std::vector<Neighbor> PointBvh::knn(const Vec3& q, std::size_t k, const KnnOptions& o) const {

@@ -257,3 +257,31 @@ TEST(Cli, PointQueryErrors) {
   std::string header;
   EXPECT_EQ(read_rows(out, &header).size(), 4u);
 }
+
+TEST(Cli, ArityAndTrail2) {
+  const TriangleMesh m = scene::demo_scene();
+  write_obj(m, dir() / "scene.obj");
+  write_xyz(scene::points(scene::PointDistribution::uniform, 2000, 1), dir() / "p.xyz");
+  write_xyz(scene::points(scene::PointDistribution::uniform, 20, 2), dir() / "q.xyz");
+  std::ofstream(dir() / "rays.csv") << "ox,oy,oz,dx,dy,dz\n0,0,3,0,0,-1\n0.5,-0.5,3,-0.1,0.05,-1\n0,0,0,1,0,0\n";
+  const std::string mesh = (dir() / "scene.obj").string(), rays = (dir() / "rays.csv").string();
+  const std::string pts = (dir() / "p.xyz").string(), qs = (dir() / "q.xyz").string();
+  std::string reference, knn_reference;
+  for (const std::string& variant : {std::string("--arity 2 --traversal trail2"), std::string("--arity 2"),
+                                     std::string("--arity 4 --traversal short3"), std::string("--arity 8")}) {
+    const fs::path out = dir() / "out.csv", kout = dir() / "k.csv";
+    ASSERT_EQ(run("raycast --mesh " + mesh + " --rays " + rays + " " + variant + " --out " + out.string()), 0)
+        << variant << ": " << slurp(dir() / "log.txt");
+    ASSERT_EQ(run("knn --points " + pts + " --queries " + qs + " -k 5 " + variant + " --out " + kout.string()), 0)
+        << variant << ": " << slurp(dir() / "log.txt");
+    if (reference.empty()) {
+      reference = slurp(out);
+      knn_reference = slurp(kout);
+    }
+    EXPECT_EQ(slurp(out), reference) << variant;
+    EXPECT_EQ(slurp(kout), knn_reference) << variant;
+  }
+  EXPECT_NE(run("raycast --mesh " + mesh + " --rays " + rays + " --arity 4 --traversal trail2 --out /dev/null"), 0);
+  EXPECT_NE(slurp(dir() / "log.txt").find("--arity 2 only"), std::string::npos) << slurp(dir() / "log.txt");
+  EXPECT_NE(run("closest --mesh " + mesh + " --queries " + qs + " --arity 3 --out /dev/null"), 0);
+}

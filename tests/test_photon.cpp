@@ -35,19 +35,25 @@ TEST(Photon, PictureIsBitIdenticalUnderEveryTraversalAndThreadCount) {
   };
   EXPECT_GT(at(ref, 3, 20, 0), at(ref, 3, 20, 1) + 40);
   EXPECT_GT(at(ref, 36, 20, 1), at(ref, 36, 20, 0) + 20);
-  for (Traversal t : {Traversal::stack, Traversal::short1, Traversal::short3, Traversal::trail}) {
-    for (int threads : {1, 2}) {
-      o.traversal = t;
-      o.threads = threads;
-      photon::Report r;
-      const photon::Image img = photon::render(scene, o, r);
-      EXPECT_EQ(img.rgb, ref.rgb) << to_string(t) << " on " << threads << " threads";
-      EXPECT_EQ(r.photons_stored, ref_report.photons_stored);
-      EXPECT_EQ(r.knn.stats.queries, ref_report.knn.stats.queries);
-      if (t == Traversal::stack) {
-        EXPECT_EQ(r.knn.overvisit(), 1.0);
-      } else {
-        EXPECT_GE(r.knn.overvisit(), 1.0);
+  const Traversal traversals[] = {Traversal::stack, Traversal::short1, Traversal::short3, Traversal::trail,
+                                   Traversal::trail2};
+  for (int arity : {2, 4, 8}) {
+    for (Traversal t : traversals) {
+      if (!applies(t, arity)) continue;
+      for (int threads : {1, 2}) {
+        o.traversal = t;
+        o.arity = arity;
+        o.threads = threads;
+        photon::Report r;
+        const photon::Image img = photon::render(scene, o, r);
+        EXPECT_EQ(img.rgb, ref.rgb) << to_string(t) << ", arity " << arity << ", " << threads << " threads";
+        EXPECT_EQ(r.photons_stored, ref_report.photons_stored);
+        EXPECT_EQ(r.knn.stats.queries, ref_report.knn.stats.queries);
+        if (t == Traversal::stack) {
+          EXPECT_EQ(r.knn.overvisit(), 1.0);
+        } else {
+          EXPECT_GE(r.knn.overvisit(), 1.0);
+        }
       }
     }
   }
@@ -100,6 +106,13 @@ TEST(Photon, BadOptionsAreRejected) {
   EXPECT_THROW(o.validate(), InvalidInput);
   o = {};
   o.exposure = -1;
+  EXPECT_THROW(o.validate(), InvalidInput);
+  o = {};
+  o.arity = 3;
+  EXPECT_THROW(o.validate(), InvalidInput);
+  o = {};
+  o.arity = 4;
+  o.traversal = Traversal::trail2;
   EXPECT_THROW(o.validate(), InvalidInput);
   EXPECT_THROW(photon::mesh_scene(TriangleMesh{}, Vec3(0, std::nanf(""), 0), 1.0f), InvalidInput);
   EXPECT_THROW(photon::mesh_scene(TriangleMesh{}, Vec3(0, 0, 0), -1.0f), InvalidInput);

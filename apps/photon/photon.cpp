@@ -104,6 +104,8 @@ void Options::validate() const {
   if (light_samples < 0) throw InvalidInput("light samples must be >= 0");
   if (max_bounces < 1) throw InvalidInput("max bounces must be >= 1");
   if (threads < 0) throw InvalidInput("threads must be >= 0 (0: all cores)");
+  if (arity != 2 && arity != 4 && arity != 8) throw InvalidInput("arity must be 2, 4 or 8 (got " + std::to_string(arity) + ")");
+  if (!applies(traversal, arity)) throw InvalidInput("traversal trail2 (the 2-bit trail) applies to arity 2 only");
   if (!(exposure > 0.0f) || !std::isfinite(exposure)) throw InvalidInput("exposure must be a positive number");
 }
 
@@ -241,9 +243,15 @@ Image render(const Scene& scene, const Options& o, Report& report, const Progres
   using clock = std::chrono::steady_clock;
   auto seconds = [](clock::time_point a) { return std::chrono::duration<double>(clock::now() - a).count(); };
   const auto t0 = clock::now();
-  const MeshBvh bvh(scene.mesh);
+  BuildOptions mesh_options;
+  mesh_options.arity = o.arity;
+  mesh_options.threads = o.threads;
+  const MeshBvh bvh(scene.mesh, mesh_options);
   report.build_seconds = seconds(t0);
-  report.state_bytes = with_policy<2>(o.traversal, [](auto p) { return decltype(p)::state_bytes(); });
+  report.state_bytes = bvh.trees().visit([&](const auto& tree) {
+    return with_policy<std::remove_cvref_t<decltype(tree)>::arity>(o.traversal,
+                                                                   [](auto p) { return decltype(p)::state_bytes(); });
+  });
 
   auto t = clock::now();
   const std::vector<Photon> photons = trace_photons(scene, bvh, o, report, progress);
@@ -255,6 +263,7 @@ Image render(const Scene& scene, const Options& o, Report& report, const Progres
   for (std::size_t i = 0; i < photons.size(); ++i) positions[i] = photons[i].position;
   BuildOptions bo = PointBvh::default_build_options();
   bo.threads = o.threads;
+  bo.arity = o.arity;
   const PointBvh map(positions, bo);
   report.photon_build_seconds = seconds(t);
 

@@ -46,6 +46,7 @@ struct Options {
   int light_samples = 16;  ///< shadow rays per pixel
   int max_bounces = 16;    ///< photon path length cap (Russian roulette ends most paths earlier)
   Traversal traversal = Traversal::trail;
+  int arity = 2;           ///< children per node of every tree: 2, 4 or 8
   int threads = 0;
   std::uint64_t seed = 1;
   float exposure = 1.0f;

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "trailbvh/bvh/build.hpp"
+#include "trailbvh/bvh/trees.hpp"
 #include "trailbvh/mesh.hpp"
 #include "trailbvh/queries/point_queries.hpp"
 #include "trailbvh/queries/ray_queries.hpp"
@@ -28,18 +29,22 @@ class MeshBvh {
   MeshBvh() = default;
   explicit MeshBvh(const TriangleMesh& mesh, const BuildOptions& options = {});
 
-  [[nodiscard]] const Bvh& bvh() const { return bvh_; }
+  /// The binary tree (always built), and all trees.
+  [[nodiscard]] const Bvh& bvh() const { return trees_.binary(); }
+  [[nodiscard]] const Trees& trees() const { return trees_; }
+  [[nodiscard]] int arity() const { return trees_.arity(); }
   [[nodiscard]] std::size_t size() const { return tris_.size(); }
 
-  /// Closest hit under the chosen traversal. Stats, when given, are added to.
+  /// Closest hit under the chosen traversal, on the tree of the built arity. Stats, when given,
+  /// are added to. trail2 on a wide tree throws InvalidInput.
   [[nodiscard]] Hit intersect(const Ray& ray, Traversal traversal = Traversal::trail,
                               TraversalStats* stats = nullptr) const {
-    return run_query<2>(traversal, stats, [&](auto& policy, auto& obs) { return intersect(ray, policy, obs); });
+    return trees_.query(traversal, stats, [&](const auto& tree, auto& p, auto& o) { return intersect_on(tree, ray, p, o); });
   }
   /// Any hit in [tmin, tmax] under the chosen traversal.
   [[nodiscard]] bool occluded(const Ray& ray, Traversal traversal = Traversal::trail,
                               TraversalStats* stats = nullptr) const {
-    return run_query<2>(traversal, stats, [&](auto& policy, auto& obs) { return occluded(ray, policy, obs); });
+    return trees_.query(traversal, stats, [&](const auto& tree, auto& p, auto& o) { return occluded_on(tree, ray, p, o); });
   }
   /// Batch forms, on `threads` threads (0: all); entry i equals the single query on rays[i].
   /// Rays are checked when constructed, so these do not throw.
@@ -56,24 +61,40 @@ class MeshBvh {
                                                          const ClosestPointOptions& options = {},
                                                          int threads = 0) const;
 
-  /// The same with a policy type of your own and an observer (see traversal/stats.hpp).
+  /// The same with a policy type of your own and an observer (see traversal/stats.hpp), on the
+  /// tree of the policy's arity (InvalidInput when that tree was not built).
   template <class Policy, class Observer>
   [[nodiscard]] Hit intersect(const Ray& ray, Policy& policy, Observer& obs) const {
-    ClosestHitVisitor v(RayData(ray), tris_.data(), bvh_.prim_index.data());
-    traverse(bvh_, v, policy, obs);
-    return v.hit();
+    return intersect_on(trees_.get<Policy::kArity>(), ray, policy, obs);
   }
   template <class Policy, class Observer>
   [[nodiscard]] bool occluded(const Ray& ray, Policy& policy, Observer& obs) const {
-    AnyHitVisitor v(RayData(ray), tris_.data());
-    traverse(bvh_, v, policy, obs);
-    return v.found();
+    return occluded_on(trees_.get<Policy::kArity>(), ray, policy, obs);
   }
   template <class Policy, class Observer>
   [[nodiscard]] ClosestPoint closest_point(const Vec3& q, double max_distance, Policy& policy,
                                            Observer& obs) const {
-    ClosestPointVisitor v(q, max_distance * max_distance, tris_.data(), bvh_.prim_index.data());
-    traverse(bvh_, v, policy, obs);
+    return closest_point_on(trees_.get<Policy::kArity>(), q, max_distance, policy, obs);
+  }
+
+  /// The queries on a given tree of this index.
+  template <class Tree, class Policy, class Observer>
+  [[nodiscard]] Hit intersect_on(const Tree& tree, const Ray& ray, Policy& policy, Observer& obs) const {
+    ClosestHitVisitor v(RayData(ray), tris_.data(), bvh().prim_index.data());
+    traverse(tree, v, policy, obs);
+    return v.hit();
+  }
+  template <class Tree, class Policy, class Observer>
+  [[nodiscard]] bool occluded_on(const Tree& tree, const Ray& ray, Policy& policy, Observer& obs) const {
+    AnyHitVisitor v(RayData(ray), tris_.data());
+    traverse(tree, v, policy, obs);
+    return v.found();
+  }
+  template <class Tree, class Policy, class Observer>
+  [[nodiscard]] ClosestPoint closest_point_on(const Tree& tree, const Vec3& q, double max_distance,
+                                              Policy& policy, Observer& obs) const {
+    ClosestPointVisitor v(q, max_distance * max_distance, tris_.data(), bvh().prim_index.data());
+    traverse(tree, v, policy, obs);
     return v.result();
   }
 
@@ -81,7 +102,7 @@ class MeshBvh {
   [[nodiscard]] const std::vector<LeafTriangle>& leaf_triangles() const { return tris_; }
 
  private:
-  Bvh bvh_;
+  Trees trees_;
   std::vector<LeafTriangle> tris_;
 };
 

@@ -8,6 +8,7 @@
 #include <Eigen/Core>
 
 #include "trailbvh/bvh/build.hpp"
+#include "trailbvh/bvh/trees.hpp"
 #include "trailbvh/queries/point_queries.hpp"
 #include "trailbvh/traversal/engine.hpp"
 #include "trailbvh/traversal/select.hpp"
@@ -66,7 +67,10 @@ class PointBvh {
                     const BuildOptions& options = default_build_options());
 
   [[nodiscard]] std::size_t size() const { return points_.size(); }
-  [[nodiscard]] const Bvh& bvh() const { return bvh_; }
+  /// The binary tree (always built), all trees, and the arity queries use.
+  [[nodiscard]] const Bvh& bvh() const { return trees_.binary(); }
+  [[nodiscard]] const Trees& trees() const { return trees_; }
+  [[nodiscard]] int arity() const { return trees_.arity(); }
   /// The points in leaf order.
   [[nodiscard]] const std::vector<Vec3>& leaf_points() const { return points_; }
 
@@ -83,25 +87,36 @@ class PointBvh {
   [[nodiscard]] NeighborLists radius_batch(std::span<const Vec3> queries, float r,
                                            const RadiusOptions& options = {}, int threads = 0) const;
 
-  /// kNN with your own policy and observer; max_distance_squared inclusive.
+  /// kNN with your own policy and observer, on the tree of the policy's arity;
+  /// max_distance_squared inclusive.
   template <class CandidateList, class Policy, class Observer>
   std::vector<Neighbor> knn(const Vec3& q, std::size_t k, float max_distance_squared, Policy& policy,
                             Observer& obs) const {
-    if (k == 0 || points_.empty()) return {};
-    KnnVisitor<CandidateList> v(q, std::min(k, points_.size()), max_distance_squared, points_.data(),
-                                bvh_.prim_index.data());
-    traverse(bvh_, v, policy, obs);
-    return v.take();
+    return knn_on<CandidateList>(trees_.get<Policy::kArity>(), q, k, max_distance_squared, policy, obs);
   }
   template <class Policy, class Observer>
   std::vector<Neighbor> radius(const Vec3& q, float r2, Policy& policy, Observer& obs) const {
-    RadiusVisitor v(q, r2, points_.data(), bvh_.prim_index.data());
-    traverse(bvh_, v, policy, obs);
+    return radius_on(trees_.get<Policy::kArity>(), q, r2, policy, obs);
+  }
+  /// The queries on a given tree of this index.
+  template <class CandidateList, class Tree, class Policy, class Observer>
+  std::vector<Neighbor> knn_on(const Tree& tree, const Vec3& q, std::size_t k, float max_distance_squared,
+                               Policy& policy, Observer& obs) const {
+    if (k == 0 || points_.empty()) return {};
+    KnnVisitor<CandidateList> v(q, std::min(k, points_.size()), max_distance_squared, points_.data(),
+                                bvh().prim_index.data());
+    traverse(tree, v, policy, obs);
+    return v.take();
+  }
+  template <class Tree, class Policy, class Observer>
+  std::vector<Neighbor> radius_on(const Tree& tree, const Vec3& q, float r2, Policy& policy, Observer& obs) const {
+    RadiusVisitor v(q, r2, points_.data(), bvh().prim_index.data());
+    traverse(tree, v, policy, obs);
     return v.take();
   }
 
  private:
-  Bvh bvh_;
+  Trees trees_;
   std::vector<Vec3> points_;
 };
 

@@ -13,6 +13,9 @@ struct BuildOptions {
   int max_depth = kMaxTrailDepth;  ///< deepest level a leaf may sit at; at most kMaxTrailDepth
   int threads = 0;           ///< 0: all hardware threads; 1: build on the calling thread
   float traversal_cost = 1.0f;     ///< SAH cost of a node visit, relative to one primitive test
+  /// Branching factor of the tree queries use: 2, or 4 / 8 (collapsed from the binary tree;
+  /// used by MeshBvh and PointBvh, ignored by build_bvh itself).
+  int arity = 2;
 };
 
 /// Builds a BVH over primitives given by their bounds and centroids (same length). For points pass

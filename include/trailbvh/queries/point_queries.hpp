@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "trailbvh/geometry/distance.hpp"
+#include "trailbvh/geometry/wide_box.hpp"
 #include "trailbvh/queries/ray_queries.hpp"
 
 namespace trailbvh {
@@ -73,16 +74,30 @@ class HeapCandidates {
   std::vector<Neighbor> c_;
 };
 
+/// The ordering keys of every point query: the squared distance from the query point to a box
+/// (one box, or all the boxes of a wide node at once).
+class PointKeys {
+ public:
+  explicit PointKeys(const Vec3& q) : q_(q) {}
+  [[nodiscard]] float key(const Vec3& lo, const Vec3& hi) const { return point_box_distance_squared(q_, lo, hi); }
+  template <int N>
+  void keys(const float (&lo)[3][N], const float (&hi)[3][N], float* out) const {
+    point_box_distances<N>(q_, lo, hi, out);
+  }
+
+ protected:
+  Vec3 q_;
+};
+
 /// k nearest neighbours within max_radius (squared: max_distance_squared, inclusive).
 /// The bound is the k-th best squared distance once k candidates are in.
 template <class Candidates>
-class KnnVisitor {
+class KnnVisitor : public PointKeys {
  public:
   KnnVisitor(const Vec3& q, std::size_t k, float max_distance_squared, const Vec3* points,
              const std::uint32_t* ids)
-      : q_(q), points_(points), ids_(ids), c_(k), max_d2_(max_distance_squared) {}
+      : PointKeys(q), points_(points), ids_(ids), c_(k), max_d2_(max_distance_squared) {}
 
-  [[nodiscard]] float key(const Vec3& lo, const Vec3& hi) const { return point_box_distance_squared(q_, lo, hi); }
   [[nodiscard]] float bound() const { return c_.full() ? c_.worst() : max_d2_; }
   [[nodiscard]] bool done() const { return false; }
   std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {
@@ -95,7 +110,6 @@ class KnnVisitor {
   std::vector<Neighbor> take() { return c_.take(); }
 
  private:
-  Vec3 q_;
   const Vec3* points_;
   const std::uint32_t* ids_;
   Candidates c_;
@@ -103,11 +117,10 @@ class KnnVisitor {
 };
 
 /// Every point with squared distance <= r2 (the bound never changes).
-class RadiusVisitor {
+class RadiusVisitor : public PointKeys {
  public:
   RadiusVisitor(const Vec3& q, float r2, const Vec3* points, const std::uint32_t* ids)
-      : q_(q), r2_(r2), points_(points), ids_(ids) {}
-  [[nodiscard]] float key(const Vec3& lo, const Vec3& hi) const { return point_box_distance_squared(q_, lo, hi); }
+      : PointKeys(q), r2_(r2), points_(points), ids_(ids) {}
   [[nodiscard]] float bound() const { return r2_; }
   [[nodiscard]] bool done() const { return false; }
   std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {
@@ -123,7 +136,6 @@ class RadiusVisitor {
   }
 
  private:
-  Vec3 q_;
   float r2_;
   const Vec3* points_;
   const std::uint32_t* ids_;
@@ -145,15 +157,14 @@ struct ClosestPoint {
 /// is the best distance so far rounded to float and widened by a few ulps, so the box of the best
 /// triangle is never culled by rounding (the trail's guarantee). Equal distances keep the lowest
 /// primitive index.
-class ClosestPointVisitor {
+class ClosestPointVisitor : public PointKeys {
  public:
   ClosestPointVisitor(const Vec3& q, double max_distance_squared, const LeafTriangle* tris,
                       const std::uint32_t* prims)
-      : q_(q), qd_(q.cast<double>()), tris_(tris), prims_(prims) {
+      : PointKeys(q), qd_(q.cast<double>()), tris_(tris), prims_(prims) {
     best_.distance_squared = max_distance_squared;
     bound_ = widen(max_distance_squared);
   }
-  [[nodiscard]] float key(const Vec3& lo, const Vec3& hi) const { return point_box_distance_squared(q_, lo, hi); }
   [[nodiscard]] float bound() const { return bound_; }
   [[nodiscard]] bool done() const { return false; }
   std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {
@@ -179,7 +190,6 @@ class ClosestPointVisitor {
       return std::numeric_limits<float>::infinity();
     return static_cast<float>(d2) * (1.0f + 8.0f * gamma_bound(3));
   }
-  Vec3 q_;
   Eigen::Vector3d qd_;
   const LeafTriangle* tris_;
   const std::uint32_t* prims_;

@@ -4,6 +4,7 @@
 #include <limits>
 
 #include "trailbvh/geometry/ray.hpp"
+#include "trailbvh/geometry/wide_box.hpp"
 #include "trailbvh/geometry/triangle.hpp"
 
 namespace trailbvh {
@@ -28,15 +29,29 @@ namespace detail {
 inline float ray_cull_bound(float t) { return t * (1.0f + 4.0f * gamma_bound(3)); }
 }  // namespace detail
 
+/// The ordering keys of every ray query: the entry distance into a box (one box, or all the
+/// boxes of a wide node at once), which does not depend on the current tmax.
+class RayKeys {
+ public:
+  explicit RayKeys(const RayData& ray) : ray_(ray) {}
+  [[nodiscard]] float key(const Vec3& lo, const Vec3& hi) const { return ray_box_entry(ray_, lo, hi); }
+  template <int N>
+  void keys(const float (&lo)[3][N], const float (&hi)[3][N], float* out) const {
+    ray_box_entries<N>(ray_, lo, hi, out);
+  }
+
+ protected:
+  RayData ray_;
+};
+
 /// Closest hit: the hit of smallest t in [tmin, tmax]; equal t keeps the lowest primitive index.
-class ClosestHitVisitor {
+class ClosestHitVisitor : public RayKeys {
  public:
   ClosestHitVisitor(const RayData& ray, const LeafTriangle* tris, const std::uint32_t* prims)
-      : ray_(ray), tris_(tris), prims_(prims), bound_(detail::ray_cull_bound(ray.tmax)) {
+      : RayKeys(ray), tris_(tris), prims_(prims), bound_(detail::ray_cull_bound(ray.tmax)) {
     hit_.t = ray.tmax;
   }
 
-  [[nodiscard]] float key(const Vec3& lo, const Vec3& hi) const { return ray_box_entry(ray_, lo, hi); }
   [[nodiscard]] float bound() const { return bound_; }
   [[nodiscard]] bool done() const { return false; }
 
@@ -57,7 +72,6 @@ class ClosestHitVisitor {
   [[nodiscard]] const Hit& hit() const { return hit_; }
 
  private:
-  RayData ray_;
   const LeafTriangle* tris_;
   const std::uint32_t* prims_;
   Hit hit_;
@@ -65,12 +79,11 @@ class ClosestHitVisitor {
 };
 
 /// Any hit: is there a hit with t in [tmin, tmax]? Stops at the first one found.
-class AnyHitVisitor {
+class AnyHitVisitor : public RayKeys {
  public:
   AnyHitVisitor(const RayData& ray, const LeafTriangle* tris)
-      : ray_(ray), tris_(tris), bound_(detail::ray_cull_bound(ray.tmax)) {}
+      : RayKeys(ray), tris_(tris), bound_(detail::ray_cull_bound(ray.tmax)) {}
 
-  [[nodiscard]] float key(const Vec3& lo, const Vec3& hi) const { return ray_box_entry(ray_, lo, hi); }
   [[nodiscard]] float bound() const { return bound_; }
   [[nodiscard]] bool done() const { return found_; }
 
@@ -88,7 +101,6 @@ class AnyHitVisitor {
   [[nodiscard]] bool found() const { return found_; }
 
  private:
-  RayData ray_;
   const LeafTriangle* tris_;
   float bound_;
   bool found_ = false;

@@ -10,12 +10,13 @@ namespace trailbvh {
 /// A box is culled when its key is not <= the visitor's bound. NaN keys are always culled.
 inline bool culled(float key, float bound) { return !(key <= bound); }
 
-/// The sorted, non-culled children of an inner node: ascending key, ties by child index.
+/// The sorted, non-culled children of an inner node: ascending key, ties by child slot.
 template <class NodeId, int Arity>
 struct Children {
   int count = 0;
   NodeId id[Arity];
   float key[Arity];
+  int slot[Arity];  ///< the child's slot in its node (what the 2-bit trail records)
 };
 
 /// What a query tells the engine.
@@ -62,13 +63,19 @@ concept TraversalTree = requires(const T& t, typename T::NodeId n) {
 ///  - finish(node, bound, observer): the subtree last entered is finished; set `node` to the next
 ///    node to enter (from a stack, or the root on a restart) and return true, or return false when
 ///    the traversal is over.
+///  - kArity: the branching factor it is written for; kSteers and steer(): a policy that knows
+///    the way down on a restart without testing boxes (the 2-bit trail) returns the child slot to
+///    enter, or -1 to have the children tested as usual.
 template <class P, class NodeId, int Arity, class O>
 concept TraversalPolicy =
     requires(P& p, NodeId& n, const Children<NodeId, Arity>& ch, float bound, O& obs) {
       { P::kNone } -> std::convertible_to<NodeId>;
+      requires P::kArity == Arity;
+      { P::kSteers } -> std::convertible_to<bool>;
       p.begin(n);
       { p.descend(ch, obs) } -> std::same_as<NodeId>;
       { p.finish(n, bound, obs) } -> std::same_as<bool>;
+      { p.steer() } -> std::same_as<int>;
     };
 
 }  // namespace trailbvh

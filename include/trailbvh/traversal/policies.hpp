@@ -17,6 +17,8 @@ template <int Arity, class NodeId = std::uint32_t>
 class FullStackPolicy {
  public:
   static constexpr NodeId kNone = std::numeric_limits<NodeId>::max();
+  static constexpr int kArity = Arity;
+  static constexpr bool kSteers = false;
   static constexpr int kCapacity = (Arity - 1) * kMaxTrailDepth + 1;
   static constexpr const char* name() { return "stack"; }
   /// Bytes of traversal state a query keeps (the stack at its deepest is what matters; this is
@@ -24,6 +26,7 @@ class FullStackPolicy {
   static constexpr std::size_t state_bytes() { return sizeof(Entry) * kCapacity; }
 
   void begin(NodeId) { size_ = 0; }
+  static int steer() { return -1; }
 
   template <class O>
   NodeId descend(const Children<NodeId, Arity>& ch, O& obs) {
@@ -74,24 +77,48 @@ class FullStackPolicy {
 /// it is the next sibling: a culled one ends its node (set "last", advance again), otherwise it is
 /// entered. An empty stack means a restart from the root: the stack only ever holds the top of
 /// what a full stack would hold, so when the next sibling is not on top, nothing is.
-template <int Arity, int StackSize, class NodeId = std::uint32_t, bool FixShrunkBound = true>
+///
+/// TwoBit (binary, stackless: the paper's "two bits per level"): a second register records, per
+/// level, the slot (0 or 1) of the child the path went through. On a restart the levels above the
+/// pop level follow it without testing any box — the child we are inside is never culled — and
+/// only the pop level and below are tested as usual.
+template <int Arity, int StackSize, class NodeId = std::uint32_t, bool FixShrunkBound = true,
+          bool TwoBit = false>
 class TrailPolicy {
+  static_assert(!TwoBit || (Arity == 2 && StackSize == 0), "the 2-bit trail is for stackless binary traversal");
+
  public:
   using Code = TrailCode<kTrailBits<Arity>>;
   using Word = typename Code::Word;
   static constexpr NodeId kNone = std::numeric_limits<NodeId>::max();
+  static constexpr int kArity = Arity;
+  static constexpr bool kSteers = TwoBit;
   static constexpr int kStackSize = StackSize;
-  static constexpr const char* name() { return StackSize == 0 ? "trail" : "short"; }
+  static constexpr const char* name() { return TwoBit ? "trail2" : StackSize == 0 ? "trail" : "short"; }
   static constexpr std::size_t state_bytes() {
-    return 3 * sizeof(Word) + StackSize * sizeof(Entry) + (StackSize ? 2 * sizeof(std::uint32_t) : 0);
+    return (TwoBit ? 4 : 3) * sizeof(Word) + StackSize * sizeof(Entry) +
+           (StackSize ? 2 * sizeof(std::uint32_t) : 0);
   }
 
   void begin(NodeId root) {
     root_ = root;
     trail_ = 0;
+    path_ = 0;
     level_ = Code::root_level();
-    pop_ = 0;
+    pop_ = Code::kSentinel;  // no pop level yet: nothing is steered, no node is at it
     if constexpr (StackSize > 0) size_ = 0;
+  }
+
+  /// 2-bit trail: on the restart path (above the pop level) the recorded slot; else -1.
+  int steer() {
+    if constexpr (TwoBit) {
+      const Word cl = Code::child_level(level_);
+      if (cl > pop_) {
+        level_ = cl;
+        return (path_ & cl) ? 1 : 0;
+      }
+    }
+    return -1;
   }
 
   template <class O>
@@ -109,6 +136,7 @@ class TrailPolicy {
     }
     if (pick < 0) return kNone;
     if (pick == m - 1) Code::set_last(trail_, cl);
+    if constexpr (TwoBit) path_ = (path_ & ~cl) | (ch.slot[pick] ? cl : Word{0});
     if constexpr (StackSize > 0) {
       for (int i = m - 1; i > pick; --i) push(Entry{ch.id[i], ch.key[i], cl, i == m - 1}, obs);
     } else {
@@ -184,7 +212,7 @@ class TrailPolicy {
   void drop_top() { --size_; }
 
   NodeId root_{};
-  Word trail_ = 0, level_ = 0, pop_ = 0;
+  Word trail_ = 0, path_ = 0, level_ = 0, pop_ = 0;
   struct Empty {};
   [[no_unique_address]] std::conditional_t<(StackSize > 0), std::array<Entry, (StackSize > 0 ? StackSize : 1)>, Empty> ring_{};
   std::uint32_t head_ = 0, size_ = 0;
@@ -192,6 +220,7 @@ class TrailPolicy {
 
 template <int Arity>
 using StacklessTrail = TrailPolicy<Arity, 0>;
+using TwoBitTrail = TrailPolicy<2, 0, std::uint32_t, true, true>;
 template <int Arity, int N>
 using ShortStackTrail = TrailPolicy<Arity, N>;
 

@@ -6,33 +6,50 @@
 
 #include "trailbvh/error.hpp"
 #include "trailbvh/traversal/policies.hpp"
+#include "trailbvh/traversal/stats.hpp"
 
 namespace trailbvh {
 
-enum class Traversal { stack, short1, short2, short3, short4, short5, short6, short7, short8, trail };
+enum class Traversal { stack, short1, short2, short3, short4, short5, short6, short7, short8, trail, trail2 };
 
-inline constexpr std::array<Traversal, 10> kAllTraversals = {
+/// Every traversal, and those that apply to every arity (all but trail2, binary only).
+inline constexpr std::array<Traversal, 11> kAllTraversals = {
+    Traversal::stack,  Traversal::short1, Traversal::short2, Traversal::short3,
+    Traversal::short4, Traversal::short5, Traversal::short6, Traversal::short7,
+    Traversal::short8, Traversal::trail,  Traversal::trail2};
+inline constexpr std::array<Traversal, 10> kWideTraversals = {
     Traversal::stack,  Traversal::short1, Traversal::short2, Traversal::short3, Traversal::short4,
     Traversal::short5, Traversal::short6, Traversal::short7, Traversal::short8, Traversal::trail};
+
+inline bool applies(Traversal t, int arity) { return t != Traversal::trail2 || arity == 2; }
 
 inline std::string to_string(Traversal t) {
   if (t == Traversal::stack) return "stack";
   if (t == Traversal::trail) return "trail";
+  if (t == Traversal::trail2) return "trail2";
   return "short" + std::to_string(static_cast<int>(t));
 }
 
-/// Parses "stack", "short1" ... "short8" or "trail"; anything else throws InvalidInput.
+/// Parses "stack", "short1" ... "short8", "trail" or "trail2"; anything else throws InvalidInput.
 inline Traversal parse_traversal(std::string_view s) {
   for (Traversal t : kAllTraversals)
     if (s == to_string(t)) return t;
   throw InvalidInput("unknown traversal '" + std::string(s) +
-                     "' (expected stack, short1 ... short8 or trail)");
+                     "' (expected stack, short1 ... short8, trail or trail2)");
 }
 
-/// Calls f(policy) with a default-constructed policy object of the chosen kind.
+/// Calls f(policy) with a default-constructed policy object of the chosen kind. trail2 on a
+/// wide tree throws InvalidInput.
 template <int Arity, class F>
 decltype(auto) with_policy(Traversal t, F&& f) {
   switch (t) {
+    case Traversal::trail2:
+      if constexpr (Arity == 2) {
+        return f(TwoBitTrail{});
+      } else {
+        throw InvalidInput("traversal 'trail2' (the 2-bit trail) applies to binary trees only, not arity " +
+                           std::to_string(Arity));
+      }
     case Traversal::stack: return f(FullStackPolicy<Arity>{});
     case Traversal::short1: return f(TrailPolicy<Arity, 1>{});
     case Traversal::short2: return f(TrailPolicy<Arity, 2>{});

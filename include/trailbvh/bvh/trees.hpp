@@ -1,0 +1,66 @@
+#pragma once
+// The trees of one index: the binary SAH tree, and the 4- or 8-wide tree collapsed from it when
+// BuildOptions::arity asks for one. Both share one primitive order.
+#include <span>
+#include <string>
+#include <type_traits>
+
+#include "trailbvh/bvh/build.hpp"
+#include "trailbvh/bvh/wide_bvh.hpp"
+#include "trailbvh/error.hpp"
+#include "trailbvh/traversal/select.hpp"
+
+namespace trailbvh {
+
+class Trees {
+ public:
+  Trees() = default;
+  Trees(std::span<const Box> bounds, std::span<const Vec3> centroids, const BuildOptions& o) : arity_(o.arity) {
+    if (o.arity != 2 && o.arity != 4 && o.arity != 8)
+      throw InvalidInput("arity must be 2, 4 or 8 (got " + std::to_string(o.arity) + ")");
+    binary_ = build_bvh(bounds, centroids, o);
+    if (o.arity == 4) wide4_ = collapse<4>(binary_);
+    if (o.arity == 8) wide8_ = collapse<8>(binary_);
+  }
+
+  /// The arity queries use unless a policy type says otherwise.
+  [[nodiscard]] int arity() const { return arity_; }
+  [[nodiscard]] const Bvh& binary() const { return binary_; }
+  /// The tree of arity N: the binary one always, a wide one when it was built.
+  template <int N>
+  [[nodiscard]] const auto& get() const {
+    if constexpr (N == 2) {
+      return binary_;
+    } else {
+      static_assert(N == 4 || N == 8, "arity must be 2, 4 or 8");
+      if (arity_ != N)
+        throw InvalidInput("this index has no " + std::to_string(N) + "-wide tree (built with arity " +
+                           std::to_string(arity_) + ")");
+      if constexpr (N == 4) return wide4_; else return wide8_;
+    }
+  }
+  /// f(tree) for the tree of the built arity.
+  template <class F>
+  decltype(auto) visit(F&& f) const {
+    if (arity_ == 4) return f(wide4_);
+    if (arity_ == 8) return f(wide8_);
+    return f(binary_);
+  }
+  /// Runs q(tree, policy, observer) on the built arity's tree under the chosen traversal,
+  /// counting into *stats when given (see run_query).
+  template <class Q>
+  decltype(auto) query(Traversal t, TraversalStats* stats, Q&& q) const {
+    return visit([&](const auto& tree) {
+      constexpr int arity = std::remove_cvref_t<decltype(tree)>::arity;
+      return run_query<arity>(t, stats, [&](auto& policy, auto& obs) { return q(tree, policy, obs); });
+    });
+  }
+
+ private:
+  int arity_ = 2;
+  Bvh binary_;
+  WideBvh<4> wide4_;
+  WideBvh<8> wide8_;
+};
+
+}  // namespace trailbvh

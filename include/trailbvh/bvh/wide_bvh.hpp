@@ -1,0 +1,64 @@
+#pragma once
+// 4- and 8-wide BVHs, collapsed from the binary SAH tree.
+//
+// Layout: an inner node stores its children's boxes structure-of-arrays (lo[axis][slot],
+// hi[axis][slot]), so one node test handles every child at once (traversal/simd.hpp), and a
+// child reference per slot. A reference with the high bit set names a leaf (an index into
+// `leaves`: a range of leaf positions, as in the binary tree, whose primitive order it shares).
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include "trailbvh/bvh/bvh.hpp"
+#include "trailbvh/traversal/trail.hpp"
+
+namespace trailbvh {
+
+template <int N>
+struct alignas(32) WideNode {
+  static_assert(N == 4 || N == 8);
+  float lo[3][N];
+  float hi[3][N];
+  std::uint32_t child[N];
+  std::uint32_t count;  ///< slots in use: 2 .. N; the rest hold empty boxes
+};
+
+struct WideLeaf {
+  std::uint32_t first, count;
+};
+
+template <int N>
+class WideBvh {
+ public:
+  static constexpr int arity = N;
+  using NodeId = std::uint32_t;
+  static constexpr NodeId kLeafBit = 0x80000000u;
+  /// Deepest inner level the N-ary trail register can hold (31 for N = 4, 21 for N = 8); leaves
+  /// may sit one level deeper.
+  static constexpr int kMaxDepth = TrailCode<kTrailBits<N>>::kLevels;
+
+  std::vector<WideNode<N>> nodes;
+  std::vector<WideLeaf> leaves;
+  Box root_box;
+  NodeId root_ref = 0;
+  int depth = 0;  ///< depth of the deepest leaf (root alone: 0)
+
+  [[nodiscard]] bool empty() const { return nodes.empty() && leaves.empty(); }
+  [[nodiscard]] NodeId root() const { return root_ref; }
+  [[nodiscard]] static bool is_leaf(NodeId id) { return (id & kLeafBit) != 0; }
+  [[nodiscard]] const WideLeaf& leaf(NodeId id) const { return leaves[id & ~kLeafBit]; }
+  [[nodiscard]] const WideNode<N>& node(NodeId id) const { return nodes[id]; }
+};
+
+/// Collapses a binary BVH into an N-wide one: each wide node starts from a binary node's two
+/// children and repeatedly pulls in the inner child of largest surface area until it holds N.
+/// Where that would leave a child too tall for the N-ary trail's depth limit, the node takes
+/// whole binary levels instead, which shortens every path by log2(N) levels per wide level; a
+/// binary tree of depth <= 62 always fits (62 <= 2 * 31 and <= 3 * 21).
+template <int N>
+WideBvh<N> collapse(const Bvh& binary);
+
+extern template WideBvh<4> collapse<4>(const Bvh&);
+extern template WideBvh<8> collapse<8>(const Bvh&);
+
+}  // namespace trailbvh

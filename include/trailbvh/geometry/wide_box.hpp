@@ -1,0 +1,164 @@
+#pragma once
+// One test for all the children of a wide node: ray entry distances and squared point-box
+// distances over N structure-of-arrays boxes.
+//
+// The SSE (4 lanes) and AVX (8 lanes) versions perform exactly the scalar operations of
+// ray_box_entry and point_box_distance_squared, in the same order, with the same selections
+// (compare-and-select, never fused multiply-add), so every lane equals the scalar result bit for
+// bit (tests/test_wide.cpp checks it). Which version is built is decided at compile time:
+// TRAILBVH_PORTABLE forces the portable loops; otherwise SSE is used where the compiler targets
+// it (every x86-64), AVX for 8 lanes where it targets AVX (CMake: TRAILBVH_SIMD).
+#include <limits>
+
+#include "trailbvh/geometry/distance.hpp"
+#include "trailbvh/geometry/ray.hpp"
+
+#if !defined(TRAILBVH_PORTABLE) && (defined(__SSE2__) || defined(_M_X64))
+#include <immintrin.h>
+#define TRAILBVH_USE_SSE 1
+#if defined(__AVX__)
+#define TRAILBVH_USE_AVX 1
+#endif
+#endif
+
+namespace trailbvh {
+
+/// Which lane implementation this build uses: "avx", "sse" or "portable".
+inline constexpr const char* simd_name() {
+#if defined(TRAILBVH_USE_AVX)
+  return "avx";
+#elif defined(TRAILBVH_USE_SSE)
+  return "sse";
+#else
+  return "portable";
+#endif
+}
+
+template <int N>
+inline void ray_box_entries_portable(const RayData& r, const float (&lo)[3][N], const float (&hi)[3][N],
+                                     float* out) {
+  for (int i = 0; i < N; ++i)
+    out[i] = ray_box_entry(r, Vec3(lo[0][i], lo[1][i], lo[2][i]), Vec3(hi[0][i], hi[1][i], hi[2][i]));
+}
+
+template <int N>
+inline void point_box_distances_portable(const Vec3& q, const float (&lo)[3][N], const float (&hi)[3][N],
+                                         float* out) {
+  for (int i = 0; i < N; ++i)
+    out[i] = point_box_distance_squared(q, Vec3(lo[0][i], lo[1][i], lo[2][i]), Vec3(hi[0][i], hi[1][i], hi[2][i]));
+}
+
+#if defined(TRAILBVH_USE_SSE)
+namespace simd {
+
+inline __m128 select(__m128 mask, __m128 a, __m128 b) {  // mask ? a : b
+  return _mm_or_ps(_mm_and_ps(mask, a), _mm_andnot_ps(mask, b));
+}
+
+// Four lanes starting at lane `at` of an N-wide node.
+inline void ray4(const RayData& r, const float* lo0, const float* lo1, const float* lo2, const float* hi0,
+                 const float* hi1, const float* hi2, float* out) {
+  const float* lo[3] = {lo0, lo1, lo2};
+  const float* hi[3] = {hi0, hi1, hi2};
+  __m128 t0 = _mm_set1_ps(r.tmin);
+  __m128 t1 = _mm_set1_ps(std::numeric_limits<float>::infinity());
+  const __m128 widen = _mm_set1_ps(1.0f + 2.0f * gamma_bound(3));
+  for (int a = 0; a < 3; ++a) {
+    const __m128 o = _mm_set1_ps(r.origin[a]), inv = _mm_set1_ps(r.inv_direction[a]);
+    const __m128 tn = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(lo[a]), o), inv);
+    const __m128 tf = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(hi[a]), o), inv);
+    const __m128 swap = _mm_cmpgt_ps(tn, tf);
+    const __m128 near = select(swap, tf, tn);
+    const __m128 far = _mm_mul_ps(select(swap, tn, tf), widen);
+    t0 = select(_mm_cmpgt_ps(near, t0), near, t0);
+    t1 = select(_mm_cmplt_ps(far, t1), far, t1);
+  }
+  _mm_storeu_ps(out, select(_mm_cmple_ps(t0, t1), t0, _mm_set1_ps(std::numeric_limits<float>::quiet_NaN())));
+}
+
+inline void point4(const Vec3& q, const float* lo0, const float* lo1, const float* lo2, const float* hi0,
+                   const float* hi1, const float* hi2, float* out) {
+  const float* lo[3] = {lo0, lo1, lo2};
+  const float* hi[3] = {hi0, hi1, hi2};
+  __m128 g[3];
+  for (int a = 0; a < 3; ++a) {
+    const __m128 qa = _mm_set1_ps(q[a]), l = _mm_loadu_ps(lo[a]), h = _mm_loadu_ps(hi[a]);
+    const __m128 below = _mm_cmplt_ps(qa, l), above = _mm_cmpgt_ps(qa, h);
+    g[a] = select(below, _mm_sub_ps(l, qa), select(above, _mm_sub_ps(qa, h), _mm_setzero_ps()));
+  }
+  _mm_storeu_ps(out, _mm_add_ps(_mm_add_ps(_mm_mul_ps(g[0], g[0]), _mm_mul_ps(g[1], g[1])), _mm_mul_ps(g[2], g[2])));
+}
+
+#if defined(TRAILBVH_USE_AVX)
+inline __m256 select(__m256 mask, __m256 a, __m256 b) {
+  return _mm256_or_ps(_mm256_and_ps(mask, a), _mm256_andnot_ps(mask, b));
+}
+
+inline void ray8(const RayData& r, const float (&lo)[3][8], const float (&hi)[3][8], float* out) {
+  __m256 t0 = _mm256_set1_ps(r.tmin);
+  __m256 t1 = _mm256_set1_ps(std::numeric_limits<float>::infinity());
+  const __m256 widen = _mm256_set1_ps(1.0f + 2.0f * gamma_bound(3));
+  for (int a = 0; a < 3; ++a) {
+    const __m256 o = _mm256_set1_ps(r.origin[a]), inv = _mm256_set1_ps(r.inv_direction[a]);
+    const __m256 tn = _mm256_mul_ps(_mm256_sub_ps(_mm256_loadu_ps(lo[a]), o), inv);
+    const __m256 tf = _mm256_mul_ps(_mm256_sub_ps(_mm256_loadu_ps(hi[a]), o), inv);
+    const __m256 swap = _mm256_cmp_ps(tn, tf, _CMP_GT_OQ);
+    const __m256 near = select(swap, tf, tn);
+    const __m256 far = _mm256_mul_ps(select(swap, tn, tf), widen);
+    t0 = select(_mm256_cmp_ps(near, t0, _CMP_GT_OQ), near, t0);
+    t1 = select(_mm256_cmp_ps(far, t1, _CMP_LT_OQ), far, t1);
+  }
+  _mm256_storeu_ps(out, select(_mm256_cmp_ps(t0, t1, _CMP_LE_OQ), t0,
+                               _mm256_set1_ps(std::numeric_limits<float>::quiet_NaN())));
+}
+
+inline void point8(const Vec3& q, const float (&lo)[3][8], const float (&hi)[3][8], float* out) {
+  __m256 g[3];
+  for (int a = 0; a < 3; ++a) {
+    const __m256 qa = _mm256_set1_ps(q[a]), l = _mm256_loadu_ps(lo[a]), h = _mm256_loadu_ps(hi[a]);
+    const __m256 below = _mm256_cmp_ps(qa, l, _CMP_LT_OQ), above = _mm256_cmp_ps(qa, h, _CMP_GT_OQ);
+    g[a] = select(below, _mm256_sub_ps(l, qa), select(above, _mm256_sub_ps(qa, h), _mm256_setzero_ps()));
+  }
+  _mm256_storeu_ps(out, _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(g[0], g[0]), _mm256_mul_ps(g[1], g[1])),
+                                      _mm256_mul_ps(g[2], g[2])));
+}
+#endif
+
+}  // namespace simd
+#endif
+
+/// Ray entry distance into each of N boxes (NaN: missed), as ray_box_entry computes it.
+template <int N>
+inline void ray_box_entries(const RayData& r, const float (&lo)[3][N], const float (&hi)[3][N], float* out) {
+#if defined(TRAILBVH_USE_AVX)
+  if constexpr (N == 8) {
+    simd::ray8(r, lo, hi, out);
+    return;
+  }
+#endif
+#if defined(TRAILBVH_USE_SSE)
+  for (int at = 0; at < N; at += 4)
+    simd::ray4(r, lo[0] + at, lo[1] + at, lo[2] + at, hi[0] + at, hi[1] + at, hi[2] + at, out + at);
+#else
+  ray_box_entries_portable<N>(r, lo, hi, out);
+#endif
+}
+
+/// Squared distance from q to each of N boxes, as point_box_distance_squared computes it.
+template <int N>
+inline void point_box_distances(const Vec3& q, const float (&lo)[3][N], const float (&hi)[3][N], float* out) {
+#if defined(TRAILBVH_USE_AVX)
+  if constexpr (N == 8) {
+    simd::point8(q, lo, hi, out);
+    return;
+  }
+#endif
+#if defined(TRAILBVH_USE_SSE)
+  for (int at = 0; at < N; at += 4)
+    simd::point4(q, lo[0] + at, lo[1] + at, lo[2] + at, hi[0] + at, hi[1] + at, hi[2] + at, out + at);
+#else
+  point_box_distances_portable<N>(q, lo, hi, out);
+#endif
+}
+
+}  // namespace trailbvh

@@ -1,0 +1,122 @@
+#include <algorithm>
+#include <limits>
+
+#include "trailbvh/bvh/wide_bvh.hpp"
+#include "trailbvh/error.hpp"
+
+namespace trailbvh {
+namespace {
+
+template <int N>
+class Collapser {
+ public:
+  explicit Collapser(const Bvh& b) : b_(b), height_(b.nodes.size(), 0) {
+    // Heights bottom-up: children always come after their parent in the flat array.
+    for (std::size_t i = b.nodes.size(); i-- > 0;) {
+      const BvhNode& n = b.nodes[i];
+      if (!n.is_leaf()) height_[i] = 1 + std::max(height_[n.index], height_[n.index + 1]);
+    }
+  }
+
+  static constexpr int log2n = N == 4 ? 2 : 3;
+
+  // Builds the wide node for binary inner node `bin` at wide depth `w`; returns its reference.
+  std::uint32_t build(WideBvh<N>& out, std::uint32_t bin, int w) {
+    const BvhNode& n = b_.nodes[bin];
+    if (n.is_leaf()) return leaf_ref(out, n, w);
+    const int remaining = WideBvh<N>::kMaxDepth - w;  // wide inner levels left, this one included
+    std::vector<std::uint32_t> kids = {n.index, n.index + 1};
+    greedy(kids);
+    const bool fits = std::all_of(kids.begin(), kids.end(), [&](std::uint32_t c) {
+      return height_[c] <= log2n * (remaining - 1);
+    });
+    if (!fits) {
+      kids = {n.index, n.index + 1};
+      for (int level = 1; level < log2n; ++level) {  // whole binary levels
+        std::vector<std::uint32_t> next;
+        for (std::uint32_t c : kids) {
+          const BvhNode& cn = b_.nodes[c];
+          if (cn.is_leaf()) {
+            next.push_back(c);
+          } else {
+            next.push_back(cn.index);
+            next.push_back(cn.index + 1);
+          }
+        }
+        kids = next;
+      }
+    }
+    const auto id = static_cast<std::uint32_t>(out.nodes.size());
+    out.nodes.emplace_back();
+    WideNode<N> node{};
+    for (int a = 0; a < 3; ++a)
+      for (int s = 0; s < N; ++s) {
+        node.lo[a][s] = std::numeric_limits<float>::infinity();
+        node.hi[a][s] = -std::numeric_limits<float>::infinity();
+      }
+    node.count = static_cast<std::uint32_t>(kids.size());
+    for (std::size_t s = 0; s < kids.size(); ++s) {
+      const BvhNode& c = b_.nodes[kids[s]];
+      for (int a = 0; a < 3; ++a) {
+        node.lo[a][s] = c.lo[a];
+        node.hi[a][s] = c.hi[a];
+      }
+      node.child[s] = build(out, kids[s], w + 1);
+    }
+    for (std::size_t s = kids.size(); s < N; ++s) node.child[s] = 0;
+    out.nodes[id] = node;
+    return id;
+  }
+
+ private:
+  std::uint32_t leaf_ref(WideBvh<N>& out, const BvhNode& n, int w) {
+    out.depth = std::max(out.depth, w);
+    out.leaves.push_back({n.index, n.count});
+    return static_cast<std::uint32_t>(out.leaves.size() - 1) | WideBvh<N>::kLeafBit;
+  }
+
+  // Pull in the inner child of largest surface area while there is room (in place, so the
+  // order stays that of the binary tree).
+  void greedy(std::vector<std::uint32_t>& kids) const {
+    while (kids.size() < static_cast<std::size_t>(N)) {
+      int best = -1;
+      float area = -1.0f;
+      for (std::size_t i = 0; i < kids.size(); ++i) {
+        const BvhNode& c = b_.nodes[kids[i]];
+        if (c.is_leaf()) continue;
+        const float a = c.box().half_area();
+        if (a > area) {
+          area = a;
+          best = static_cast<int>(i);
+        }
+      }
+      if (best < 0) return;
+      const BvhNode& c = b_.nodes[kids[static_cast<std::size_t>(best)]];
+      kids[static_cast<std::size_t>(best)] = c.index;
+      kids.insert(kids.begin() + best + 1, c.index + 1);
+    }
+  }
+
+  const Bvh& b_;
+  std::vector<int> height_;
+};
+
+}  // namespace
+
+template <int N>
+WideBvh<N> collapse(const Bvh& binary) {
+  WideBvh<N> out;
+  if (binary.empty()) return out;
+  if (binary.depth > kMaxTrailDepth) throw InvalidInput("collapse: binary tree deeper than the trail allows");
+  out.root_box = binary.nodes[0].box();
+  out.nodes.reserve(binary.nodes.size() / 2);
+  Collapser<N> c(binary);
+  out.root_ref = c.build(out, 0, 0);
+  if (WideBvh<N>::is_leaf(out.root_ref)) out.depth = 0;
+  return out;
+}
+
+template WideBvh<4> collapse<4>(const Bvh&);
+template WideBvh<8> collapse<8>(const Bvh&);
+
+}  // namespace trailbvh

@@ -1,0 +1,380 @@
+// Wide trees (4 and 8 children) and the 2-bit trail: the SIMD node test against the scalar one,
+// collapsed trees, and the matrix {arity 2, 4, 8} x {stack, short 1, 3, 5, trail, trail2 (binary)}
+// x {closest hit, any hit, closest point, kNN, radius} against brute force, no leaf twice.
+#include <gtest/gtest.h>
+
+#include <functional>
+#include <map>
+
+#include "trailbvh/bvh/wide_bvh.hpp"
+#include "trailbvh/error.hpp"
+#include "trailbvh/mesh_bvh.hpp"
+#include "trailbvh/point_bvh.hpp"
+#include "trailbvh/random.hpp"
+#include "trailbvh/scene/procedural.hpp"
+
+using namespace trailbvh;
+
+namespace {
+
+struct LeafCounter : Stats {
+  std::map<std::uint32_t, int> leaves;
+  void enter(std::uint32_t node, bool leaf) {
+    Stats::enter(node, leaf);
+    if (leaf) ++leaves[node];
+  }
+  int max_leaf_visits() const {
+    int m = 0;
+    for (auto [n, c] : leaves) m = std::max(m, c);
+    return m;
+  }
+};
+
+bool same_bits(float a, float b) { return (std::isnan(a) && std::isnan(b)) || std::memcmp(&a, &b, 4) == 0; }
+
+template <int N>
+void check_lanes(std::uint64_t seed) {
+  Rng rng(seed);
+  for (int trial = 0; trial < 3000; ++trial) {
+    WideNode<N> n{};
+    for (int s = 0; s < N; ++s) {
+      for (int a = 0; a < 3; ++a) {
+        float lo = std::round(rng.uniform(-4, 4) * 4) / 4, hi = lo + std::round(rng.uniform(0, 3) * 4) / 4;
+        if (trial % 7 == 0 && s == N - 1) {  // an empty slot
+          lo = std::numeric_limits<float>::infinity();
+          hi = -lo;
+        }
+        n.lo[a][s] = lo;
+        n.hi[a][s] = hi;
+      }
+    }
+    // Origins on slab planes and zero direction components produce the NaN cases.
+    Vec3 o(std::round(rng.uniform(-5, 5) * 4) / 4, std::round(rng.uniform(-5, 5) * 4) / 4, rng.uniform(-5, 5));
+    Vec3 d(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1));
+    if (trial % 3 == 0) d[static_cast<int>(rng.below(3))] = 0.0f;
+    if (d.isZero()) d.x() = 1.0f;
+    const RayData r(Ray(o, d, rng.uniform(0, 1)));
+    alignas(32) float a[N], b[N];
+    ray_box_entries<N>(r, n.lo, n.hi, a);
+    ray_box_entries_portable<N>(r, n.lo, n.hi, b);
+    for (int s = 0; s < N; ++s) ASSERT_TRUE(same_bits(a[s], b[s])) << "ray lane " << s << ": " << a[s] << " vs " << b[s];
+    point_box_distances<N>(o, n.lo, n.hi, a);
+    point_box_distances_portable<N>(o, n.lo, n.hi, b);
+    for (int s = 0; s < N; ++s) ASSERT_TRUE(same_bits(a[s], b[s])) << "point lane " << s;
+  }
+}
+
+template <int N>
+void check_collapsed(const Bvh& bin, const WideBvh<N>& w) {
+  ASSERT_FALSE(w.empty());
+  std::vector<int> seen(bin.prim_index.size(), 0);
+  int deepest = 0;
+  std::function<void(std::uint32_t, int, const Box&)> walk = [&](std::uint32_t id, int depth, const Box& box) {
+    deepest = std::max(deepest, depth);
+    if (WideBvh<N>::is_leaf(id)) {
+      const WideLeaf& l = w.leaf(id);
+      for (std::uint32_t i = l.first; i < l.first + l.count; ++i) ++seen[i];
+      return;
+    }
+    ASSERT_LE(depth, WideBvh<N>::kMaxDepth - 1) << "an inner node below the trail's last level";
+    const WideNode<N>& n = w.nodes[id];
+    ASSERT_GE(n.count, 2u);
+    ASSERT_LE(n.count, static_cast<std::uint32_t>(N));
+    for (std::uint32_t s = 0; s < n.count; ++s) {
+      const Box c(Vec3(n.lo[0][s], n.lo[1][s], n.lo[2][s]), Vec3(n.hi[0][s], n.hi[1][s], n.hi[2][s]));
+      ASSERT_TRUE((c.min.array() >= box.min.array()).all() && (c.max.array() <= box.max.array()).all());
+      walk(n.child[s], depth + 1, c);
+    }
+  };
+  walk(w.root(), 0, w.root_box);
+  for (std::size_t i = 0; i < seen.size(); ++i) ASSERT_EQ(seen[i], 1) << "leaf position " << i;
+  EXPECT_EQ(w.depth, deepest);
+  EXPECT_LE(w.depth, WideBvh<N>::kMaxDepth);
+  EXPECT_LE(w.depth, bin.depth);
+}
+
+// Calls f(policy, name) for every policy of the matrix at arity A.
+template <int A, class F>
+void for_each_policy(F&& f) {
+  f(FullStackPolicy<A>{}, "stack");
+  f(TrailPolicy<A, 1>{}, "short1");
+  f(TrailPolicy<A, 3>{}, "short3");
+  f(TrailPolicy<A, 5>{}, "short5");
+  f(TrailPolicy<A, 0>{}, "trail");
+  if constexpr (A == 2) f(TwoBitTrail{}, "trail2");
+}
+
+Hit brute_hit(const TriangleMesh& m, const Ray& ray) {
+  const RayData r(ray);
+  Hit best;
+  best.t = ray.tmax;
+  for (std::size_t i = 0; i < m.size(); ++i) {
+    const auto& f = m.triangles[i];
+    const auto h = intersect_triangle(r, m.vertices[f[0]], m.vertices[f[1]], m.vertices[f[2]], best.t);
+    if (h && (h->t < best.t || best.prim < 0)) best = Hit{static_cast<std::int32_t>(i), h->t, h->u, h->v};
+  }
+  return best;
+}
+
+template <int A>
+void mesh_matrix(const TriangleMesh& m, const std::vector<Ray>& rays, const std::vector<Vec3>& queries) {
+  BuildOptions o;
+  o.arity = A;
+  const MeshBvh bvh(m, o);
+  ASSERT_EQ(bvh.arity(), A);
+  std::vector<Hit> hits;
+  std::vector<ClosestPoint> closest;
+  for (const Ray& r : rays) hits.push_back(brute_hit(m, r));
+  const MeshBvh reference(m);
+  for (const Vec3& q : queries) {
+    FullStackPolicy<2> p;
+    NoStats none;
+    closest.push_back(reference.closest_point(q, std::numeric_limits<double>::infinity(), p, none));
+  }
+  for_each_policy<A>([&](auto policy, const char* name) {
+    using P = decltype(policy);
+    for (std::size_t i = 0; i < rays.size(); ++i) {
+      P p;
+      LeafCounter c;
+      const Hit h = bvh.intersect(rays[i], p, c);
+      ASSERT_EQ(h.prim, hits[i].prim) << "arity " << A << " " << name << " ray " << i;
+      if (h) {
+        ASSERT_EQ(h.t, hits[i].t) << "arity " << A << " " << name << " ray " << i;
+      }
+      ASSERT_LE(c.max_leaf_visits(), 1) << "arity " << A << " " << name << " ray " << i;
+      P q;
+      LeafCounter d;
+      ASSERT_EQ(bvh.occluded(rays[i], q, d), bool(hits[i])) << "arity " << A << " " << name << " ray " << i;
+    }
+    for (std::size_t i = 0; i < queries.size(); ++i) {
+      P p;
+      LeafCounter c;
+      const ClosestPoint cp = bvh.closest_point(queries[i], std::numeric_limits<double>::infinity(), p, c);
+      ASSERT_EQ(cp.prim, closest[i].prim) << "arity " << A << " " << name << " query " << i;
+      ASSERT_EQ(cp.distance_squared, closest[i].distance_squared);
+      ASSERT_LE(c.max_leaf_visits(), 1) << "arity " << A << " " << name << " closest " << i;
+    }
+  });
+}
+
+std::vector<Neighbor> brute_knn(const std::vector<Vec3>& pts, const Vec3& q, std::size_t k, float max_d2) {
+  std::vector<Neighbor> all;
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    const float d2 = distance_squared(pts[i], q);
+    if (d2 <= max_d2) all.push_back({static_cast<std::uint32_t>(i), d2});
+  }
+  std::sort(all.begin(), all.end(), nearer);
+  if (all.size() > k) all.resize(k);
+  return all;
+}
+
+template <int A>
+void point_matrix(const std::vector<Vec3>& pts, const std::vector<Vec3>& queries, float radius,
+                  BuildOptions o = PointBvh::default_build_options()) {
+  o.arity = A;
+  const PointBvh bvh(pts, o);
+  const float inf = std::numeric_limits<float>::infinity();
+  const std::size_t ks[] = {1, 10, 50};
+  std::vector<std::vector<std::vector<Neighbor>>> knn_expected(queries.size());
+  std::vector<std::vector<Neighbor>> radius_expected;
+  for (std::size_t i = 0; i < queries.size(); ++i) {
+    for (std::size_t k : ks) knn_expected[i].push_back(brute_knn(pts, queries[i], k, inf));
+    radius_expected.push_back(brute_knn(pts, queries[i], pts.size(), radius * radius));
+  }
+  for_each_policy<A>([&](auto policy, const char* name) {
+    using P = decltype(policy);
+    for (std::size_t i = 0; i < queries.size(); ++i) {
+      for (std::size_t j = 0; j < 3; ++j) {
+        P p;
+        LeafCounter c;
+        const auto got = bvh.template knn<SortedCandidates>(queries[i], ks[j], inf, p, c);
+        ASSERT_EQ(got, knn_expected[i][j]) << "arity " << A << " " << name << " query " << i << " k " << ks[j];
+        ASSERT_LE(c.max_leaf_visits(), 1) << "arity " << A << " " << name << " kNN " << i;
+      }
+      P p;
+      LeafCounter c;
+      const auto got = bvh.radius(queries[i], radius * radius, p, c);
+      ASSERT_EQ(got, radius_expected[i]) << "arity " << A << " " << name;
+      ASSERT_LE(c.max_leaf_visits(), 1);
+    }
+  });
+}
+
+std::vector<Ray> some_rays(const TriangleMesh& m, std::uint64_t seed, int n) {
+  Rng rng(seed);
+  Box b;
+  for (const auto& v : m.vertices) b.extend(v);
+  std::vector<Ray> rays;
+  for (int i = 0; i < n; ++i) {
+    const Vec3 o(rng.uniform(b.min.x(), b.max.x()), rng.uniform(b.min.y(), b.max.y()), rng.uniform(b.min.z(), b.max.z()));
+    Vec3 d(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1));
+    if (i % 5 == 0) d = Vec3::Zero(), d[static_cast<int>(rng.below(3))] = 1.0f;
+    if (d.isZero()) d.x() = 1;
+    rays.emplace_back(o, d);
+  }
+  return rays;
+}
+
+// Point i of the chain tree: on a line, 1 apart.
+Vec3 chain_point(std::uint32_t i) { return Vec3(static_cast<float>(i), 0.0f, 0.0f); }
+
+// A binary tree as deep as the trail allows: inner node d holds leaf d (one point) and the
+// chain of the points after it; 62 inner levels, 63 points.
+Bvh chain_bvh() {
+  Bvh b;
+  const std::uint32_t n = kMaxTrailDepth + 1;
+  for (std::uint32_t i = 0; i < n; ++i) b.prim_index.push_back(i);
+  b.nodes.resize(1);
+  std::uint32_t inner = 0;
+  for (std::uint32_t d = 0; d + 1 < n; ++d) {
+    const auto c = static_cast<std::uint32_t>(b.nodes.size());
+    b.nodes.resize(b.nodes.size() + 2);
+    b.nodes[inner] = BvhNode{chain_point(d), c, chain_point(n - 1), 0};
+    b.nodes[c] = BvhNode{chain_point(d), d, chain_point(d), 1};
+    inner = c + 1;
+  }
+  b.nodes[inner] = BvhNode{chain_point(n - 1), n - 1, chain_point(n - 1), 1};
+  b.depth = kMaxTrailDepth;
+  return b;
+}
+
+}  // namespace
+
+TEST(Wide, SimdLanesEqualTheScalarTest) {
+  check_lanes<4>(1);
+  check_lanes<8>(2);
+  std::printf("lane implementation: %s\n", simd_name());
+}
+
+TEST(Wide, CollapsedTreesAreValidAndFitTheTrail) {
+  const TriangleMesh m = scene::random_triangles(30000, 3, 0.02f);
+  std::vector<Box> bounds;
+  std::vector<Vec3> centroids;
+  for (const auto& t : m.triangles) {
+    Box b;
+    for (auto i : t) b.extend(m.vertices[i]);
+    bounds.push_back(b);
+    centroids.push_back(b.center());
+  }
+  const Bvh bin = build_bvh(bounds, centroids, {});
+  check_collapsed(bin, collapse<4>(bin));
+  check_collapsed(bin, collapse<8>(bin));
+  EXPECT_LT(collapse<4>(bin).nodes.size(), bin.nodes.size() / 2);
+  // The deepest binary tree the trail allows: a hand-made chain of 62 inner levels.
+  const Bvh deep = chain_bvh();
+  ASSERT_EQ(deep.depth, kMaxTrailDepth);
+  check_collapsed(deep, collapse<4>(deep));
+  check_collapsed(deep, collapse<8>(deep));
+}
+
+TEST(Wide, MatrixOnMeshes) {
+  const TriangleMesh m = scene::demo_scene();
+  const auto rays = some_rays(m, 4, 300);
+  Rng rng(5);
+  std::vector<Vec3> qs;
+  for (int i = 0; i < 100; ++i) qs.emplace_back(rng.uniform(-1.1f, 1.1f), rng.uniform(-1.1f, 1.1f), rng.uniform(-1.1f, 1.1f));
+  mesh_matrix<2>(m, rays, qs);
+  mesh_matrix<4>(m, rays, qs);
+  mesh_matrix<8>(m, rays, qs);
+}
+
+TEST(Wide, MatrixOnPointSets) {
+  for (auto d : {scene::PointDistribution::clustered, scene::PointDistribution::duplicates}) {
+    const auto pts = scene::points(d, 20000, 6);
+    const auto qs = scene::points(scene::PointDistribution::uniform, 40, 7);
+    point_matrix<2>(pts, qs, 0.02f);
+    point_matrix<4>(pts, qs, 0.02f);
+    point_matrix<8>(pts, qs, 0.02f);
+  }
+}
+
+TEST(Wide, TraversalOnTheDeepestTrees) {
+  // The 62-level chain, collapsed to 4 and 8 children (31 and 21 levels): kNN under the stackless
+  // trail and a short stack equals brute force, with no leaf twice.
+  const Bvh deep = chain_bvh();
+  const auto w4 = collapse<4>(deep);
+  const auto w8 = collapse<8>(deep);
+  std::vector<Vec3> pts;  // leaf order = point order here
+  for (std::uint32_t i = 0; i < deep.prim_index.size(); ++i) pts.push_back(chain_point(i));
+  const float inf = std::numeric_limits<float>::infinity();
+  auto run = [&](const auto& tree, auto policy, const Vec3& q, std::size_t k) {
+    KnnVisitor<SortedCandidates> v(q, k, inf, pts.data(), deep.prim_index.data());
+    LeafCounter c;
+    traverse(tree, v, policy, c);
+    EXPECT_LE(c.max_leaf_visits(), 1);
+    return v.take();
+  };
+  for (std::uint32_t i = 0; i < pts.size(); i += 4) {
+    const Vec3 q = chain_point(i) + Vec3(0.3f, 0.2f, 0);
+    for (std::size_t k : {1u, 5u}) {
+      const auto expect = brute_knn(pts, q, k, inf);
+      ASSERT_EQ(run(deep, TrailPolicy<2, 0>{}, q, k), expect) << i;
+      ASSERT_EQ(run(deep, TwoBitTrail{}, q, k), expect) << i;
+      ASSERT_EQ(run(w4, TrailPolicy<4, 0>{}, q, k), expect) << i;
+      ASSERT_EQ(run(w4, TrailPolicy<4, 2>{}, q, k), expect) << i;
+      ASSERT_EQ(run(w8, TrailPolicy<8, 0>{}, q, k), expect) << i;
+      ASSERT_EQ(run(w8, TrailPolicy<8, 3>{}, q, k), expect) << i;
+    }
+  }
+}
+
+TEST(Wide, RuntimeArityAndTraversalSelection) {
+  const TriangleMesh m = scene::demo_scene();
+  const auto rays = some_rays(m, 9, 100);
+  const MeshBvh ref(m);
+  for (int arity : {2, 4, 8}) {
+    BuildOptions o;
+    o.arity = arity;
+    const MeshBvh bvh(m, o);
+    for (Traversal t : kAllTraversals) {
+      if (!applies(t, arity)) {
+        EXPECT_THROW((void)bvh.intersect(rays[0], t), InvalidInput);
+        continue;
+      }
+      TraversalStats s;
+      for (const Ray& r : rays) ASSERT_EQ(bvh.intersect(r, t, &s).prim, ref.intersect(r, Traversal::stack).prim);
+      // A node test is `arity` box tests, plus one for the root per query; the 2-bit trail skips some.
+      const std::uint64_t tested = s.queries + static_cast<std::uint64_t>(arity) * (s.nodes_visited - s.leaves_visited);
+      if (t == Traversal::trail2) {
+        EXPECT_LT(s.box_tests, tested);
+      } else {
+        EXPECT_EQ(s.box_tests, tested) << to_string(t);
+      }
+    }
+  }
+  BuildOptions bad;
+  bad.arity = 3;
+  EXPECT_THROW(MeshBvh(m, bad), InvalidInput);
+  // A policy of another arity than the one built is an error, not a crash.
+  const MeshBvh two(m);
+  TrailPolicy<4, 0> p4;
+  NoStats none;
+  EXPECT_THROW((void)two.intersect(rays[0], p4, none), InvalidInput);
+}
+
+TEST(Wide, TwoBitTrailSavesBoxTestsWithTheSameResults) {
+  const auto pts = scene::points(scene::PointDistribution::clustered, 50000, 11);
+  const PointBvh bvh(pts);
+  const auto qs = scene::points(scene::PointDistribution::uniform, 300, 12);
+  TraversalStats one, two;
+  for (const Vec3& q : qs) {
+    KnnOptions a, b;
+    a.traversal = Traversal::trail;
+    b.traversal = Traversal::trail2;
+    a.stats = &one;
+    b.stats = &two;
+    ASSERT_EQ(bvh.knn(q, 20, a), bvh.knn(q, 20, b));
+  }
+  EXPECT_LT(two.box_tests, one.box_tests);
+  EXPECT_EQ(two.leaves_visited, one.leaves_visited);
+  // It may restart more: on the restart path it no longer sees that a sibling was culled since,
+  // which the 1-bit trail records at once (TRAILS.md, "Two bits per level").
+  EXPECT_GE(two.restarts, one.restarts);
+  const TriangleMesh m = scene::demo_scene();
+  const MeshBvh mb(m);
+  TraversalStats r1, r2;
+  for (const Ray& r : some_rays(m, 13, 500)) ASSERT_EQ(mb.intersect(r, Traversal::trail, &r1).prim, mb.intersect(r, Traversal::trail2, &r2).prim);
+  EXPECT_LT(r2.box_tests, r1.box_tests);
+  std::printf("box tests, 2-bit / 1-bit trail: kNN %.3f, rays %.3f\n", double(two.box_tests) / double(one.box_tests),
+              double(r2.box_tests) / double(r1.box_tests));
+}
