@@ -10,6 +10,7 @@
 #include "trailbvh/point_bvh.hpp"
 #include "trailbvh/random.hpp"
 #include "trailbvh/scene/procedural.hpp"
+#include "test_util.hpp"
 
 using namespace trailbvh;
 using scene::PointDistribution;
@@ -20,18 +21,7 @@ constexpr PointDistribution kAllDistributions[] = {
     PointDistribution::uniform,    PointDistribution::clustered,  PointDistribution::planar,
     PointDistribution::collinear,  PointDistribution::duplicates, PointDistribution::far_from_origin};
 
-std::vector<Neighbor> brute_knn(const std::vector<Vec3>& pts, const Vec3& q, std::size_t k,
-                                float max_d2 = std::numeric_limits<float>::infinity()) {
-  std::vector<Neighbor> all;
-  for (std::size_t i = 0; i < pts.size(); ++i) {
-    const float d2 = distance_squared(pts[i], q);
-    if (d2 <= max_d2) all.push_back({static_cast<std::uint32_t>(i), d2});
-  }
-  const std::size_t m = std::min(k, all.size());
-  std::partial_sort(all.begin(), all.begin() + static_cast<std::ptrdiff_t>(m), all.end(), nearer);
-  all.resize(m);
-  return all;
-}
+using test_util::brute_force_knn;
 
 ClosestPoint brute_closest(const TriangleMesh& m, const Vec3& q) {
   ClosestPoint best;
@@ -68,18 +58,7 @@ std::vector<Vec3> make_queries(const std::vector<Vec3>& pts, std::size_t n, std:
   return q;
 }
 
-struct LeafCounter : Stats {
-  std::map<std::uint32_t, int> leaves;
-  void enter(std::uint32_t node, bool leaf) {
-    Stats::enter(node, leaf);
-    if (leaf) ++leaves[node];
-  }
-  int max_leaf_visits() const {
-    int m = 0;
-    for (auto [n, c] : leaves) m = std::max(m, c);
-    return m;
-  }
-};
+using LeafCounter = test_util::VisitRecorder;
 
 template <class Policy>
 void check_knn_policy(const PointBvh& bvh, const std::vector<Vec3>& qs,
@@ -116,7 +95,7 @@ TEST(Knn, EveryPolicyMatchesBruteForceOnEveryDistribution) {
     const auto qs = make_queries(pts, 24, 5);
     std::vector<std::vector<std::vector<Neighbor>>> expected(qs.size());
     for (std::size_t qi = 0; qi < qs.size(); ++qi) {
-      const auto all = brute_knn(pts, qs[qi], ks.back());
+      const auto all = brute_force_knn(pts, qs[qi], ks.back());
       for (std::size_t k : ks) expected[qi].emplace_back(all.begin(), all.begin() + static_cast<std::ptrdiff_t>(std::min(k, all.size())));
     }
     const std::string name = scene::to_string(d);
@@ -136,7 +115,7 @@ TEST(Knn, SortedListAndHeapAgree) {
       heap.candidates = Candidates::heap;
       const auto a = bvh.knn(q, k, sorted), b = bvh.knn(q, k, heap);
       ASSERT_EQ(a, b);
-      ASSERT_EQ(a, brute_knn(pts, q, k));
+      ASSERT_EQ(a, brute_force_knn(pts, q, k));
     }
 }
 
@@ -148,7 +127,7 @@ TEST(Knn, MaxRadiusIsInclusiveAndHonoured) {
       KnnOptions o;
       o.max_radius = 0.01f;
       o.traversal = t;
-      ASSERT_EQ(bvh.knn(q, 50, o), brute_knn(pts, q, 50, 0.01f * 0.01f));
+      ASSERT_EQ(bvh.knn(q, 50, o), brute_force_knn(pts, q, 50, 0.01f * 0.01f));
     }
   // A point exactly at the maximum radius is found.
   const std::vector<Vec3> two = {{0, 0, 0}, {3, 4, 0}};
@@ -225,7 +204,7 @@ TEST(Radius, EveryPolicyMatchesBruteForce) {
     for (const auto& p : pts) b.extend(p);
     const float r = 0.02f * std::max(b.extent().maxCoeff(), 1e-3f);
     for (const Vec3& q : make_queries(pts, 20, 3)) {
-      auto expected = brute_knn(pts, q, pts.size(), r * r);
+      auto expected = brute_force_knn(pts, q, pts.size(), r * r);
       for (Traversal t : kAllTraversals) {
         RadiusOptions o;
         o.traversal = t;

@@ -8,30 +8,11 @@
 #include "trailbvh/mesh_bvh.hpp"
 #include "trailbvh/random.hpp"
 #include "trailbvh/scene/procedural.hpp"
+#include "test_util.hpp"
 
 using namespace trailbvh;
 
 namespace {
-
-Hit brute_force(const TriangleMesh& m, const Ray& ray) {
-  const RayData r(ray);
-  Hit best;
-  best.t = ray.tmax;
-  for (std::size_t i = 0; i < m.size(); ++i) {
-    const auto& f = m.triangles[i];
-    const auto h = intersect_triangle(r, m.vertices[f[0]], m.vertices[f[1]], m.vertices[f[2]], best.t);
-    if (h && (h->t < best.t || best.prim < 0 || static_cast<std::int32_t>(i) < best.prim))
-      best = Hit{static_cast<std::int32_t>(i), h->t, h->u, h->v};
-  }
-  return best;
-}
-
-bool brute_force_any(const TriangleMesh& m, const Ray& ray) {
-  const RayData r(ray);
-  for (const auto& f : m.triangles)
-    if (intersect_triangle(r, m.vertices[f[0]], m.vertices[f[1]], m.vertices[f[2]], ray.tmax)) return true;
-  return false;
-}
 
 Box mesh_box(const TriangleMesh& m) {
   Box b;
@@ -84,25 +65,7 @@ std::vector<Ray> test_rays(const TriangleMesh& m, std::uint64_t seed, int per_ki
   return rays;
 }
 
-// Counts how often each node is entered.
-struct RecordingStats : Stats {
-  std::map<std::uint32_t, int> entered, leaves;
-  void enter(std::uint32_t node, bool leaf) {
-    Stats::enter(node, leaf);
-    ++entered[node];
-    if (leaf) ++leaves[node];
-  }
-  int max_leaf_visits() const {
-    int m = 0;
-    for (auto [n, c] : leaves) m = std::max(m, c);
-    return m;
-  }
-  int max_node_visits() const {
-    int m = 0;
-    for (auto [n, c] : entered) m = std::max(m, c);
-    return m;
-  }
-};
+using RecordingStats = test_util::VisitRecorder;
 
 struct NamedScene {
   std::string name;
@@ -161,7 +124,7 @@ TEST(RayCast, EveryPolicyMatchesFullStackAndBruteForce) {
     std::vector<bool> any;
     std::size_t hits = 0;
     for (std::size_t i = 0; i < rays.size(); ++i) {
-      const Hit bf = brute_force(sc.mesh, rays[i]);
+      const Hit bf = test_util::brute_force_hit(sc.mesh, rays[i]);
       FullStackPolicy<2> p;
       RecordingStats st;
       const Hit fs = bvh.intersect(rays[i], p, st);
@@ -171,7 +134,7 @@ TEST(RayCast, EveryPolicyMatchesFullStackAndBruteForce) {
       }
       ASSERT_LE(st.max_node_visits(), 1) << sc.name << " ray " << i << ": full stack entered a node twice";
       expected.push_back(fs);
-      any.push_back(brute_force_any(sc.mesh, rays[i]));
+      any.push_back(test_util::brute_force_any(sc.mesh, rays[i]));
       hits += bool(bf);
     }
     EXPECT_GT(hits, rays.size() / 4) << sc.name << ": the rays should mostly hit";
@@ -247,7 +210,7 @@ TEST(RayCast, ShortenedRaysOnLargeScenesNeverRevisitLeaves) {
     RecordingStats st;
     const Hit h = bvh.intersect(ray, p, st);
     ASSERT_LE(st.max_leaf_visits(), 1) << "ray " << i;
-    ASSERT_EQ(h.prim, brute_force(m, ray).prim) << "ray " << i;
+    ASSERT_EQ(h.prim, test_util::brute_force_hit(m, ray).prim) << "ray " << i;
   }
 }
 

@@ -12,23 +12,14 @@
 #include "trailbvh/point_bvh.hpp"
 #include "trailbvh/random.hpp"
 #include "trailbvh/scene/procedural.hpp"
+#include "test_util.hpp"
 
 using namespace trailbvh;
 
 namespace {
 
-struct LeafCounter : Stats {
-  std::map<std::uint32_t, int> leaves;
-  void enter(std::uint32_t node, bool leaf) {
-    Stats::enter(node, leaf);
-    if (leaf) ++leaves[node];
-  }
-  int max_leaf_visits() const {
-    int m = 0;
-    for (auto [n, c] : leaves) m = std::max(m, c);
-    return m;
-  }
-};
+using LeafCounter = test_util::VisitRecorder;
+using test_util::brute_force_knn;
 
 bool same_bits(float a, float b) { return (std::isnan(a) && std::isnan(b)) || std::memcmp(&a, &b, 4) == 0; }
 
@@ -104,18 +95,6 @@ void for_each_policy(F&& f) {
   if constexpr (A == 2) f(TwoBitTrail{}, "trail2");
 }
 
-Hit brute_hit(const TriangleMesh& m, const Ray& ray) {
-  const RayData r(ray);
-  Hit best;
-  best.t = ray.tmax;
-  for (std::size_t i = 0; i < m.size(); ++i) {
-    const auto& f = m.triangles[i];
-    const auto h = intersect_triangle(r, m.vertices[f[0]], m.vertices[f[1]], m.vertices[f[2]], best.t);
-    if (h && (h->t < best.t || best.prim < 0)) best = Hit{static_cast<std::int32_t>(i), h->t, h->u, h->v};
-  }
-  return best;
-}
-
 template <int A>
 void mesh_matrix(const TriangleMesh& m, const std::vector<Ray>& rays, const std::vector<Vec3>& queries) {
   BuildOptions o;
@@ -124,7 +103,7 @@ void mesh_matrix(const TriangleMesh& m, const std::vector<Ray>& rays, const std:
   ASSERT_EQ(bvh.arity(), A);
   std::vector<Hit> hits;
   std::vector<ClosestPoint> closest;
-  for (const Ray& r : rays) hits.push_back(brute_hit(m, r));
+  for (const Ray& r : rays) hits.push_back(test_util::brute_force_hit(m, r));
   const MeshBvh reference(m);
   for (const Vec3& q : queries) {
     FullStackPolicy<2> p;
@@ -157,17 +136,6 @@ void mesh_matrix(const TriangleMesh& m, const std::vector<Ray>& rays, const std:
   });
 }
 
-std::vector<Neighbor> brute_knn(const std::vector<Vec3>& pts, const Vec3& q, std::size_t k, float max_d2) {
-  std::vector<Neighbor> all;
-  for (std::size_t i = 0; i < pts.size(); ++i) {
-    const float d2 = distance_squared(pts[i], q);
-    if (d2 <= max_d2) all.push_back({static_cast<std::uint32_t>(i), d2});
-  }
-  std::sort(all.begin(), all.end(), nearer);
-  if (all.size() > k) all.resize(k);
-  return all;
-}
-
 template <int A>
 void point_matrix(const std::vector<Vec3>& pts, const std::vector<Vec3>& queries, float radius,
                   BuildOptions o = PointBvh::default_build_options()) {
@@ -178,8 +146,8 @@ void point_matrix(const std::vector<Vec3>& pts, const std::vector<Vec3>& queries
   std::vector<std::vector<std::vector<Neighbor>>> knn_expected(queries.size());
   std::vector<std::vector<Neighbor>> radius_expected;
   for (std::size_t i = 0; i < queries.size(); ++i) {
-    for (std::size_t k : ks) knn_expected[i].push_back(brute_knn(pts, queries[i], k, inf));
-    radius_expected.push_back(brute_knn(pts, queries[i], pts.size(), radius * radius));
+    for (std::size_t k : ks) knn_expected[i].push_back(brute_force_knn(pts, queries[i], k, inf));
+    radius_expected.push_back(brute_force_knn(pts, queries[i], pts.size(), radius * radius));
   }
   for_each_policy<A>([&](auto policy, const char* name) {
     using P = decltype(policy);
@@ -307,7 +275,7 @@ TEST(Wide, TraversalOnTheDeepestTrees) {
   for (std::uint32_t i = 0; i < pts.size(); i += 4) {
     const Vec3 q = chain_point(i) + Vec3(0.3f, 0.2f, 0);
     for (std::size_t k : {1u, 5u}) {
-      const auto expect = brute_knn(pts, q, k, inf);
+      const auto expect = brute_force_knn(pts, q, k, inf);
       ASSERT_EQ(run(deep, TrailPolicy<2, 0>{}, q, k), expect) << i;
       ASSERT_EQ(run(deep, TwoBitTrail{}, q, k), expect) << i;
       ASSERT_EQ(run(w4, TrailPolicy<4, 0>{}, q, k), expect) << i;

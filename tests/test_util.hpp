@@ -1,0 +1,70 @@
+#pragma once
+// What several test files share: an observer that records visits, and brute-force oracles.
+#include <algorithm>
+#include <limits>
+#include <map>
+#include <vector>
+
+#include "trailbvh/geometry/distance.hpp"
+#include "trailbvh/geometry/triangle.hpp"
+#include "trailbvh/mesh.hpp"
+#include "trailbvh/queries/point_queries.hpp"
+#include "trailbvh/traversal/stats.hpp"
+
+namespace trailbvh::test_util {
+
+/// Counts how often each node and each leaf is entered.
+struct VisitRecorder : Stats {
+  std::map<std::uint32_t, int> entered, leaves;
+  void enter(std::uint32_t node, bool leaf) {
+    Stats::enter(node, leaf);
+    ++entered[node];
+    if (leaf) ++leaves[node];
+  }
+  [[nodiscard]] int max_leaf_visits() const { return max_of(leaves); }
+  [[nodiscard]] int max_node_visits() const { return max_of(entered); }
+
+ private:
+  static int max_of(const std::map<std::uint32_t, int>& m) {
+    int x = 0;
+    for (const auto& [n, c] : m) x = std::max(x, c);
+    return x;
+  }
+};
+
+/// The closest hit by testing every triangle; ties keep the lowest index.
+inline Hit brute_force_hit(const TriangleMesh& m, const Ray& ray) {
+  const RayData r(ray);
+  Hit best;
+  best.t = ray.tmax;
+  for (std::size_t i = 0; i < m.size(); ++i) {
+    const auto& f = m.triangles[i];
+    const auto h = intersect_triangle(r, m.vertices[f[0]], m.vertices[f[1]], m.vertices[f[2]], best.t);
+    if (h && (h->t < best.t || best.prim < 0 || static_cast<std::int32_t>(i) < best.prim))
+      best = Hit{static_cast<std::int32_t>(i), h->t, h->u, h->v};
+  }
+  return best;
+}
+
+inline bool brute_force_any(const TriangleMesh& m, const Ray& ray) {
+  const RayData r(ray);
+  for (const auto& f : m.triangles)
+    if (intersect_triangle(r, m.vertices[f[0]], m.vertices[f[1]], m.vertices[f[2]], ray.tmax)) return true;
+  return false;
+}
+
+/// The k nearest points within max_d2 (squared, inclusive), sorted by distance then index.
+inline std::vector<Neighbor> brute_force_knn(const std::vector<Vec3>& pts, const Vec3& q, std::size_t k,
+                                             float max_d2 = std::numeric_limits<float>::infinity()) {
+  std::vector<Neighbor> all;
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    const float d2 = distance_squared(pts[i], q);
+    if (d2 <= max_d2) all.push_back({static_cast<std::uint32_t>(i), d2});
+  }
+  const std::size_t m = std::min(k, all.size());
+  std::partial_sort(all.begin(), all.begin() + static_cast<std::ptrdiff_t>(m), all.end(), nearer);
+  all.resize(m);
+  return all;
+}
+
+}  // namespace trailbvh::test_util
