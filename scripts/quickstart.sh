@@ -2,7 +2,8 @@
 # Sets up, builds and runs trailbvh on a fresh Debian 12 machine (as root, or with sudo).
 #   scripts/quickstart.sh demo   installs what is missing, builds, runs the photon density demo
 #   scripts/quickstart.sh test   installs what is missing, builds, runs the whole test suite,
-#                                then again under AddressSanitizer and UndefinedBehaviorSanitizer
+#                                then again under AddressSanitizer and UndefinedBehaviorSanitizer,
+#                                then the benchmark's --quick smoke run
 # Running either twice does no needless work: packages are installed only when missing, build
 # folders are configured once and rebuilt incrementally.
 set -euo pipefail
@@ -12,7 +13,7 @@ jobs=${JOBS:-2}
 
 packages=(build-essential cmake ninja-build pkg-config libeigen3-dev libopenmesh-dev libcli11-dev
           libfmt-dev libpng-dev libgtest-dev libboost-dev libpcl-dev libflann-dev liblz4-dev
-          libcgal-dev)
+          libcgal-dev libembree-dev libnanoflann-dev gnuplot-nox)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
@@ -44,6 +45,11 @@ case "$mode" in
     (cd build && ctest -j "$jobs" --output-on-failure)
     build build-sanitize -DCMAKE_BUILD_TYPE=RelWithDebInfo -DTRAILBVH_SANITIZE=address,undefined
     (cd build-sanitize && ctest -j "$jobs" --output-on-failure)
+    # The benchmark as a smoke test: small, on the shared scenes when they are there; it fails
+    # when a peer's answers differ from trailbvh's.
+    data=../shared/datasets
+    [ -d "$data" ] || data=datasets/none
+    ./build/apps/trailbench --quick --data "$data" --out build/bench-quick
     ;;
   *)
     echo "usage: $0 demo|test" >&2

@@ -1,0 +1,70 @@
+#pragma once
+// trailbench: shared pieces — data sets, cameras and rays, timing, the report.
+#include <chrono>
+#include <filesystem>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "trailbvh/mesh_bvh.hpp"
+
+namespace trailbvh::bench {
+
+struct Options {
+  std::filesystem::path data;  ///< the datasets folder (../shared/datasets layout)
+  std::filesystem::path out;   ///< report folder
+  bool quick = false;
+  int threads = 0;
+  int repeats = 3;
+  int width = 1024, height = 1024;
+  std::size_t points = 1000000, queries = 100000;
+};
+
+/// A mesh scene with its documented camera (eye and target as fractions of the bounding box).
+struct MeshScene {
+  std::string name;
+  std::filesystem::path file;
+  Vec3 eye, target;  ///< fractions of the box: lo + f * extent
+  TriangleMesh mesh;
+};
+
+/// A point set with its kNN / radius queries.
+struct PointSet {
+  std::string name;
+  std::vector<Vec3> points, queries;
+};
+
+/// The scenes found under data/meshes (Conference, Sibenik, Sponza, Stanford dragon), or a
+/// procedural stand-in when none is there.
+std::vector<MeshScene> load_scenes(const Options& o);
+
+/// Primary rays of a pinhole camera (60 degrees vertical field of view), row by row.
+std::vector<Ray> primary_rays(const MeshScene& s, int width, int height);
+/// Diffuse secondary rays: one cosine-distributed ray from each primary hit, about the normal
+/// facing the camera. Deterministic (a random stream per pixel).
+std::vector<Ray> secondary_rays(const MeshScene& s, const MeshBvh& bvh, const std::vector<Ray>& primary,
+                                const std::vector<Hit>& hits);
+/// Query points near the surface: uniform on the triangles (by area), moved by up to 1 % of the
+/// box diagonal in a random direction.
+std::vector<Vec3> near_surface_queries(const TriangleMesh& m, std::size_t n, std::uint64_t seed);
+
+/// Median wall time of `repeats` runs of f.
+double median_seconds(int repeats, const std::function<void()>& f);
+
+/// A table that is written as Markdown (into the report) and as CSV.
+struct Table {
+  std::string title, name;  ///< name: the CSV file stem
+  std::vector<std::string> header;
+  std::vector<std::vector<std::string>> rows;
+  std::string note;
+  void add(std::vector<std::string> row) { rows.push_back(std::move(row)); }
+  [[nodiscard]] std::string markdown() const;
+  void write_csv(const std::filesystem::path& dir) const;
+};
+
+std::string fmt_num(double v, int digits = 3);
+
+/// A progress line on stderr.
+void progress(const std::string& what);
+
+}  // namespace trailbvh::bench

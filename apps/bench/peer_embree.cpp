@@ -1,0 +1,120 @@
+// Embree 3: rtcIntersect1 / rtcOccluded1 (robust mode, high build quality) and rtcPointQuery
+// with a closest-point callback (the same double-precision triangle routine trailbvh uses).
+#include <embree3/rtcore.h>
+
+#include <limits>
+
+#include "peers.hpp"
+#include "trailbvh/geometry/distance.hpp"
+
+namespace trailbvh::bench {
+namespace {
+
+struct EmbreeScene {
+  RTCDevice device = nullptr;
+  RTCScene scene = nullptr;
+  const TriangleMesh* mesh = nullptr;
+  ~EmbreeScene() {
+    if (scene) rtcReleaseScene(scene);
+    if (device) rtcReleaseDevice(device);
+  }
+  double build(const TriangleMesh& m) {
+    if (scene) rtcReleaseScene(scene);
+    if (!device) device = rtcNewDevice(nullptr);
+    mesh = &m;
+    return median_seconds(1, [&] {
+      scene = rtcNewScene(device);
+      rtcSetSceneFlags(scene, RTC_SCENE_FLAG_ROBUST);
+      rtcSetSceneBuildQuality(scene, RTC_BUILD_QUALITY_HIGH);
+      RTCGeometry g = rtcNewGeometry(device, RTC_GEOMETRY_TYPE_TRIANGLE);
+      auto* v = static_cast<float*>(rtcSetNewGeometryBuffer(g, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
+                                                            3 * sizeof(float), m.vertices.size()));
+      for (std::size_t i = 0; i < m.vertices.size(); ++i)
+        for (int a = 0; a < 3; ++a) v[3 * i + static_cast<std::size_t>(a)] = m.vertices[i][a];
+      auto* ix = static_cast<unsigned*>(rtcSetNewGeometryBuffer(g, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3,
+                                                                3 * sizeof(unsigned), m.triangles.size()));
+      for (std::size_t i = 0; i < m.triangles.size(); ++i)
+        for (int a = 0; a < 3; ++a) ix[3 * i + static_cast<std::size_t>(a)] = m.triangles[i][static_cast<std::size_t>(a)];
+      rtcCommitGeometry(g);
+      rtcAttachGeometry(scene, g);
+      rtcReleaseGeometry(g);
+      rtcCommitScene(scene);
+    });
+  }
+};
+
+struct Closest {
+  const TriangleMesh* mesh;
+  double best = std::numeric_limits<double>::infinity();
+  Eigen::Vector3d q;
+};
+
+bool closest_callback(RTCPointQueryFunctionArguments* args) {
+  auto* c = static_cast<Closest*>(args->userPtr);
+  const auto& f = c->mesh->triangles[args->primID];
+  const TrianglePoint p = closest_point_on_triangle(c->q, c->mesh->vertices[f[0]].cast<double>(),
+                                                    c->mesh->vertices[f[1]].cast<double>(),
+                                                    c->mesh->vertices[f[2]].cast<double>());
+  if (p.distance_squared < c->best) {
+    c->best = p.distance_squared;
+    args->query->radius = static_cast<float>(std::sqrt(p.distance_squared)) * (1.0f + 1e-6f);
+    return true;
+  }
+  return false;
+}
+
+}  // namespace
+
+std::unique_ptr<RayPeer> make_embree_rays() {
+  auto e = std::make_shared<EmbreeScene>();
+  auto p = std::make_unique<RayPeer>();
+  p->name = "Embree 3 rtcIntersect1/rtcOccluded1 (robust)";
+  p->build = [e](const TriangleMesh& m) { return e->build(m); };
+  p->intersect = [e](const Ray& r, std::int32_t& prim, float& t) {
+    RTCIntersectContext ctx;
+    rtcInitIntersectContext(&ctx);
+    RTCRayHit rh{};
+    rh.ray.org_x = r.origin.x(), rh.ray.org_y = r.origin.y(), rh.ray.org_z = r.origin.z();
+    rh.ray.dir_x = r.direction.x(), rh.ray.dir_y = r.direction.y(), rh.ray.dir_z = r.direction.z();
+    rh.ray.tnear = r.tmin;
+    rh.ray.tfar = r.tmax;
+    rh.ray.mask = 0xffffffffu;
+    rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+    rtcIntersect1(e->scene, &ctx, &rh);
+    prim = rh.hit.geomID == RTC_INVALID_GEOMETRY_ID ? -1 : static_cast<std::int32_t>(rh.hit.primID);
+    t = rh.ray.tfar;
+  };
+  p->occluded = [e](const Ray& r) {
+    RTCIntersectContext ctx;
+    rtcInitIntersectContext(&ctx);
+    RTCRay ray{};
+    ray.org_x = r.origin.x(), ray.org_y = r.origin.y(), ray.org_z = r.origin.z();
+    ray.dir_x = r.direction.x(), ray.dir_y = r.direction.y(), ray.dir_z = r.direction.z();
+    ray.tnear = r.tmin;
+    ray.tfar = r.tmax;
+    ray.mask = 0xffffffffu;
+    rtcOccluded1(e->scene, &ctx, &ray);
+    return ray.tfar < 0.0f;
+  };
+  return p;
+}
+
+std::unique_ptr<ClosestPointPeer> make_embree_closest() {
+  auto e = std::make_shared<EmbreeScene>();
+  auto p = std::make_unique<ClosestPointPeer>();
+  p->name = "Embree 3 rtcPointQuery";
+  p->build = [e](const TriangleMesh& m) { return e->build(m); };
+  p->distance_squared = [e](const Vec3& q) {
+    RTCPointQuery query{};
+    query.x = q.x(), query.y = q.y(), query.z = q.z();
+    query.radius = std::numeric_limits<float>::infinity();
+    RTCPointQueryContext ctx;
+    rtcInitPointQueryContext(&ctx);
+    Closest c{e->mesh, std::numeric_limits<double>::infinity(), q.cast<double>()};
+    rtcPointQuery(e->scene, &query, &ctx, closest_callback, &c);
+    return c.best;
+  };
+  return p;
+}
+
+}  // namespace trailbvh::bench

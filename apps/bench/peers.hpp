@@ -1,0 +1,46 @@
+#pragma once
+// The peers trailbench measures against, each behind the same small interface, compiled in when
+// its library was found: Embree 3 (rays, closest point), nanoflann, FLANN, CGAL and PCL (kNN,
+// radius, closest point). Every peer's answers are checked against trailbvh's in the same run.
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "bench.hpp"
+
+namespace trailbvh::bench {
+
+struct RayPeer {
+  std::string name;
+  std::function<double(const TriangleMesh&)> build;  ///< returns build seconds
+  /// Closest hit: prim (-1 for a miss) and t. Must be callable from several threads at once.
+  std::function<void(const Ray&, std::int32_t& prim, float& t)> intersect;
+  std::function<bool(const Ray&)> occluded;
+};
+
+struct ClosestPointPeer {
+  std::string name;
+  std::function<double(const TriangleMesh&)> build;
+  std::function<double(const Vec3&)> distance_squared;  ///< to the closest point of the mesh
+};
+
+struct PointPeer {
+  std::string name;
+  std::function<double(const std::vector<Vec3>&)> build;
+  /// k nearest: squared distances in ascending order.
+  std::function<void(const Vec3&, std::size_t k, std::vector<float>& d2)> knn;
+  /// every point within r (Euclidean): squared distances in ascending order; empty if unsupported.
+  std::function<void(const Vec3&, float r, std::vector<float>& d2)> radius;
+};
+
+std::vector<std::unique_ptr<RayPeer>> ray_peers();
+std::vector<std::unique_ptr<ClosestPointPeer>> closest_point_peers();
+std::vector<std::unique_ptr<PointPeer>> point_peers();
+
+/// The speed tables (section 3); sets `mismatch` when a peer disagrees with trailbvh.
+std::vector<Table> speed_tables(const Options& o, const std::vector<MeshScene>& scenes,
+                                const std::vector<PointSet>& sets, bool& mismatch);
+
+}  // namespace trailbvh::bench

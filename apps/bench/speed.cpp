@@ -1,0 +1,302 @@
+// Section 3: speed side by side, single-threaded and on all threads, medians of repeated runs,
+// every peer's answers checked against trailbvh's.
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <iostream>
+
+#include "peers.hpp"
+#include "trailbvh/parallel.hpp"
+#include "trailbvh/point_bvh.hpp"
+
+namespace trailbvh::bench {
+
+#if defined(TRAILBVH_BENCH_EMBREE)
+std::unique_ptr<RayPeer> make_embree_rays();
+std::unique_ptr<ClosestPointPeer> make_embree_closest();
+#endif
+#if defined(TRAILBVH_BENCH_NANOFLANN)
+std::unique_ptr<PointPeer> make_nanoflann();
+#endif
+
+std::vector<std::unique_ptr<RayPeer>> ray_peers() {
+  std::vector<std::unique_ptr<RayPeer>> v;
+#if defined(TRAILBVH_BENCH_EMBREE)
+  v.push_back(make_embree_rays());
+#endif
+  return v;
+}
+std::vector<std::unique_ptr<ClosestPointPeer>> closest_point_peers() {
+  std::vector<std::unique_ptr<ClosestPointPeer>> v;
+#if defined(TRAILBVH_BENCH_EMBREE)
+  v.push_back(make_embree_closest());
+#endif
+  return v;
+}
+std::vector<std::unique_ptr<PointPeer>> point_peers() {
+  std::vector<std::unique_ptr<PointPeer>> v;
+#if defined(TRAILBVH_BENCH_NANOFLANN)
+  v.push_back(make_nanoflann());
+#endif
+  return v;
+}
+
+namespace {
+
+struct Config {
+  int arity;
+  Traversal traversal;
+  [[nodiscard]] std::string name() const { return fmt::format("trailbvh arity {} {}", arity, to_string(traversal)); }
+};
+const Config kConfigs[] = {{2, Traversal::stack}, {2, Traversal::short3}, {2, Traversal::trail},
+                           {4, Traversal::stack}, {4, Traversal::short3}, {4, Traversal::trail},
+                           {8, Traversal::stack}, {8, Traversal::short3}, {8, Traversal::trail}};
+
+// Throughput of `per_item` over n items on `threads` threads: items per second, median of repeats.
+double throughput(const Options& o, std::size_t n, int threads, const std::function<void(std::size_t)>& per_item) {
+  const double s = median_seconds(o.repeats, [&] {
+    parallel_for(n, threads, [&](std::size_t b, std::size_t e, int) {
+      for (std::size_t i = b; i < e; ++i) per_item(i);
+    });
+  });
+  return static_cast<double>(n) / std::max(s, 1e-12);
+}
+
+struct Speeds {
+  std::string name;
+  double one = 0, all = 0, build = -1;
+};
+
+// Rows: every trailbvh configuration, then every peer with its ratio to the best trailbvh one.
+void speed_rows(Table& t, const std::string& data, const std::string& query, const std::vector<Speeds>& ours,
+                const std::vector<Speeds>& peers, const char* unit, double scale) {
+  double best_one = 0, best_all = 0;
+  std::string best_name;
+  for (const auto& s : ours) {
+    if (s.one > best_one) best_one = s.one, best_name = s.name;
+    best_all = std::max(best_all, s.all);
+  }
+  auto row = [&](const Speeds& s, bool peer) {
+    t.add({data, query, s.name, fmt_num(s.one / scale, 3) + " " + unit, fmt_num(s.all / scale, 3) + " " + unit,
+           s.build >= 0 ? fmt_num(s.build * 1000.0, 1) : "", peer ? fmt_num(best_one / s.one, 2) : "",
+           peer ? fmt_num(best_all / s.all, 2) : ""});
+  };
+  for (const auto& s : ours) row(s, false);
+  for (const auto& s : peers) row(s, true);
+  (void)best_name;
+}
+
+bool close_d2(double a, double b) { return std::abs(a - b) <= 1e-5 * std::max(std::abs(b), 1e-12) + 1e-12; }
+
+Table ray_speed(const Options& o, const std::vector<MeshScene>& scenes, bool& mismatch) {
+  Table t{"Ray casting speed (closest hit, any hit) against Embree", "rays_speed",
+          {"scene", "query", "library", "1 thread", "all threads", "build ms", "best trailbvh / peer (1 thread)",
+           "best trailbvh / peer (all)"}, {}, ""};
+  auto peers = ray_peers();
+  for (const auto& s : scenes) {
+    const auto rays = primary_rays(s, o.width, o.height);
+    std::vector<Speeds> hit_ours, any_ours;
+    std::vector<Hit> reference;
+    std::vector<Ray> secondary;
+    for (const Config& c : kConfigs) {
+      BuildOptions b;
+      b.arity = c.arity;
+      progress(fmt::format("speed: {} rays, {}", s.name, c.name()));
+      std::unique_ptr<MeshBvh> bvh;
+      const double build = median_seconds(1, [&] { bvh = std::make_unique<MeshBvh>(s.mesh, b); });
+      if (reference.empty()) {
+        reference = bvh->intersect_batch(rays, Traversal::stack, o.threads);
+        secondary = secondary_rays(s, *bvh, rays, reference);
+      }
+      Speeds h{c.name(), 0, 0, build}, a{c.name(), 0, 0, -1};
+      for (int threads : {1, o.threads}) {
+        (threads == 1 ? h.one : h.all) = throughput(o, rays.size(), threads, [&](std::size_t i) { (void)bvh->intersect(rays[i], c.traversal); });
+        (threads == 1 ? a.one : a.all) = throughput(o, secondary.size(), threads, [&](std::size_t i) { (void)bvh->occluded(secondary[i], c.traversal); });
+      }
+      hit_ours.push_back(h);
+      any_ours.push_back(a);
+    }
+    std::vector<Speeds> hit_peers, any_peers;
+    for (auto& p : peers) {
+      progress(fmt::format("speed: {} rays, {}", s.name, p->name));
+      const double build = p->build(s.mesh);
+      std::size_t bad = 0;
+      for (std::size_t i = 0; i < rays.size(); ++i) {
+        std::int32_t prim;
+        float tt;
+        p->intersect(rays[i], prim, tt);
+        const bool same = (prim < 0) == (reference[i].prim < 0) &&
+                          (prim < 0 || std::abs(tt - reference[i].t) <= 1e-4f * std::max(1.0f, reference[i].t));
+        if (!same && bad++ < 5)
+          std::cerr << fmt::format("MISMATCH {} ray {}: trailbvh prim {} t {} / {} prim {} t {}\n", s.name, i,
+                                   reference[i].prim, reference[i].t, p->name, prim, tt);
+      }
+      if (bad) {
+        std::cerr << fmt::format("MISMATCH {}: {} of {} rays differ from {}\n", s.name, bad, rays.size(), p->name);
+        mismatch = true;
+      }
+      Speeds h{p->name, 0, 0, build}, a{p->name, 0, 0, -1};
+      for (int threads : {1, o.threads}) {
+        (threads == 1 ? h.one : h.all) = throughput(o, rays.size(), threads, [&](std::size_t i) {
+          std::int32_t prim;
+          float tt;
+          p->intersect(rays[i], prim, tt);
+        });
+        (threads == 1 ? a.one : a.all) = throughput(o, secondary.size(), threads, [&](std::size_t i) { (void)p->occluded(secondary[i]); });
+      }
+      hit_peers.push_back(h);
+      any_peers.push_back(a);
+    }
+    speed_rows(t, s.name, "closest hit (primary)", hit_ours, hit_peers, "Mrays/s", 1e6);
+    speed_rows(t, s.name, "any hit (secondary)", any_ours, any_peers, "Mrays/s", 1e6);
+  }
+  t.note = "Build times: trailbvh's binned SAH (and collapse) on all threads; Embree HIGH quality, robust, its "
+           "own threads. Ratios above 1: trailbvh faster.";
+  return t;
+}
+
+Table closest_speed(const Options& o, const std::vector<MeshScene>& scenes, bool& mismatch) {
+  Table t{"Closest point speed", "closest_speed",
+          {"scene", "query", "library", "1 thread", "all threads", "build ms", "best trailbvh / peer (1 thread)",
+           "best trailbvh / peer (all)"}, {}, ""};
+  auto peers = closest_point_peers();
+  const std::size_t nq = o.quick ? 20000 : 100000;
+  for (const auto& s : scenes) {
+    const auto qs = near_surface_queries(s.mesh, nq, 11);
+    std::vector<Speeds> ours;
+    std::vector<double> reference;
+    for (const Config& c : kConfigs) {
+      BuildOptions b;
+      b.arity = c.arity;
+      progress(fmt::format("speed: {} closest point, {}", s.name, c.name()));
+      std::unique_ptr<MeshBvh> bvh;
+      const double build = median_seconds(1, [&] { bvh = std::make_unique<MeshBvh>(s.mesh, b); });
+      ClosestPointOptions co;
+      co.traversal = c.traversal;
+      if (reference.empty())
+        for (const auto& q : qs) reference.push_back(bvh->closest_point(q, co).distance_squared);
+      Speeds sp{c.name(), 0, 0, build};
+      for (int threads : {1, o.threads})
+        (threads == 1 ? sp.one : sp.all) = throughput(o, qs.size(), threads, [&](std::size_t i) { (void)bvh->closest_point(qs[i], co); });
+      ours.push_back(sp);
+    }
+    std::vector<Speeds> theirs;
+    for (auto& p : peers) {
+      progress(fmt::format("speed: {} closest point, {}", s.name, p->name));
+      const double build = p->build(s.mesh);
+      std::size_t bad = 0;
+      for (std::size_t i = 0; i < qs.size(); ++i) {
+        const double d2 = p->distance_squared(qs[i]);
+        if (!close_d2(d2, reference[i]) && bad++ < 5)
+          std::cerr << fmt::format("MISMATCH {} closest point {}: trailbvh {} / {} {}\n", s.name, i, reference[i], p->name, d2);
+      }
+      if (bad) {
+        std::cerr << fmt::format("MISMATCH {}: {} closest points differ from {}\n", s.name, bad, p->name);
+        mismatch = true;
+      }
+      Speeds sp{p->name, 0, 0, build};
+      for (int threads : {1, o.threads})
+        (threads == 1 ? sp.one : sp.all) = throughput(o, qs.size(), threads, [&](std::size_t i) { (void)p->distance_squared(qs[i]); });
+      theirs.push_back(sp);
+    }
+    speed_rows(t, s.name, "closest point", ours, theirs, "Mq/s", 1e6);
+  }
+  t.note = fmt::format("{} queries near the surface per scene. Every library computes the point on a triangle "
+                       "with trailbvh's double-precision routine, so the comparison is of the traversal.", nq);
+  return t;
+}
+
+Table point_speed(const Options& o, const std::vector<PointSet>& sets, bool& mismatch) {
+  Table t{"kNN and radius search speed", "points_speed",
+          {"data", "query", "library", "1 thread", "all threads", "build ms", "best trailbvh / peer (1 thread)",
+           "best trailbvh / peer (all)"}, {}, ""};
+  auto peers = point_peers();
+  for (const auto& set : sets) {
+    std::vector<std::unique_ptr<PointBvh>> trees;
+    std::vector<double> builds;
+    for (int arity : {2, 4, 8}) {
+      BuildOptions b = PointBvh::default_build_options();
+      b.arity = arity;
+      std::unique_ptr<PointBvh> bvh;
+      builds.push_back(median_seconds(1, [&] { bvh = std::make_unique<PointBvh>(set.points, b); }));
+      trees.push_back(std::move(bvh));
+    }
+    auto tree_of = [&](int arity) -> const PointBvh& { return *trees[arity == 2 ? 0 : arity == 4 ? 1 : 2]; };
+    std::vector<double> peer_builds;
+    for (auto& p : peers) peer_builds.push_back(p->build(set.points));
+    const auto& qs = set.queries;
+    // Radius giving about 30 neighbours: the median 30th-neighbour distance.
+    std::vector<float> d30;
+    for (std::size_t i = 0; i < std::min<std::size_t>(qs.size(), 1000); ++i) d30.push_back(tree_of(2).knn(qs[i], 30).back().distance());
+    std::nth_element(d30.begin(), d30.begin() + static_cast<std::ptrdiff_t>(d30.size() / 2), d30.end());
+    const float r = d30[d30.size() / 2];
+    struct Query {
+      std::string name;
+      std::size_t k;  // 0: radius
+    };
+    for (const Query& q : {Query{"kNN k=1", 1}, Query{"kNN k=10", 10}, Query{"kNN k=50", 50},
+                           Query{fmt::format("radius r={:.4g}", r), 0}}) {
+      std::vector<Speeds> ours;
+      for (const Config& c : kConfigs) {
+        progress(fmt::format("speed: {} {}, {}", set.name, q.name, c.name()));
+        const PointBvh& bvh = tree_of(c.arity);
+        Speeds sp{c.name(), 0, 0, builds[c.arity == 2 ? 0 : c.arity == 4 ? 1 : 2]};
+        KnnOptions ko;
+        ko.traversal = c.traversal;
+        RadiusOptions ro;
+        ro.traversal = c.traversal;
+        for (int threads : {1, o.threads})
+          (threads == 1 ? sp.one : sp.all) = throughput(o, qs.size(), threads, [&](std::size_t i) {
+            if (q.k) (void)bvh.knn(qs[i], q.k, ko); else (void)bvh.radius(qs[i], r, ro);
+          });
+        ours.push_back(sp);
+      }
+      std::vector<Speeds> theirs;
+      for (std::size_t pi = 0; pi < peers.size(); ++pi) {
+        auto& p = peers[pi];
+        if (!q.k && !p->radius) continue;
+        progress(fmt::format("speed: {} {}, {}", set.name, q.name, p->name));
+        std::size_t bad = 0;
+        std::vector<float> d2;
+        for (std::size_t i = 0; i < qs.size(); i += 7) {
+          const auto mine = q.k ? tree_of(2).knn(qs[i], q.k) : tree_of(2).radius(qs[i], r);
+          if (q.k) p->knn(qs[i], q.k, d2); else p->radius(qs[i], r, d2);
+          bool same = d2.size() == mine.size();
+          for (std::size_t j = 0; same && j < d2.size(); ++j) same = close_d2(d2[j], mine[j].distance_squared);
+          if (!same && bad++ < 5)
+            std::cerr << fmt::format("MISMATCH {} {} query {}: {} neighbours / {} {}\n", set.name, q.name, i, mine.size(), p->name, d2.size());
+        }
+        if (bad) {
+          std::cerr << fmt::format("MISMATCH {} {}: {} queries differ from {}\n", set.name, q.name, bad, p->name);
+          mismatch = true;
+        }
+        Speeds sp{p->name, 0, 0, peer_builds[pi]};
+        for (int threads : {1, o.threads})
+          (threads == 1 ? sp.one : sp.all) = throughput(o, qs.size(), threads, [&](std::size_t i) {
+            thread_local std::vector<float> out;
+            if (q.k) p->knn(qs[i], q.k, out); else p->radius(qs[i], r, out);
+          });
+        theirs.push_back(sp);
+      }
+      speed_rows(t, set.name, q.name, ours, theirs, "Mq/s", 1e6);
+    }
+  }
+  t.note = "Queries as in the overvisit table. Answers of every peer are compared with trailbvh's on every 7th "
+           "query (squared distances, relative 1e-5).";
+  return t;
+}
+
+}  // namespace
+
+std::vector<Table> speed_tables(const Options& o, const std::vector<MeshScene>& scenes,
+                                const std::vector<PointSet>& sets, bool& mismatch) {
+  std::vector<Table> t;
+  t.push_back(ray_speed(o, scenes, mismatch));
+  t.push_back(closest_speed(o, scenes, mismatch));
+  t.push_back(point_speed(o, sets, mismatch));
+  return t;
+}
+
+}  // namespace trailbvh::bench

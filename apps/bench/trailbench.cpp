@@ -1,0 +1,303 @@
+// trailbench: what restart trails cost and save, and how trailbvh compares with its peers.
+//   1. the paper's overvisit table: primary and diffuse secondary rays on the public scenes, for
+//      every traversal and arity;
+//   2. the same for point queries: closest point on those meshes, kNN on point sets;
+//   3. speed side by side with the peers built in (see peers.hpp).
+// Writes results.md, one CSV per table and PNG plots (with gnuplot) into --out.
+#include <fmt/format.h>
+#include <sys/utsname.h>
+
+#include <CLI/CLI.hpp>
+#include <cstdlib>
+#include <fstream>
+#include <iostream>
+#include <map>
+
+#include "bench.hpp"
+#include "peers.hpp"
+#include "trailbvh/error.hpp"
+#include "trailbvh/io/point_io.hpp"
+#include "trailbvh/parallel.hpp"
+#include "trailbvh/point_bvh.hpp"
+#include "trailbvh/random.hpp"
+#include "trailbvh/scene/procedural.hpp"
+
+namespace tb = trailbvh;
+using namespace trailbvh::bench;
+
+namespace {
+
+const tb::Traversal kRayTraversals[] = {tb::Traversal::stack,  tb::Traversal::short1, tb::Traversal::short2,
+                                        tb::Traversal::short3, tb::Traversal::short4, tb::Traversal::short5,
+                                        tb::Traversal::short6, tb::Traversal::short7, tb::Traversal::short8,
+                                        tb::Traversal::trail,  tb::Traversal::trail2};
+const tb::Traversal kPointTraversals[] = {tb::Traversal::stack,  tb::Traversal::short1, tb::Traversal::short3,
+                                          tb::Traversal::short8, tb::Traversal::trail,  tb::Traversal::trail2};
+
+std::size_t state_bytes(tb::Traversal t, int arity) {
+  auto f = [](auto p) { return decltype(p)::state_bytes(); };
+  if (arity == 4) return tb::with_policy<4>(t, f);
+  if (arity == 8) return tb::with_policy<8>(t, f);
+  return tb::with_policy<2>(t, f);
+}
+
+int short_size(tb::Traversal t) {
+  if (t == tb::Traversal::trail || t == tb::Traversal::trail2) return 0;
+  return static_cast<int>(t);  // short1 .. short8
+}
+
+struct Counted {
+  tb::TraversalStats stats;
+  tb::TraversalStats full;  // the full stack on the same queries
+};
+
+void add_row(Table& table, std::vector<std::string> head, tb::Traversal t, int arity, const tb::TraversalStats& s,
+             const tb::TraversalStats& full) {
+  const double q = static_cast<double>(std::max<std::uint64_t>(s.queries, 1));
+  head.insert(head.end(), {std::to_string(arity), tb::to_string(t),
+                           fmt_num(static_cast<double>(s.nodes_visited) / q, 2),
+                           fmt_num(static_cast<double>(s.nodes_visited) / static_cast<double>(std::max<std::uint64_t>(full.nodes_visited, 1))),
+                           fmt_num(static_cast<double>(s.box_tests) / q, 2), fmt_num(static_cast<double>(s.prim_tests) / q, 2),
+                           fmt_num(static_cast<double>(s.restarts) / q), std::to_string(state_bytes(t, arity))});
+  table.add(std::move(head));
+}
+
+const std::vector<std::string> kCountHeader = {"arity", "traversal", "nodes/query", "overvisit", "box tests/query",
+                                               "prim tests/query", "restarts/query", "state bytes"};
+
+std::vector<std::string> with(std::vector<std::string> a, const std::vector<std::string>& b) {
+  a.insert(a.end(), b.begin(), b.end());
+  return a;
+}
+
+// ---- 1: rays --------------------------------------------------------------------------------
+Table ray_overvisit(const Options& o, const std::vector<MeshScene>& scenes) {
+  Table t{"Overvisit of ray casting (the paper's table)", "rays_overvisit",
+          with({"scene", "rays"}, kCountHeader), {}, ""};
+  for (const auto& s : scenes) {
+    const auto primary = primary_rays(s, o.width, o.height);
+    for (int arity : {2, 4, 8}) {
+      tb::BuildOptions b;
+      b.arity = arity;
+      progress(fmt::format("{}: building arity {}", s.name, arity));
+      const tb::MeshBvh bvh(s.mesh, b);
+      const auto hits = bvh.intersect_batch(primary, tb::Traversal::stack, o.threads);
+      const auto secondary = secondary_rays(s, bvh, primary, hits);
+      for (const auto& [kind, rays] : {std::pair{"primary", &primary}, std::pair{"secondary", &secondary}}) {
+        tb::TraversalStats full;
+        (void)bvh.intersect_batch(*rays, tb::Traversal::stack, o.threads, &full);
+        for (tb::Traversal tr : kRayTraversals) {
+          if (!tb::applies(tr, arity)) continue;
+          progress(fmt::format("{}: {} rays, arity {}, {}", s.name, kind, arity, tb::to_string(tr)));
+          tb::TraversalStats st;
+          (void)bvh.intersect_batch(*rays, tr, o.threads, &st);
+          add_row(t, {s.name, kind}, tr, arity, st, full);
+        }
+      }
+    }
+  }
+  t.note = fmt::format("{}x{} primary rays per scene (pinhole, 60 degrees); one diffuse (cosine) secondary ray "
+                       "per primary hit. Overvisit = nodes visited / nodes visited by the full stack, same rays.",
+                       o.width, o.height);
+  return t;
+}
+
+// ---- 2: point queries ----------------------------------------------------------------------------
+std::vector<PointSet> point_sets(const Options& o) {
+  std::vector<PointSet> sets;
+  const std::size_t n = o.points, nq = o.queries;
+  for (auto d : {tb::scene::PointDistribution::uniform, tb::scene::PointDistribution::clustered}) {
+    PointSet s{std::string(tb::scene::to_string(d)) + "_" + std::to_string(n), tb::scene::points(d, n, 1), {}};
+    s.queries = tb::scene::points(tb::scene::PointDistribution::uniform, nq, 2);
+    sets.push_back(std::move(s));
+  }
+  // A real scan: airborne LiDAR terrain, moved to its box's corner in double (UTM coordinates in
+  // float lose the metres otherwise).
+  const auto scan = o.data / "pointclouds/pcl_isprs_terrain/CSite1_red1-utm.pcd";
+  if (tb::io::has_pcd() && std::filesystem::exists(scan)) {
+    progress("loading " + scan.string());
+    auto pts = tb::io::load_points(scan);
+    tb::Vec3 lo = tb::Vec3::Constant(std::numeric_limits<float>::infinity());
+    for (const auto& p : pts) lo = lo.cwiseMin(p);
+    for (auto& p : pts) p = (p.cast<double>() - lo.cast<double>()).cast<float>();
+    PointSet s{"isprs_csite1_scan", std::move(pts), {}};
+    tb::Rng rng(3);
+    for (std::size_t i = 0; i < nq; ++i)
+      s.queries.push_back(s.points[rng.below(s.points.size())] + tb::Vec3(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1)));
+    sets.push_back(std::move(s));
+  }
+  return sets;
+}
+
+Table point_overvisit(const Options& o, const std::vector<MeshScene>& scenes, const std::vector<PointSet>& sets) {
+  Table t{"Overvisit of point queries (closest point, kNN)", "points_overvisit",
+          with({"data", "query"}, kCountHeader), {}, ""};
+  const std::size_t nq = o.quick ? 2000 : 20000;
+  for (const auto& s : scenes) {
+    const auto qs = near_surface_queries(s.mesh, nq, 7);
+    for (int arity : {2, 4, 8}) {
+      tb::BuildOptions b;
+      b.arity = arity;
+      const tb::MeshBvh bvh(s.mesh, b);
+      tb::TraversalStats full;
+      tb::ClosestPointOptions fo;
+      fo.traversal = tb::Traversal::stack;
+      fo.stats = &full;
+      (void)bvh.closest_points(qs, fo, o.threads);
+      for (tb::Traversal tr : kPointTraversals) {
+        if (!tb::applies(tr, arity)) continue;
+        progress(fmt::format("{}: closest point, arity {}, {}", s.name, arity, tb::to_string(tr)));
+        tb::TraversalStats st;
+        tb::ClosestPointOptions co;
+        co.traversal = tr;
+        co.stats = &st;
+        (void)bvh.closest_points(qs, co, o.threads);
+        add_row(t, {s.name, "closest point"}, tr, arity, st, full);
+      }
+    }
+  }
+  for (const auto& set : sets) {
+    const std::vector<tb::Vec3> qs(set.queries.begin(), set.queries.begin() + static_cast<std::ptrdiff_t>(std::min(nq, set.queries.size())));
+    for (int arity : {2, 4, 8}) {
+      tb::BuildOptions b = tb::PointBvh::default_build_options();
+      b.arity = arity;
+      progress(fmt::format("{}: building arity {}", set.name, arity));
+      const tb::PointBvh bvh(set.points, b);
+      for (std::size_t k : {1u, 10u, 50u, 100u}) {
+        tb::TraversalStats full;
+        tb::KnnOptions fo;
+        fo.traversal = tb::Traversal::stack;
+        fo.stats = &full;
+        (void)bvh.knn_batch(qs, k, fo, o.threads);
+        for (tb::Traversal tr : kPointTraversals) {
+          if (!tb::applies(tr, arity)) continue;
+          progress(fmt::format("{}: kNN k={}, arity {}, {}", set.name, k, arity, tb::to_string(tr)));
+          tb::TraversalStats st;
+          tb::KnnOptions ko;
+          ko.traversal = tr;
+          ko.stats = &st;
+          (void)bvh.knn_batch(qs, k, ko, o.threads);
+          add_row(t, {set.name, "kNN k=" + std::to_string(k)}, tr, arity, st, full);
+        }
+      }
+    }
+  }
+  t.note = fmt::format("{} queries per row: closest point to points near the surface (within 1 % of the box "
+                       "diagonal); kNN from uniform points in the unit cube (scan: near scan points). Leaves of "
+                       "8 points. State bytes: what a query keeps for traversal (the full stack's reserved "
+                       "array, or trail registers plus the short stack).", nq);
+  return t;
+}
+
+// ---- the report --------------------------------------------------------------------------------
+std::string machine() {
+  std::string cpu = "unknown CPU";
+  std::ifstream info("/proc/cpuinfo");
+  std::string line;
+  while (std::getline(info, line))
+    if (line.rfind("model name", 0) == 0) {
+      cpu = line.substr(line.find(':') + 2);
+      break;
+    }
+  utsname u{};
+  uname(&u);
+  return fmt::format("{}, {} hardware threads, {} {}; compiler g++ {}; lanes: {}", cpu, tb::resolve_threads(0),
+                     u.sysname, u.release, __VERSION__, tb::simd_name());
+}
+
+// Overvisit against short-stack size (0 = stackless trail), one line per data set and query kind,
+// arity 2; drawn with gnuplot when it is installed.
+void plot_overvisit(const Table& t, const std::filesystem::path& dir, const std::string& stem, const std::string& title) {
+  std::map<std::string, std::map<int, double>> lines;
+  for (const auto& r : t.rows) {
+    if (r[2] != "2") continue;
+    const tb::Traversal tr = tb::parse_traversal(r[3]);
+    if (tr == tb::Traversal::stack || tr == tb::Traversal::trail2) continue;
+    lines[r[0] + " " + r[1]][short_size(tr)] = std::stod(r[5]);
+  }
+  std::ofstream dat(dir / (stem + ".dat"));
+  std::string plot;
+  int block = 0;
+  for (const auto& [name, pts] : lines) {
+    for (const auto& [x, y] : pts) dat << x << " " << y << "\n";
+    dat << "\n\n";
+    plot += fmt::format("{}'{}.dat' index {} with linespoints title '{}'", plot.empty() ? "" : ", ", stem, block++, name);
+  }
+  dat.close();
+  std::ofstream gp(dir / (stem + ".gp"));
+  gp << "set terminal png size 900,560\nset output '" << stem << ".png'\nset title '" << title
+     << "'\nset xlabel 'short stack entries (0 = stackless trail)'\nset ylabel 'overvisit (nodes / full stack nodes)'\n"
+        "set key outside right\nset grid\nset logscale y\nplot "
+     << plot << "\n";
+  gp.close();
+  const std::string cmd = "cd '" + dir.string() + "' && gnuplot " + stem + ".gp > /dev/null 2>&1";
+  if (std::system("command -v gnuplot > /dev/null 2>&1") == 0 && std::system(cmd.c_str()) == 0)
+    progress("plot " + (dir / (stem + ".png")).string());
+  else
+    progress("gnuplot not found: " + stem + ".dat and .gp written, no PNG");
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"trailbench: overvisit of restart trails, and speed against the peers"};
+  Options o;
+  std::string data = "../shared/datasets", out = "bench-report";
+  std::string sections = "rays,points,speed";
+  app.add_option("--data", data, "datasets folder (the layout of ../shared/datasets)")->capture_default_str();
+  app.add_option("--out", out, "report folder")->capture_default_str();
+  app.add_flag("--quick", o.quick, "a small run (CI smoke test, under 2 minutes on 2 cores)");
+  app.add_option("--threads", o.threads, "threads for the multi-threaded runs (0: all)")->capture_default_str();
+  app.add_option("--repeats", o.repeats, "timed runs per measurement (the median is reported)")->capture_default_str();
+  app.add_option("--sections", sections, "which parts: rays, points, speed")->capture_default_str();
+  try {
+    app.parse(argc, argv);
+    if (const char* env = std::getenv("TRAILBVH_DATA"); env && data == "../shared/datasets") data = env;
+    o.data = data;
+    o.out = out;
+    if (o.quick) {
+      o.width = o.height = 160;
+      o.points = 100000;
+      o.queries = 20000;
+      o.repeats = std::min(o.repeats, 2);
+    }
+    std::filesystem::create_directories(o.out);
+    const auto scenes = load_scenes(o);
+    std::vector<Table> tables;
+    if (sections.find("rays") != std::string::npos) tables.push_back(ray_overvisit(o, scenes));
+    std::vector<PointSet> sets;
+    if (sections.find("points") != std::string::npos || sections.find("speed") != std::string::npos) sets = point_sets(o);
+    if (sections.find("points") != std::string::npos) tables.push_back(point_overvisit(o, scenes, sets));
+    bool mismatch = false;
+    if (sections.find("speed") != std::string::npos) {
+      for (auto& t : speed_tables(o, scenes, sets, mismatch)) tables.push_back(std::move(t));
+    }
+    std::string md = "# trailbench results\n\nMachine: " + machine() + ".\n\nRun: `trailbench" +
+                     std::string(o.quick ? " --quick" : "") + "`, " + std::to_string(o.repeats) +
+                     " timed runs per measurement (medians), data from `" + o.data.string() + "`.\n\n";
+    for (const auto& t : tables) {
+      md += t.markdown();
+      t.write_csv(o.out);
+      if (t.name == "rays_overvisit") {
+        plot_overvisit(t, o.out, "rays_overvisit", "Ray casting, arity 2");
+        md += "![overvisit of rays against short-stack size](rays_overvisit.png)\n\n";
+      }
+      if (t.name == "points_overvisit") {
+        plot_overvisit(t, o.out, "points_overvisit", "Point queries, arity 2");
+        md += "![overvisit of point queries against short-stack size](points_overvisit.png)\n\n";
+      }
+    }
+    std::ofstream(o.out / "results.md") << md;
+    progress("report: " + std::filesystem::absolute(o.out / "results.md").string());
+    if (mismatch) {
+      std::cerr << "trailbench: a peer's answers differ from trailbvh's (see above)\n";
+      return 2;
+    }
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  } catch (const std::exception& e) {
+    std::cerr << "trailbench: error: " << e.what() << "\n";
+    return 1;
+  }
+  return 0;
+}
