@@ -71,12 +71,11 @@ std::vector<Ray> primary_rays(const MeshScene& s, int width, int height) {
   return rays;
 }
 
-std::vector<Ray> secondary_rays(const MeshScene& s, const MeshBvh& bvh, const std::vector<Ray>& primary,
-                                const std::vector<Hit>& hits) {
+std::vector<Ray> secondary_rays(const MeshScene& s, const std::vector<Ray>& primary, const std::vector<Hit>& hits,
+                                std::size_t stride) {
   const float eps = 1e-5f * bounds(s.mesh).extent().norm();
-  (void)bvh;
   std::vector<Ray> rays;
-  for (std::size_t i = 0; i < primary.size(); ++i) {
+  for (std::size_t i = 0; i < primary.size(); i += stride) {
     if (!hits[i]) continue;
     const auto& f = s.mesh.triangles[static_cast<std::size_t>(hits[i].prim)];
     Vec3 n = (s.mesh.vertices[f[1]] - s.mesh.vertices[f[0]]).cross(s.mesh.vertices[f[2]] - s.mesh.vertices[f[0]]);

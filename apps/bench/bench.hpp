@@ -16,7 +16,9 @@ struct Options {
   bool quick = false;
   int threads = 0;
   int repeats = 3;
-  int width = 1024, height = 1024;
+  int width = 1024, height = 1024;           ///< primary rays of the overvisit table
+  int speed_width = 512, speed_height = 512;  ///< primary rays of the speed table
+  std::size_t secondary_stride = 4;           ///< secondary rays from every 4th primary hit
   std::size_t points = 1000000, queries = 100000;
 };
 
@@ -40,10 +42,10 @@ std::vector<MeshScene> load_scenes(const Options& o);
 
 /// Primary rays of a pinhole camera (60 degrees vertical field of view), row by row.
 std::vector<Ray> primary_rays(const MeshScene& s, int width, int height);
-/// Diffuse secondary rays: one cosine-distributed ray from each primary hit, about the normal
-/// facing the camera. Deterministic (a random stream per pixel).
-std::vector<Ray> secondary_rays(const MeshScene& s, const MeshBvh& bvh, const std::vector<Ray>& primary,
-                                const std::vector<Hit>& hits);
+/// Diffuse secondary rays: one cosine-distributed ray from every `stride`-th primary hit, about
+/// the normal facing the camera. Deterministic (a random stream per pixel).
+std::vector<Ray> secondary_rays(const MeshScene& s, const std::vector<Ray>& primary, const std::vector<Hit>& hits,
+                                std::size_t stride = 1);
 /// Query points near the surface: uniform on the triangles (by area), moved by up to 1 % of the
 /// box diagonal in a random direction.
 std::vector<Vec3> near_surface_queries(const TriangleMesh& m, std::size_t n, std::uint64_t seed);

@@ -20,6 +20,16 @@ std::unique_ptr<ClosestPointPeer> make_embree_closest();
 #if defined(TRAILBVH_BENCH_NANOFLANN)
 std::unique_ptr<PointPeer> make_nanoflann();
 #endif
+#if defined(TRAILBVH_BENCH_FLANN)
+std::unique_ptr<PointPeer> make_flann();
+#endif
+#if defined(TRAILBVH_BENCH_CGAL)
+std::unique_ptr<PointPeer> make_cgal_knn();
+std::unique_ptr<ClosestPointPeer> make_cgal_closest();
+#endif
+#if defined(TRAILBVH_BENCH_PCL)
+std::unique_ptr<PointPeer> make_pcl();
+#endif
 
 std::vector<std::unique_ptr<RayPeer>> ray_peers() {
   std::vector<std::unique_ptr<RayPeer>> v;
@@ -33,12 +43,24 @@ std::vector<std::unique_ptr<ClosestPointPeer>> closest_point_peers() {
 #if defined(TRAILBVH_BENCH_EMBREE)
   v.push_back(make_embree_closest());
 #endif
+#if defined(TRAILBVH_BENCH_CGAL)
+  v.push_back(make_cgal_closest());
+#endif
   return v;
 }
 std::vector<std::unique_ptr<PointPeer>> point_peers() {
   std::vector<std::unique_ptr<PointPeer>> v;
 #if defined(TRAILBVH_BENCH_NANOFLANN)
   v.push_back(make_nanoflann());
+#endif
+#if defined(TRAILBVH_BENCH_FLANN)
+  v.push_back(make_flann());
+#endif
+#if defined(TRAILBVH_BENCH_CGAL)
+  v.push_back(make_cgal_knn());
+#endif
+#if defined(TRAILBVH_BENCH_PCL)
+  v.push_back(make_pcl());
 #endif
   return v;
 }
@@ -96,7 +118,7 @@ Table ray_speed(const Options& o, const std::vector<MeshScene>& scenes, bool& mi
            "best trailbvh / peer (all)"}, {}, ""};
   auto peers = ray_peers();
   for (const auto& s : scenes) {
-    const auto rays = primary_rays(s, o.width, o.height);
+    const auto rays = primary_rays(s, o.speed_width, o.speed_height);
     std::vector<Speeds> hit_ours, any_ours;
     std::vector<Hit> reference;
     std::vector<Ray> secondary;
@@ -108,7 +130,7 @@ Table ray_speed(const Options& o, const std::vector<MeshScene>& scenes, bool& mi
       const double build = median_seconds(1, [&] { bvh = std::make_unique<MeshBvh>(s.mesh, b); });
       if (reference.empty()) {
         reference = bvh->intersect_batch(rays, Traversal::stack, o.threads);
-        secondary = secondary_rays(s, *bvh, rays, reference);
+        secondary = secondary_rays(s, rays, reference);
       }
       Speeds h{c.name(), 0, 0, build}, a{c.name(), 0, 0, -1};
       for (int threads : {1, o.threads}) {
@@ -152,8 +174,9 @@ Table ray_speed(const Options& o, const std::vector<MeshScene>& scenes, bool& mi
     speed_rows(t, s.name, "closest hit (primary)", hit_ours, hit_peers, "Mrays/s", 1e6);
     speed_rows(t, s.name, "any hit (secondary)", any_ours, any_peers, "Mrays/s", 1e6);
   }
-  t.note = "Build times: trailbvh's binned SAH (and collapse) on all threads; Embree HIGH quality, robust, its "
-           "own threads. Ratios above 1: trailbvh faster.";
+  t.note = fmt::format("{}x{} primary rays and one diffuse secondary ray per hit (any hit). Build times: "
+                       "trailbvh's binned SAH (and collapse) on all threads; Embree HIGH quality, robust, its own "
+                       "threads. Ratios above 1: trailbvh faster.", o.speed_width, o.speed_height);
   return t;
 }
 

@@ -82,7 +82,7 @@ Table ray_overvisit(const Options& o, const std::vector<MeshScene>& scenes) {
       progress(fmt::format("{}: building arity {}", s.name, arity));
       const tb::MeshBvh bvh(s.mesh, b);
       const auto hits = bvh.intersect_batch(primary, tb::Traversal::stack, o.threads);
-      const auto secondary = secondary_rays(s, bvh, primary, hits);
+      const auto secondary = secondary_rays(s, primary, hits, o.secondary_stride);
       for (const auto& [kind, rays] : {std::pair{"primary", &primary}, std::pair{"secondary", &secondary}}) {
         tb::TraversalStats full;
         (void)bvh.intersect_batch(*rays, tb::Traversal::stack, o.threads, &full);
@@ -96,9 +96,10 @@ Table ray_overvisit(const Options& o, const std::vector<MeshScene>& scenes) {
       }
     }
   }
-  t.note = fmt::format("{}x{} primary rays per scene (pinhole, 60 degrees); one diffuse (cosine) secondary ray "
-                       "per primary hit. Overvisit = nodes visited / nodes visited by the full stack, same rays.",
-                       o.width, o.height);
+  t.note = fmt::format("{}x{} primary rays per scene (pinhole, 60 degrees vertical; cameras in "
+                       "apps/bench/bench.cpp); one diffuse (cosine) secondary ray from every {}th primary hit. "
+                       "Overvisit = nodes visited / nodes visited by the full stack, same rays. Counts are exact.",
+                       o.width, o.height, o.secondary_stride);
   return t;
 }
 
@@ -257,9 +258,11 @@ int main(int argc, char** argv) {
     o.out = out;
     if (o.quick) {
       o.width = o.height = 160;
-      o.points = 100000;
-      o.queries = 20000;
-      o.repeats = std::min(o.repeats, 2);
+      o.speed_width = o.speed_height = 128;
+      o.secondary_stride = 1;
+      o.points = 50000;
+      o.queries = 10000;
+      o.repeats = 1;
     }
     std::filesystem::create_directories(o.out);
     const auto scenes = load_scenes(o);
