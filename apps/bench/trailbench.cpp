@@ -11,6 +11,7 @@
 #include <cstdlib>
 #include <fstream>
 #include <iostream>
+#include <algorithm>
 #include <map>
 
 #include "bench.hpp"
@@ -238,6 +239,32 @@ void plot_overvisit(const Table& t, const std::filesystem::path& dir, const std:
     progress("gnuplot not found: " + stem + ".dat and .gp written, no PNG");
 }
 
+// Ratio of the best trailbvh configuration to each peer (one thread), one bar per peer and query.
+void plot_ratios(const std::vector<Table>& tables, const std::filesystem::path& dir) {
+  std::ofstream dat(dir / "speed_ratios.dat");
+  int n = 0;
+  for (const auto& t : tables) {
+    if (t.name.find("_speed") == std::string::npos) continue;
+    for (const auto& r : t.rows) {
+      if (r[6].empty()) continue;
+      std::string peer = r[2].substr(0, r[2].find(' '));
+      std::string label = r[0] + " " + r[1] + " vs " + peer;
+      dat << n++ << " \"" << label << "\" " << r[6] << "\n";
+    }
+  }
+  dat.close();
+  std::ofstream gp(dir / "speed_ratios.gp");
+  gp << "set terminal png size 1200," << 300 + 14 * n << "\nset termoption noenhanced\nset output 'speed_ratios.png'\n"
+     << "set title 'best trailbvh configuration / peer, queries per second, one thread (> 1: trailbvh faster)'\n"
+        "set style fill solid 0.6\nset boxwidth 0.7 relative\nset grid x\nset xrange [0:*]\nset ytics nomirror\n"
+        "set offsets 0,0,0.5,0.5\nunset key\nset arrow from 1, graph 0 to 1, graph 1 nohead lw 2\n"
+        "plot 'speed_ratios.dat' using (column(3)/2):1:(column(3)/2):(0.35):ytic(2) with boxxyerrorbars\n";
+  gp.close();
+  const std::string cmd = "cd '" + dir.string() + "' && gnuplot speed_ratios.gp > /dev/null 2>&1";
+  if (n > 0 && std::system("command -v gnuplot > /dev/null 2>&1") == 0 && std::system(cmd.c_str()) == 0)
+    progress("plot " + (dir / "speed_ratios.png").string());
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -289,6 +316,10 @@ int main(int argc, char** argv) {
         plot_overvisit(t, o.out, "points_overvisit", "Point queries, arity 2");
         md += "![overvisit of point queries against short-stack size](points_overvisit.png)\n\n";
       }
+    }
+    if (sections.find("speed") != std::string::npos) {
+      plot_ratios(tables, o.out);
+      md += "![best trailbvh configuration against each peer](speed_ratios.png)\n\n";
     }
     std::ofstream(o.out / "results.md") << md;
     progress("report: " + std::filesystem::absolute(o.out / "results.md").string());
