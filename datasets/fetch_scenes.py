@@ -71,8 +71,7 @@ def download(dest):
             open(out, "wb").write(gzip.decompress(data))
         else:
             open(out, "wb").write(data)
-    # trailbench looks for sponza.ply; the OBJ works with every other tool.
-    print("note: convert meshes/sponza_dabrovic/sponza.obj to sponza.ply (or pass the OBJ to the tools)")
+    # Sponza stays an OBJ: trailbench and the tools read it as it is.
 
 
 def copy_from(src, dest):

@@ -31,7 +31,8 @@ std::vector<MeshScene> load_scenes(const Options& o) {
   std::vector<MeshScene> scenes;
   for (const Known& k : known) {
     if (o.quick && std::string(k.name) != "sibenik" && std::string(k.name) != "sponza") continue;
-    const auto path = o.data / k.file;
+    auto path = o.data / k.file;
+    if (!std::filesystem::exists(path)) path.replace_extension(".obj");  // as fetch_scenes.py leaves Sponza
     if (!std::filesystem::exists(path)) continue;
     progress("loading " + path.string());
     scenes.push_back({k.name, path, k.eye, k.target, io::load_mesh(path)});
