@@ -95,9 +95,8 @@ struct Speeds {
 void speed_rows(Table& t, const std::string& data, const std::string& query, const std::vector<Speeds>& ours,
                 const std::vector<Speeds>& peers, const char* unit, double scale) {
   double best_one = 0, best_all = 0;
-  std::string best_name;
   for (const auto& s : ours) {
-    if (s.one > best_one) best_one = s.one, best_name = s.name;
+    best_one = std::max(best_one, s.one);
     best_all = std::max(best_all, s.all);
   }
   auto row = [&](const Speeds& s, bool peer) {
@@ -107,7 +106,6 @@ void speed_rows(Table& t, const std::string& data, const std::string& query, con
   };
   for (const auto& s : ours) row(s, false);
   for (const auto& s : peers) row(s, true);
-  (void)best_name;
 }
 
 bool close_d2(double a, double b) { return std::abs(a - b) <= 1e-5 * std::max(std::abs(b), 1e-12) + 1e-12; }
