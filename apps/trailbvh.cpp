@@ -15,6 +15,7 @@
 #include "trailbvh/mesh_bvh.hpp"
 #include "trailbvh/parallel.hpp"
 #include "trailbvh/point_bvh.hpp"
+#include "trailbvh/scene/camera.hpp"
 #include "trailbvh/scene/procedural.hpp"
 
 namespace tb = trailbvh;
@@ -169,11 +170,7 @@ int run_render(const std::string& mesh_path, int width, int height, const std::s
     eye = target + tb::Vec3(0.3f, 0.25f, 1.0f).normalized() * (r * 2.6f);
     light = target + tb::Vec3(0.2f, 1.0f, 0.6f).normalized() * (r * 1.5f);
   }
-  const tb::Vec3 fwd = (target - eye).normalized();
-  const tb::Vec3 right = fwd.cross(tb::Vec3(0, 1, 0)).normalized();
-  const tb::Vec3 up = right.cross(fwd);
-  const float tan_half = std::tan(0.5f * 40.0f * std::numbers::pi_v<float> / 180.0f);
-  const float aspect = static_cast<float>(width) / static_cast<float>(height);
+  const tb::scene::PinholeCamera camera(eye, target, 40.0f, width, height);
 
   std::vector<std::uint8_t> rgb(static_cast<std::size_t>(width) * static_cast<std::size_t>(height) * 3);
   const int t = tb::resolve_threads(c.threads);
@@ -185,9 +182,7 @@ int run_render(const std::string& mesh_path, int width, int height, const std::s
     for (std::size_t p = b; p < e; ++p) {
       const int x = static_cast<int>(p % static_cast<std::size_t>(width));
       const int y = static_cast<int>(p / static_cast<std::size_t>(width));
-      const float sx = (2.0f * (static_cast<float>(x) + 0.5f) / static_cast<float>(width) - 1.0f) * tan_half * aspect;
-      const float sy = (1.0f - 2.0f * (static_cast<float>(y) + 0.5f) / static_cast<float>(height)) * tan_half;
-      const tb::Ray ray(eye, (fwd + sx * right + sy * up).normalized());
+      const tb::Ray ray = camera.ray(x, y);
       const tb::Hit h = bvh.intersect(ray, traversal, s);
       tb::Vec3 color(0.05f, 0.06f, 0.08f);
       if (h) {

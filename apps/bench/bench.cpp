@@ -11,6 +11,7 @@
 #include "trailbvh/error.hpp"
 #include "trailbvh/io/mesh_io.hpp"
 #include "trailbvh/random.hpp"
+#include "trailbvh/scene/camera.hpp"
 #include "trailbvh/scene/procedural.hpp"
 
 namespace trailbvh::bench {
@@ -56,19 +57,11 @@ std::vector<Ray> primary_rays(const MeshScene& s, int width, int height) {
   const Box b = bounds(s.mesh);
   const Vec3 eye = b.min + b.extent().cwiseProduct(s.eye);
   const Vec3 target = b.min + b.extent().cwiseProduct(s.target);
-  const Vec3 fwd = (target - eye).normalized();
-  const Vec3 right = fwd.cross(Vec3(0, 1, 0)).normalized();
-  const Vec3 up = right.cross(fwd);
-  const float th = std::tan(0.5f * 60.0f * std::numbers::pi_v<float> / 180.0f);
-  const float aspect = static_cast<float>(width) / static_cast<float>(height);
+  const scene::PinholeCamera camera(eye, target, 60.0f, width, height);
   std::vector<Ray> rays;
   rays.reserve(static_cast<std::size_t>(width) * static_cast<std::size_t>(height));
   for (int y = 0; y < height; ++y)
-    for (int x = 0; x < width; ++x) {
-      const float sx = (2.0f * (static_cast<float>(x) + 0.5f) / static_cast<float>(width) - 1.0f) * th * aspect;
-      const float sy = (1.0f - 2.0f * (static_cast<float>(y) + 0.5f) / static_cast<float>(height)) * th;
-      rays.emplace_back(eye, (fwd + sx * right + sy * up).normalized());
-    }
+    for (int x = 0; x < width; ++x) rays.push_back(camera.ray(x, y));
   return rays;
 }
 

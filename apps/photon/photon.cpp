@@ -10,6 +10,7 @@
 #include "trailbvh/error.hpp"
 #include "trailbvh/parallel.hpp"
 #include "trailbvh/random.hpp"
+#include "trailbvh/scene/camera.hpp"
 #include "trailbvh/scene/procedural.hpp"
 
 namespace trailbvh::photon {
@@ -269,12 +270,7 @@ Image render(const Scene& scene, const Options& o, Report& report, const Progres
 
   t = clock::now();
   const float eps = 1e-4f * scene_scale(bvh);
-  const Vec3 fwd = (scene.target - scene.eye).normalized();
-  const Vec3 up_hint = std::abs(fwd.y()) > 0.99f ? Vec3(0, 0, 1) : Vec3(0, 1, 0);
-  const Vec3 right = fwd.cross(up_hint).normalized();
-  const Vec3 up = right.cross(fwd);
-  const float tan_half = std::tan(0.5f * scene.fov_degrees * kPi / 180.0f);
-  const float aspect = static_cast<float>(o.width) / static_cast<float>(o.height);
+  const scene::PinholeCamera camera(scene.eye, scene.target, scene.fov_degrees, o.width, o.height);
   const Vec3 light_n = scene.light_u.cross(scene.light_v).normalized();
   const float light_area = scene.light_u.cross(scene.light_v).norm();
   const Vec3 light_le = scene.area ? Vec3(scene.light_power / (kPi * light_area)) : Vec3::Zero();
@@ -296,9 +292,7 @@ Image render(const Scene& scene, const Options& o, Report& report, const Progres
       const bool sample = p % kSampleEvery == 0;
       const int px = static_cast<int>(p % static_cast<std::size_t>(o.width));
       const int py = static_cast<int>(p / static_cast<std::size_t>(o.width));
-      const float sx = (2.0f * (static_cast<float>(px) + 0.5f) / static_cast<float>(o.width) - 1.0f) * tan_half * aspect;
-      const float sy = (1.0f - 2.0f * (static_cast<float>(py) + 0.5f) / static_cast<float>(o.height)) * tan_half;
-      const Ray ray(scene.eye, (fwd + sx * right + sy * up).normalized());
+      const Ray ray = camera.ray(px, py);
       const Hit h = counted(w.closest, sample, o.traversal,
                             [&](Traversal tr, TraversalStats* s) { return bvh.intersect(ray, tr, s); });
       Vec3 color = Vec3::Zero();
