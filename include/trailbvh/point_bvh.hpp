@@ -52,10 +52,15 @@ struct NeighborLists {
 /// index, and are the same under every traversal policy and thread count.
 class PointBvh {
  public:
-  /// Leaves of up to 8 points by default.
+  /// Leaves of up to 16 points, always filled: a node of 16 or fewer points is a leaf. (The mesh
+  /// defaults, leaves of 4 and a node visit priced as one primitive test, split point sets down to
+  /// leaves of one or two points: a tree 8x larger, whose node visits are dependent cache misses
+  /// while 16 point tests stream from one or two cache lines. `trailbench` measured 1.5-2x the
+  /// kNN throughput with filled leaves of 16 on 1M points; docs/RESULTS.md.)
   static BuildOptions default_build_options() {
     BuildOptions o;
-    o.max_leaf_size = 8;
+    o.max_leaf_size = 16;
+    o.traversal_cost = 16.0f;  // >= max_leaf_size: the SAH never splits a node that fits a leaf
     return o;
   }
 

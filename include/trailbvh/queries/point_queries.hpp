@@ -96,14 +96,18 @@ class KnnVisitor : public PointKeys {
  public:
   KnnVisitor(const Vec3& q, std::size_t k, float max_distance_squared, const Vec3* points,
              const std::uint32_t* ids)
-      : PointKeys(q), points_(points), ids_(ids), c_(k), max_d2_(max_distance_squared) {}
+      : PointKeys(q), points_(points), ids_(ids), c_(k), max_d2_(max_distance_squared),
+        bound_(max_distance_squared) {}
 
-  [[nodiscard]] float bound() const { return c_.full() ? c_.worst() : max_d2_; }
+  [[nodiscard]] float bound() const { return bound_; }
   [[nodiscard]] bool done() const { return false; }
   std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {
     for (std::uint32_t i = first; i < first + count; ++i) {
       const float d2 = distance_squared(points_[i], q_);
-      if (d2 <= bound()) c_.offer(Neighbor{ids_[i], d2});
+      if (d2 <= bound_) {
+        c_.offer(Neighbor{ids_[i], d2});
+        bound_ = c_.full() ? c_.worst() : max_d2_;
+      }
     }
     return count;
   }
@@ -114,6 +118,7 @@ class KnnVisitor : public PointKeys {
   const std::uint32_t* ids_;
   Candidates c_;
   float max_d2_;
+  float bound_;  ///< the k-th best squared distance once k candidates are in, else max_d2_
 };
 
 /// Every point with squared distance <= r2 (the bound never changes).
