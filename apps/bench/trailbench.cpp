@@ -36,7 +36,7 @@ const tb::Traversal kPointTraversals[] = {tb::Traversal::stack,  tb::Traversal::
                                           tb::Traversal::short8, tb::Traversal::trail,  tb::Traversal::trail2};
 
 std::size_t state_bytes(tb::Traversal t, int arity) {
-  auto f = [](auto p) { return decltype(p)::state_bytes(); };
+  auto f = [](auto& p) { return std::remove_cvref_t<decltype(p)>::state_bytes(); };
   if (arity == 4) return tb::with_policy<4>(t, f);
   if (arity == 8) return tb::with_policy<8>(t, f);
   return tb::with_policy<2>(t, f);

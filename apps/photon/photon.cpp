@@ -251,7 +251,7 @@ Image render(const Scene& scene, const Options& o, Report& report, const Progres
   report.build_seconds = seconds(t0);
   report.state_bytes = bvh.trees().visit([&](const auto& tree) {
     return with_policy<std::remove_cvref_t<decltype(tree)>::arity>(o.traversal,
-                                                                   [](auto p) { return decltype(p)::state_bytes(); });
+                                                                   [](auto& p) { return std::remove_cvref_t<decltype(p)>::state_bytes(); });
   });
 
   auto t = clock::now();

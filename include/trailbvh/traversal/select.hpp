@@ -38,30 +38,35 @@ inline Traversal parse_traversal(std::string_view s) {
                      "' (expected stack, short1 ... short8, trail or trail2)");
 }
 
-/// Calls f(policy) with a default-constructed policy object of the chosen kind. trail2 on a
-/// wide tree throws InvalidInput.
+/// Calls f(policy) with a policy object of the chosen kind (an lvalue, default-initialised: its
+/// stack is not zeroed, and is not copied — a full stack is up to 3.5 KB, and clearing or copying
+/// it per query cost more than a short query). trail2 on a wide tree throws InvalidInput.
 template <int Arity, class F>
 decltype(auto) with_policy(Traversal t, F&& f) {
+  auto run = [&]<class P>() -> decltype(auto) {
+    P policy;
+    return f(policy);
+  };
   switch (t) {
     case Traversal::trail2:
       if constexpr (Arity == 2) {
-        return f(TwoBitTrail{});
+        return run.template operator()<TwoBitTrail>();
       } else {
         throw InvalidInput("traversal 'trail2' (the 2-bit trail) applies to binary trees only, not arity " +
                            std::to_string(Arity));
       }
-    case Traversal::stack: return f(FullStackPolicy<Arity>{});
-    case Traversal::short1: return f(TrailPolicy<Arity, 1>{});
-    case Traversal::short2: return f(TrailPolicy<Arity, 2>{});
-    case Traversal::short3: return f(TrailPolicy<Arity, 3>{});
-    case Traversal::short4: return f(TrailPolicy<Arity, 4>{});
-    case Traversal::short5: return f(TrailPolicy<Arity, 5>{});
-    case Traversal::short6: return f(TrailPolicy<Arity, 6>{});
-    case Traversal::short7: return f(TrailPolicy<Arity, 7>{});
-    case Traversal::short8: return f(TrailPolicy<Arity, 8>{});
+    case Traversal::stack: return run.template operator()<FullStackPolicy<Arity>>();
+    case Traversal::short1: return run.template operator()<TrailPolicy<Arity, 1>>();
+    case Traversal::short2: return run.template operator()<TrailPolicy<Arity, 2>>();
+    case Traversal::short3: return run.template operator()<TrailPolicy<Arity, 3>>();
+    case Traversal::short4: return run.template operator()<TrailPolicy<Arity, 4>>();
+    case Traversal::short5: return run.template operator()<TrailPolicy<Arity, 5>>();
+    case Traversal::short6: return run.template operator()<TrailPolicy<Arity, 6>>();
+    case Traversal::short7: return run.template operator()<TrailPolicy<Arity, 7>>();
+    case Traversal::short8: return run.template operator()<TrailPolicy<Arity, 8>>();
     case Traversal::trail: break;
   }
-  return f(TrailPolicy<Arity, 0>{});
+  return run.template operator()<TrailPolicy<Arity, 0>>();
 }
 
 }  // namespace trailbvh
@@ -72,7 +77,7 @@ namespace trailbvh {
 /// with a counting observer when `stats` is given (added to it, queries += 1), else with NoStats.
 template <int Arity, class F>
 decltype(auto) run_query(Traversal t, TraversalStats* stats, F&& f) {
-  return with_policy<Arity>(t, [&](auto policy) {
+  return with_policy<Arity>(t, [&](auto& policy) {
     if (stats) {
       Stats s;
       auto result = f(policy, s);
