@@ -81,6 +81,8 @@ class ClosestHitVisitor : public RayKeys {
 /// Any hit: is there a hit with t in [tmin, tmax]? Stops at the first one found.
 class AnyHitVisitor : public RayKeys {
  public:
+  /// Any hit ends the query, so children are searched in slot order, unsorted.
+  static constexpr bool kUnordered = true;
   AnyHitVisitor(const RayData& ray, const LeafTriangle* tris)
       : RayKeys(ray), tris_(tris), bound_(detail::ray_cull_bound(ray.tmax)) {}
 

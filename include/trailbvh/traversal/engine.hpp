@@ -29,6 +29,24 @@ inline void insert_sorted(Children<NodeId, Arity>& ch, NodeId id, float key, int
   ch.slot[i] = slot;
 }
 
+/// A visitor that declares `static constexpr bool kUnordered = true` (any hit: every surviving
+/// child is searched until the first hit, in whatever order) gets its survivors in slot order,
+/// without sorting. The order is still fixed per node, which is all the trail needs.
+template <class V>
+inline constexpr bool unordered = requires { requires V::kUnordered; };
+
+template <class V, class NodeId, int Arity>
+inline void add_child(Children<NodeId, Arity>& ch, NodeId id, float key, int slot) {
+  if constexpr (unordered<V>) {
+    ch.key[ch.count] = key;
+    ch.id[ch.count] = id;
+    ch.slot[ch.count] = slot;
+    ++ch.count;
+  } else {
+    insert_sorted(ch, id, key, slot);
+  }
+}
+
 }  // namespace detail
 
 // ---- what the engine asks of a tree: binary ----------------------------------------------------
@@ -52,8 +70,8 @@ inline Children<Bvh::NodeId, 2> sorted_children(const Bvh& bvh, Bvh::NodeId id, 
   const BvhNode& b = bvh.nodes[n.index + 1];
   const float ka = vis.key(a.lo, a.hi);
   const float kb = vis.key(b.lo, b.hi);
-  if (!culled(ka, bound)) detail::insert_sorted(ch, n.index, ka, 0);
-  if (!culled(kb, bound)) detail::insert_sorted(ch, n.index + 1, kb, 1);
+  if (!culled(ka, bound)) detail::add_child<V>(ch, n.index, ka, 0);
+  if (!culled(kb, bound)) detail::add_child<V>(ch, n.index + 1, kb, 1);
   return ch;
 }
 
@@ -73,7 +91,8 @@ inline std::uint32_t child_of(const WideBvh<N>& t, std::uint32_t id, int slot) {
   return t.nodes[id].child[slot];
 }
 
-/// All children of a wide node in one test (the visitor's `keys`, when it has one), then sorted.
+/// All children of a wide node in one test (the visitor's `keys`, when it has one), then sorted
+/// (unless the visitor is unordered).
 template <int N, TraversalVisitor V>
 inline Children<std::uint32_t, N> sorted_children(const WideBvh<N>& t, std::uint32_t id, const V& vis) {
   const WideNode<N>& n = t.nodes[id];
@@ -87,7 +106,7 @@ inline Children<std::uint32_t, N> sorted_children(const WideBvh<N>& t, std::uint
   const float bound = vis.bound();
   Children<std::uint32_t, N> ch;
   for (int i = 0; i < static_cast<int>(n.count); ++i)
-    if (!culled(keys[i], bound)) detail::insert_sorted(ch, n.child[i], keys[i], i);
+    if (!culled(keys[i], bound)) detail::add_child<V>(ch, n.child[i], keys[i], i);
   return ch;
 }
 
