@@ -2,6 +2,7 @@
 // Traversal policies: the full stack (the baseline), and the restart trail with a short stack of
 // StackSize entries (StackSize = 0: stackless, exactly Laine's algorithm).
 #include <array>
+#include <bit>
 #include <cstdint>
 #include <limits>
 
@@ -62,7 +63,7 @@ class FullStackPolicy {
 /// Restart-trail traversal with a short stack of StackSize entries (0 = stackless).
 ///
 /// State: the trail and level registers (trail.hpp), the pop level (the level last incremented),
-/// and a ring of the StackSize most recently pushed pending children; pushing onto a full ring
+/// and a stack of the StackSize most recently pushed pending children; pushing onto a full stack
 /// drops the oldest entry, which a restart from the root recovers later.
 ///
 /// At an entered inner node with m sorted survivors, let c be the node's trail field:
@@ -97,7 +98,7 @@ class TrailPolicy {
   static constexpr const char* name() { return TwoBit ? "trail2" : StackSize == 0 ? "trail" : "short"; }
   static constexpr std::size_t state_bytes() {
     return (TwoBit ? 4 : 3) * sizeof(Word) + StackSize * sizeof(Entry) +
-           (StackSize ? 2 * sizeof(std::uint32_t) : 0);
+           (StackSize ? sizeof(std::uint32_t) : 0);
   }
 
   void begin(NodeId root) {
@@ -138,7 +139,8 @@ class TrailPolicy {
     if (pick == m - 1) Code::set_last(trail_, cl);
     if constexpr (TwoBit) path_ = (path_ & ~cl) | (ch.slot[pick] ? cl : Word{0});
     if constexpr (StackSize > 0) {
-      for (int i = m - 1; i > pick; --i) push(Entry{ch.id[i], ch.key[i], cl, i == m - 1}, obs);
+      const auto bit = static_cast<std::uint32_t>(std::countr_zero(cl));
+      for (int i = m - 1; i > pick; --i) push(Entry{ch.id[i], ch.key[i], bit, i == m - 1}, obs);
     } else {
       (void)obs;
     }
@@ -153,13 +155,13 @@ class TrailPolicy {
       if (!Code::advance(trail_, lvl)) return false;
       pop_ = lvl;
       if constexpr (StackSize > 0) {
-        if (size_ > 0 && top().level == lvl) {
+        if (size_ > 0 && top().level() == lvl) {
           const Entry e = top();
           drop_top();
           obs.pop();
           if (culled(e.key, bound)) {
             // Culling removes a suffix of the ordering: the siblings pushed with it go too.
-            while (size_ > 0 && top().level == lvl) {
+            while (size_ > 0 && top().level() == lvl) {
               drop_top();
               obs.pop();
             }
@@ -186,36 +188,31 @@ class TrailPolicy {
   struct Entry {
     NodeId node;
     float key;
-    Word level;
-    bool last;  // the last (farthest) pushed sibling: entering it sets the field to "last"
+    std::uint32_t level_bit;  // the level, as the index of its bit
+    bool last;                // the last (farthest) pushed sibling: entering it sets the field to "last"
+    [[nodiscard]] Word level() const { return Word{1} << level_bit; }
   };
 
   template <class O>
   void push(const Entry& e, O& obs) {
     if constexpr (StackSize > 0) {
-      std::uint32_t slot = head_ + size_;
-      if (slot >= StackSize) slot -= StackSize;
-      ring_[slot] = e;
       if (size_ == StackSize) {
-        head_ = head_ + 1 == StackSize ? 0 : head_ + 1;  // overwrote the oldest
-      } else {
-        ++size_;
+        // Full: drop the oldest (bottom) entry; a restart recovers it later.
+        for (std::uint32_t i = 1; i < StackSize; ++i) ring_[i - 1] = ring_[i];
+        --size_;
       }
+      ring_[size_++] = e;
       obs.push(size_);
     }
   }
-  const Entry& top() const {
-    std::uint32_t slot = head_ + size_ - 1;
-    if (slot >= StackSize) slot -= StackSize;
-    return ring_[slot];
-  }
+  const Entry& top() const { return ring_[size_ - 1]; }
   void drop_top() { --size_; }
 
   NodeId root_{};
   Word trail_ = 0, path_ = 0, level_ = 0, pop_ = 0;
   struct Empty {};
   [[no_unique_address]] std::conditional_t<(StackSize > 0), std::array<Entry, (StackSize > 0 ? StackSize : 1)>, Empty> ring_{};
-  std::uint32_t head_ = 0, size_ = 0;
+  std::uint32_t size_ = 0;
 };
 
 template <int Arity>
