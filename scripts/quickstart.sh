@@ -4,6 +4,9 @@
 #   scripts/quickstart.sh test   installs what is missing, builds, runs the whole test suite,
 #                                then again under AddressSanitizer and UndefinedBehaviorSanitizer,
 #                                then the benchmark's --quick smoke run
+#   scripts/quickstart.sh bench  the full benchmark as docs/RESULTS.md was made: a build for this
+#                                CPU (-march=native, as the peers' figures in PEERS.md), report
+#                                into build-bench/report (about 20 minutes on 2 cores)
 # Running either twice does no needless work: packages are installed only when missing, build
 # folders are configured once and rebuilt incrementally.
 set -euo pipefail
@@ -51,8 +54,14 @@ case "$mode" in
     [ -d "$data" ] || data=datasets/none
     ./build/apps/trailbench --quick --data "$data" --out build/bench-quick
     ;;
+  bench)
+    build build-bench -DCMAKE_BUILD_TYPE=Release -DTRAILBVH_NATIVE=ON -DTRAILBVH_BUILD_TESTS=OFF
+    data=${DATA:-../shared/datasets}
+    [ -d "$data" ] || data=datasets/none
+    ./build-bench/apps/trailbench --data "$data" --out build-bench/report
+    ;;
   *)
-    echo "usage: $0 demo|test" >&2
+    echo "usage: $0 demo|test|bench" >&2
     exit 2
     ;;
 esac

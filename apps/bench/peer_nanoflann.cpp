@@ -36,7 +36,8 @@ std::unique_ptr<PointPeer> make_nanoflann() {
     });
   };
   p->knn = [s](const Vec3& q, std::size_t k, std::vector<float>& d2) {
-    std::vector<std::size_t> idx(k);
+    thread_local std::vector<std::size_t> idx;  // no allocation per query once warm
+    idx.resize(k);
     d2.resize(k);
     nanoflann::KNNResultSet<float> rs(k);
     rs.init(idx.data(), d2.data());
@@ -44,7 +45,7 @@ std::unique_ptr<PointPeer> make_nanoflann() {
     d2.resize(rs.size());
   };
   p->radius = [s](const Vec3& q, float r, std::vector<float>& d2) {
-    std::vector<std::pair<unsigned, float>> m;
+    thread_local std::vector<std::pair<unsigned, float>> m;  // radiusSearch clears it
     nanoflann::SearchParams params;
     params.sorted = true;
     s->index->radiusSearch(q.data(), r * r, m, params);  // squared radius
