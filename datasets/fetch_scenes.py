@@ -9,7 +9,7 @@ lists; each file is checked against its SHA-256. Conference and Sibenik arrive a
 (`*.bin` in a zip) and are converted to binary PLY here; the dragon arrives gzipped. Fairy Forest
 (the paper's other scene) has no compact public copy that could be pinned: get it from the Utah 3D
 Animation Repository (FairyForest) by hand and put `meshes/fairyforest/fairyforest.obj` into DEST;
-trailbench does not need it. Only the Python standard library is used.
+trailbench includes it in every table when it is there. Only the Python standard library is used.
 """
 import argparse, gzip, hashlib, io, os, re, shutil, struct, sys, urllib.request, zipfile
 

@@ -28,6 +28,9 @@ std::vector<MeshScene> load_scenes(const Options& o) {
       {"sibenik", "meshes/sibenik/sibenik.ply", {0.08f, 0.30f, 0.50f}, {0.90f, 0.30f, 0.50f}},
       {"sponza", "meshes/sponza_dabrovic/sponza.ply", {0.10f, 0.30f, 0.50f}, {0.90f, 0.35f, 0.50f}},
       {"dragon", "meshes/stanford_dragon/dragon_vrip_res2.ply", {0.50f, 0.50f, 3.00f}, {0.50f, 0.50f, 0.50f}},
+      // The paper's other scene, when a copy was put there by hand (datasets/fetch_scenes.py says
+      // where from): among the trees, looking across the clearing.
+      {"fairyforest", "meshes/fairyforest/fairyforest.obj", {0.20f, 0.25f, 0.20f}, {0.80f, 0.15f, 0.80f}},
   };
   std::vector<MeshScene> scenes;
   for (const Known& k : known) {
