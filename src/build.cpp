@@ -39,11 +39,22 @@ class Arenas {
 
 constexpr std::uint32_t kParallelMin = 16384;  // smaller subtrees are not worth a thread
 
+// A primitive as the builder moves it around: its bounds and centroid travel with its index, so
+// that binning and partitioning read consecutive memory instead of chasing indices into the
+// caller's arrays (on 1M points those random reads were most of the build). The moves and
+// comparisons are those the index array used to get, so the tree is the same.
+struct Item {
+  Box bounds;
+  Vec3 centroid;
+  std::uint32_t index;
+};
+
 class Builder {
  public:
-  Builder(std::span<const Box> bounds, std::span<const Vec3> centroids, const BuildOptions& o,
-          std::vector<std::uint32_t>& refs)
-      : bounds_(bounds), centroids_(centroids), opt_(o), refs_(refs) {
+  Builder(std::span<const Box> bounds, std::span<const Vec3> centroids, const BuildOptions& o)
+      : opt_(o), items_(bounds.size()) {
+    for (std::size_t i = 0; i < bounds.size(); ++i)
+      items_[i] = Item{bounds[i], centroids[i], static_cast<std::uint32_t>(i)};
     int t = o.threads > 0 ? o.threads : static_cast<int>(std::thread::hardware_concurrency());
     spare_threads_ = std::max(0, t - 1);
   }
@@ -52,8 +63,8 @@ class Builder {
     TmpNode* node = &arena.emplace_back();
     Box box, cbox;
     for (std::uint32_t i = begin; i < end; ++i) {
-      box.extend(bounds_[refs_[i]]);
-      cbox.extend(centroids_[refs_[i]]);
+      box.extend(items_[i].bounds);
+      cbox.extend(items_[i].centroid);
     }
     node->box = box;
     const std::uint32_t n = end - begin;
@@ -102,6 +113,12 @@ class Builder {
   }
 
   int depth() const { return max_depth_seen_.load(); }
+  /// The primitive indices in leaf order.
+  std::vector<std::uint32_t> order() const {
+    std::vector<std::uint32_t> o(items_.size());
+    for (std::size_t i = 0; i < items_.size(); ++i) o[i] = items_[i].index;
+    return o;
+  }
   Arenas& arenas() { return arenas_; }
 
  private:
@@ -136,41 +153,51 @@ class Builder {
     return by_area ? b.half_area() : e.x() + e.y() + e.z();
   }
 
+  // One pass over the primitives bins all three axes (the bins, counts and costs are those of
+  // three separate passes, so the tree is the same; the pass reads each primitive once, not 3x).
   Split find_sah_split(std::uint32_t begin, std::uint32_t end, const Box& box,
                        const Box& cbox) const {
     const bool by_area = box.half_area() > 0.0f;
     const float parent = measure(box, by_area);
     Split best;
     const int nb = opt_.bins;
-    std::array<Box, 64> bb;
-    std::array<std::uint32_t, 64> bc;
+    std::array<std::array<Box, 64>, 3> bb;
+    std::array<std::array<std::uint32_t, 64>, 3> bc{};
     std::array<float, 64> right_measure;
     std::array<std::uint32_t, 64> right_count;
+    bool use[3];
+    float lo[3], scale[3];
     for (int axis = 0; axis < 3; ++axis) {
-      const float lo = cbox.min[axis], ext = cbox.max[axis] - lo;
-      if (!(ext > 0.0f)) continue;
-      const float scale = static_cast<float>(nb) / ext;
-      std::fill_n(bb.begin(), nb, Box());
-      std::fill_n(bc.begin(), nb, 0u);
-      for (std::uint32_t i = begin; i < end; ++i) {
-        const std::uint32_t p = refs_[i];
-        const int b = bin_of(centroids_[p][axis], lo, scale);
-        bb[b].extend(bounds_[p]);
-        ++bc[b];
+      lo[axis] = cbox.min[axis];
+      const float ext = cbox.max[axis] - lo[axis];
+      use[axis] = ext > 0.0f;
+      scale[axis] = use[axis] ? static_cast<float>(nb) / ext : 0.0f;
+    }
+    for (std::uint32_t i = begin; i < end; ++i) {
+      const Vec3& c = items_[i].centroid;
+      const Box& pb = items_[i].bounds;
+      for (int axis = 0; axis < 3; ++axis) {
+        if (!use[axis]) continue;
+        const int b = bin_of(c[axis], lo[axis], scale[axis]);
+        bb[axis][b].extend(pb);
+        ++bc[axis][b];
       }
+    }
+    for (int axis = 0; axis < 3; ++axis) {
+      if (!use[axis]) continue;
       Box acc;
       std::uint32_t cnt = 0;
       for (int b = nb - 1; b > 0; --b) {
-        acc.extend(bb[b]);
-        cnt += bc[b];
+        acc.extend(bb[axis][b]);
+        cnt += bc[axis][b];
         right_measure[b] = measure(acc, by_area);
         right_count[b] = cnt;
       }
       acc = Box();
       cnt = 0;
       for (int b = 1; b < nb; ++b) {
-        acc.extend(bb[b - 1]);
-        cnt += bc[b - 1];
+        acc.extend(bb[axis][b - 1]);
+        cnt += bc[axis][b - 1];
         if (cnt == 0 || right_count[b] == 0) continue;
         const float cost = opt_.traversal_cost +
                            (measure(acc, by_area) * static_cast<float>(cnt) +
@@ -185,20 +212,20 @@ class Builder {
                                  const Box& cbox) {
     const float lo = cbox.min[s.axis];
     const float scale = static_cast<float>(opt_.bins) / (cbox.max[s.axis] - lo);
-    auto it = std::stable_partition(refs_.begin() + begin, refs_.begin() + end, [&](std::uint32_t p) {
-      return bin_of(centroids_[p][s.axis], lo, scale) < s.bin;
+    auto it = std::stable_partition(items_.begin() + begin, items_.begin() + end, [&](const Item& p) {
+      return bin_of(p.centroid[s.axis], lo, scale) < s.bin;
     });
-    return static_cast<std::uint32_t>(it - refs_.begin());
+    return static_cast<std::uint32_t>(it - items_.begin());
   }
 
   // Object median along the widest centroid axis, ties by primitive index: always halves.
   std::uint32_t median_split(std::uint32_t begin, std::uint32_t end, const Box& cbox) {
     const int axis = cbox.largest_axis();
     const std::uint32_t mid = begin + (end - begin) / 2;
-    std::nth_element(refs_.begin() + begin, refs_.begin() + mid, refs_.begin() + end,
-                     [&](std::uint32_t a, std::uint32_t b) {
-                       const float ca = centroids_[a][axis], cb = centroids_[b][axis];
-                       return ca < cb || (ca == cb && a < b);
+    std::nth_element(items_.begin() + begin, items_.begin() + mid, items_.begin() + end,
+                     [&](const Item& a, const Item& b) {
+                       const float ca = a.centroid[axis], cb = b.centroid[axis];
+                       return ca < cb || (ca == cb && a.index < b.index);
                      });
     return mid;
   }
@@ -216,10 +243,8 @@ class Builder {
     }
   }
 
-  std::span<const Box> bounds_;
-  std::span<const Vec3> centroids_;
   BuildOptions opt_;
-  std::vector<std::uint32_t>& refs_;
+  std::vector<Item> items_;
   std::atomic<int> spare_threads_{0};
   std::atomic<int> max_depth_seen_{0};
   Arenas arenas_;
@@ -269,9 +294,7 @@ Bvh build_bvh(std::span<const Box> bounds, std::span<const Vec3> centroids,
   }
   Bvh bvh;
   if (bounds.empty()) return bvh;
-  bvh.prim_index.resize(bounds.size());
-  std::iota(bvh.prim_index.begin(), bvh.prim_index.end(), 0u);
-  Builder builder(bounds, centroids, options, bvh.prim_index);
+  Builder builder(bounds, centroids, options);
   auto& arena = builder.arenas().make();
   const TmpNode* root =
       builder.build(arena, 0, static_cast<std::uint32_t>(bounds.size()), 0);
@@ -280,6 +303,7 @@ Bvh build_bvh(std::span<const Box> bounds, std::span<const Vec3> centroids,
   flatten(root, 0, bvh.nodes);
   bvh.nodes.shrink_to_fit();
   bvh.depth = builder.depth();
+  bvh.prim_index = builder.order();
   return bvh;
 }
 
