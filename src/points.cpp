@@ -70,7 +70,7 @@ PointBvh::PointBvh(const Eigen::Ref<const Eigen::Matrix<float, Eigen::Dynamic, 3
     : PointBvh(points_from_matrix(points), options) {}
 
 PointBvh::PointBvh(std::span<const Vec3> points, const BuildOptions& options) {
-  for (std::size_t i = 0; i < points.size(); ++i) detail::check_query_point(points[i], "point " + std::to_string(i));
+  detail::check_query_points(points, "point");
   std::vector<Box> bounds(points.size());
   for (std::size_t i = 0; i < points.size(); ++i) bounds[i] = Box(points[i], points[i]);
   trees_ = Trees(bounds, points, options);

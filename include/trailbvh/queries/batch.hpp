@@ -13,18 +13,22 @@
 
 namespace trailbvh::detail {
 
-/// Throws InvalidInput unless q is finite; `what` names it ("query 12").
-inline void check_query_point(const Vec3& q, const std::string& what) {
-  if (!q.allFinite()) {
-    std::ostringstream s;
-    s << what << " is not finite (" << q.x() << ", " << q.y() << ", " << q.z() << ")";
-    throw InvalidInput(s.str());
-  }
+/// Throws InvalidInput saying that q, named by `what` ("query 12"), is not finite.
+[[noreturn]] inline void throw_not_finite(const Vec3& q, const std::string& what) {
+  std::ostringstream s;
+  s << what << " is not finite (" << q.x() << ", " << q.y() << ", " << q.z() << ")";
+  throw InvalidInput(s.str());
 }
 
-/// Throws InvalidInput naming the first non-finite query point.
-inline void check_query_points(std::span<const Vec3> queries) {
-  for (std::size_t i = 0; i < queries.size(); ++i) check_query_point(queries[i], "query " + std::to_string(i));
+/// Throws InvalidInput unless q is finite (the name is only made into a string on error).
+inline void check_query_point(const Vec3& q, const char* what) {
+  if (!q.allFinite()) throw_not_finite(q, what);
+}
+
+/// Throws InvalidInput naming the first non-finite point of `points`, called `what` ("query").
+inline void check_query_points(std::span<const Vec3> points, const char* what = "query") {
+  for (std::size_t i = 0; i < points.size(); ++i)
+    if (!points[i].allFinite()) throw_not_finite(points[i], std::string(what) + " " + std::to_string(i));
 }
 
 /// results[i] = one(queries[i], stats_of_this_worker) on `threads` threads; the stats, when
