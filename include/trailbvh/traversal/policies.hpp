@@ -173,7 +173,7 @@ class TrailPolicy {
           node = e.node;
           return true;
         }
-        size_ = 0;  // never anything here: the ring holds the top of the full stack
+        size_ = 0;  // never anything here: the short stack holds the top of the full stack
       }
       level_ = Code::root_level();
       node = root_;
@@ -198,20 +198,20 @@ class TrailPolicy {
     if constexpr (StackSize > 0) {
       if (size_ == StackSize) {
         // Full: drop the oldest (bottom) entry; a restart recovers it later.
-        for (std::uint32_t i = 1; i < StackSize; ++i) ring_[i - 1] = ring_[i];
+        for (std::uint32_t i = 1; i < StackSize; ++i) short_[i - 1] = short_[i];
         --size_;
       }
-      ring_[size_++] = e;
+      short_[size_++] = e;
       obs.push(size_);
     }
   }
-  const Entry& top() const { return ring_[size_ - 1]; }
+  const Entry& top() const { return short_[size_ - 1]; }
   void drop_top() { --size_; }
 
   NodeId root_{};
   Word trail_ = 0, path_ = 0, level_ = 0, pop_ = 0;
   struct Empty {};
-  [[no_unique_address]] std::conditional_t<(StackSize > 0), std::array<Entry, (StackSize > 0 ? StackSize : 1)>, Empty> ring_{};
+  [[no_unique_address]] std::conditional_t<(StackSize > 0), std::array<Entry, (StackSize > 0 ? StackSize : 1)>, Empty> short_{};
   std::uint32_t size_ = 0;
 };
 
