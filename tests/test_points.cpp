@@ -86,6 +86,34 @@ void check_knn_short_stacks(const PointBvh& bvh, const std::vector<Vec3>& qs,
 
 }  // namespace
 
+// The point defaults fill leaves: no inner node holds 16 points or fewer (the mesh defaults split
+// such nodes down to leaves of one or two points, which made kNN on 1M points 1.5-2x slower).
+TEST(PointBuild, DefaultLeavesAreFilled) {
+  for (auto d : {scene::PointDistribution::uniform, scene::PointDistribution::clustered}) {
+    const auto pts = scene::points(d, 20000, 5);
+    const PointBvh bvh(pts);
+    const auto& nodes = bvh.bvh().nodes;
+    const auto leaf_size = static_cast<std::uint32_t>(PointBvh::default_build_options().max_leaf_size);
+    ASSERT_EQ(leaf_size, 16u);
+    // Points under each node, children before parents (children sit at higher indices).
+    std::vector<std::uint32_t> under(nodes.size(), 0);
+    std::size_t leaves = 0;
+    for (std::size_t i = nodes.size(); i-- > 0;) {
+      if (nodes[i].is_leaf()) {
+        under[i] = nodes[i].count;
+        ++leaves;
+        EXPECT_LE(nodes[i].count, leaf_size);
+      } else {
+        under[i] = under[nodes[i].index] + under[nodes[i].index + 1];
+        EXPECT_GT(under[i], leaf_size) << "inner node " << i << " could have been a leaf";
+      }
+    }
+    EXPECT_EQ(under[0], pts.size());
+    // Filled leaves: on average well over half full (splitting 17..32 points gives 8..16 each).
+    EXPECT_GT(static_cast<double>(pts.size()) / static_cast<double>(leaves), 8.0);
+  }
+}
+
 TEST(Knn, EveryPolicyMatchesBruteForceOnEveryDistribution) {
   const std::vector<std::size_t> ks = {1, 2, 10, 50, 200};
   for (PointDistribution d : kAllDistributions) {
