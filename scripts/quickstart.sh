@@ -38,6 +38,14 @@ build() {
   cmake --build "$dir" -j "$jobs"
 }
 
+# The benchmark's data: $DATA, else the shared scenes when they are there, else none (trailbench
+# then uses its procedural stand-ins).
+data_dir() {
+  local d=${DATA:-../shared/datasets}
+  [ -d "$d" ] || d=datasets/none
+  echo "$d"
+}
+
 case "$mode" in
   demo)
     build build -DCMAKE_BUILD_TYPE=Release
@@ -50,15 +58,11 @@ case "$mode" in
     (cd build-sanitize && ctest -j "$jobs" --output-on-failure)
     # The benchmark as a smoke test: small, on the shared scenes when they are there; it fails
     # when a peer's answers differ from trailbvh's.
-    data=../shared/datasets
-    [ -d "$data" ] || data=datasets/none
-    ./build/apps/trailbench --quick --data "$data" --out build/bench-quick
+    ./build/apps/trailbench --quick --data "$(data_dir)" --out build/bench-quick
     ;;
   bench)
     build build-bench -DCMAKE_BUILD_TYPE=Release -DTRAILBVH_NATIVE=ON -DTRAILBVH_BUILD_TESTS=OFF
-    data=${DATA:-../shared/datasets}
-    [ -d "$data" ] || data=datasets/none
-    ./build-bench/apps/trailbench --data "$data" --out build-bench/report
+    ./build-bench/apps/trailbench --data "$(data_dir)" --out build-bench/report
     ;;
   *)
     echo "usage: $0 demo|test|bench" >&2

@@ -8,7 +8,6 @@
 #include <deque>
 #include <future>
 #include <mutex>
-#include <numeric>
 #include <sstream>
 #include <thread>
 

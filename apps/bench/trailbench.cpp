@@ -35,13 +35,6 @@ const tb::Traversal kRayTraversals[] = {tb::Traversal::stack,  tb::Traversal::sh
 const tb::Traversal kPointTraversals[] = {tb::Traversal::stack,  tb::Traversal::short1, tb::Traversal::short3,
                                           tb::Traversal::short8, tb::Traversal::trail,  tb::Traversal::trail2};
 
-std::size_t state_bytes(tb::Traversal t, int arity) {
-  auto f = [](auto& p) { return std::remove_cvref_t<decltype(p)>::state_bytes(); };
-  if (arity == 4) return tb::with_policy<4>(t, f);
-  if (arity == 8) return tb::with_policy<8>(t, f);
-  return tb::with_policy<2>(t, f);
-}
-
 int short_size(tb::Traversal t) {
   if (t == tb::Traversal::trail || t == tb::Traversal::trail2) return 0;
   return static_cast<int>(t);  // short1 .. short8
@@ -59,7 +52,7 @@ void add_row(Table& table, std::vector<std::string> head, tb::Traversal t, int a
                            fmt_num(static_cast<double>(s.nodes_visited) / q, 2),
                            fmt_num(static_cast<double>(s.nodes_visited) / static_cast<double>(std::max<std::uint64_t>(full.nodes_visited, 1))),
                            fmt_num(static_cast<double>(s.box_tests) / q, 2), fmt_num(static_cast<double>(s.prim_tests) / q, 2),
-                           fmt_num(static_cast<double>(s.restarts) / q), std::to_string(state_bytes(t, arity))});
+                           fmt_num(static_cast<double>(s.restarts) / q), std::to_string(tb::traversal_state_bytes(t, arity))});
   table.add(std::move(head));
 }
 

@@ -249,10 +249,7 @@ Image render(const Scene& scene, const Options& o, Report& report, const Progres
   mesh_options.threads = o.threads;
   const MeshBvh bvh(scene.mesh, mesh_options);
   report.build_seconds = seconds(t0);
-  report.state_bytes = bvh.trees().visit([&](const auto& tree) {
-    return with_policy<std::remove_cvref_t<decltype(tree)>::arity>(o.traversal,
-                                                                   [](auto& p) { return std::remove_cvref_t<decltype(p)>::state_bytes(); });
-  });
+  report.state_bytes = traversal_state_bytes(o.traversal, bvh.trees().arity());
 
   auto t = clock::now();
   const std::vector<Photon> photons = trace_photons(scene, bvh, o, report, progress);

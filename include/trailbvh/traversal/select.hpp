@@ -3,6 +3,7 @@
 #include <array>
 #include <string>
 #include <string_view>
+#include <type_traits>
 
 #include "trailbvh/error.hpp"
 #include "trailbvh/traversal/policies.hpp"
@@ -67,6 +68,16 @@ decltype(auto) with_policy(Traversal t, F&& f) {
     case Traversal::trail: break;
   }
   return run.template operator()<TrailPolicy<Arity, 0>>();
+}
+
+/// Bytes of traversal state a query keeps under traversal t on a tree of the given arity (2, 4
+/// or 8; anything else, or trail2 on a wide tree, throws InvalidInput).
+inline std::size_t traversal_state_bytes(Traversal t, int arity) {
+  auto bytes = [](auto& p) { return std::remove_cvref_t<decltype(p)>::state_bytes(); };
+  if (arity == 2) return with_policy<2>(t, bytes);
+  if (arity == 4) return with_policy<4>(t, bytes);
+  if (arity == 8) return with_policy<8>(t, bytes);
+  throw InvalidInput("arity must be 2, 4 or 8 (got " + std::to_string(arity) + ")");
 }
 
 }  // namespace trailbvh
