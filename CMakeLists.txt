@@ -1,5 +1,5 @@
 cmake_minimum_required(VERSION 3.25)
-project(trailbvh VERSION 0.1.0 LANGUAGES CXX
+project(trailbvh VERSION 1.0.0 LANGUAGES CXX
         DESCRIPTION "BVH spatial queries with stackless restart-trail traversal")
 
 set(CMAKE_CXX_STANDARD 20)
@@ -70,7 +70,7 @@ target_include_directories(trailbvh PUBLIC
 target_link_libraries(trailbvh PUBLIC Eigen3::Eigen Threads::Threads PRIVATE $<BUILD_INTERFACE:trailbvh_warnings>)
 target_compile_features(trailbvh PUBLIC cxx_std_20)
 # No fused multiply-adds behind our back: a restart must compute every key exactly as the first
-# descent did, and a primitive's distance with the same rounding as its box's (TRAILS.md, 2-3).
+# descent did, and a primitive's distance with the same rounding as its box's (docs/TRAILS.md, points 2 and 3).
 # PUBLIC, because the traversal code is in headers compiled by the user.
 target_compile_options(trailbvh PUBLIC $<$<CXX_COMPILER_ID:GNU,Clang>:-ffp-contract=off>)
 if(TRAILBVH_SIMD STREQUAL "AVX2")
@@ -82,6 +82,14 @@ elseif(NOT TRAILBVH_SIMD MATCHES "^(AUTO|SSE)$")
 endif()
 set_target_properties(trailbvh PROPERTIES POSITION_INDEPENDENT_CODE ON EXPORT_NAME trailbvh)
 set(_trailbvh_targets trailbvh)
+# The flags the public headers need, for the pkg-config file (the CMake package carries them on
+# the target).
+set(_pc_cflags "-ffp-contract=off")
+if(TRAILBVH_SIMD STREQUAL "AVX2")
+  string(APPEND _pc_cflags " -mavx2")
+elseif(TRAILBVH_SIMD STREQUAL "PORTABLE")
+  string(APPEND _pc_cflags " -DTRAILBVH_PORTABLE")
+endif()
 
 # ---- optional: mesh and point input through OpenMesh (and PCL for PCD) ---------------------
 # A shared library, so that OpenMesh and PCL stay private: users of trailbvh::io need neither.
@@ -121,6 +129,11 @@ configure_package_config_file(cmake/trailbvhConfig.cmake.in
   INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/trailbvh)
 write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/trailbvhConfigVersion.cmake
   COMPATIBILITY SameMinorVersion)
+# pkg-config, as nanoflann ships one: `pkg-config --cflags --libs trailbvh`.
+# Relocatable: the prefix is found from where the .pc file lies.
+file(RELATIVE_PATH _pc_up "/p/${CMAKE_INSTALL_LIBDIR}/pkgconfig" "/p")
+configure_file(cmake/trailbvh.pc.in ${CMAKE_CURRENT_BINARY_DIR}/trailbvh.pc @ONLY)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/trailbvh.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)
 install(FILES ${CMAKE_CURRENT_BINARY_DIR}/trailbvhConfig.cmake
               ${CMAKE_CURRENT_BINARY_DIR}/trailbvhConfigVersion.cmake
         DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/trailbvh)

@@ -68,7 +68,7 @@ void print_query(const char* name, const ph::QueryReport& q) {
 
 int main(int argc, char** argv) {
   CLI::App app{"photon_demo: photon density estimation with restart-trail traversal"};
-  std::string scene_name = "cornell", light = "", out = "photon.png", traversal = "trail";
+  std::string scene_name = "cornell", light = "", out = "photon.png", traversal = tb::to_string(tb::kDefaultTraversal);
   long long photons = 1000000, k = 100;
   float light_power = 50.0f;
   ph::Options o;
@@ -80,7 +80,7 @@ int main(int argc, char** argv) {
   app.add_option("--width", o.width, "image width")->capture_default_str();
   app.add_option("--height", o.height, "image height")->capture_default_str();
   app.add_option("--light-samples", o.light_samples, "shadow rays per pixel")->capture_default_str();
-  app.add_option("--traversal", traversal, "stack, short1 ... short8, trail or trail2 (arity 2)")->capture_default_str();
+  app.add_option("--traversal", traversal, "stack, short1 ... short8, trail or trail2 (arity 2); every one gives the same picture")->capture_default_str();
   app.add_option("--arity", o.arity, "children per node: 2, 4 or 8")->capture_default_str();
   app.add_option("--threads", o.threads, "worker threads (0: all cores)")->capture_default_str();
   app.add_option("--seed", o.seed, "random seed")->capture_default_str();

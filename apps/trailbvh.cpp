@@ -3,7 +3,6 @@
 
 #include <CLI/CLI.hpp>
 #include <cmath>
-#include <functional>
 #include <limits>
 #include <fstream>
 #include <iostream>
@@ -23,20 +22,29 @@ namespace tb = trailbvh;
 namespace {
 
 struct Common {
-  std::string traversal = "trail";
-  int arity = 2;
+  std::string traversal = tb::to_string(tb::kDefaultTraversal);
+  int arity = 0;  // 0: the index's default (8 for meshes, 4 for points)
   int threads = 0;
   std::string stats_json;
 
-  // The traversal, checked against the arity (trail2 is for binary trees only).
-  [[nodiscard]] tb::Traversal checked_traversal() const {
+  // The build options: the index's defaults with --arity and --threads applied.
+  [[nodiscard]] tb::BuildOptions build_options(tb::BuildOptions o) const {
+    if (arity != 0) o.arity = arity;
+    o.threads = threads;
+    return o;
+  }
+  // The traversal, checked against the arity the index is built with (trail2: binary only).
+  [[nodiscard]] tb::Traversal checked_traversal(const tb::BuildOptions& o) const {
     const tb::Traversal t = tb::parse_traversal(traversal);
-    if (!tb::applies(t, arity))
+    if (!tb::applies(t, o.arity))
       throw tb::InvalidInput("--traversal " + traversal + " (the 2-bit trail) applies to --arity 2 only");
     return t;
   }
-  [[nodiscard]] tb::BuildOptions build_options(tb::BuildOptions o = {}) const {
-    o.arity = arity;
+  // The run options of a query (every options struct has these three fields).
+  template <class Options>
+  [[nodiscard]] Options run_options(const tb::BuildOptions& b, tb::TraversalStats& stats, Options o = {}) const {
+    o.traversal = checked_traversal(b);
+    o.stats = stats_json.empty() ? nullptr : &stats;
     o.threads = threads;
     return o;
   }
@@ -45,9 +53,8 @@ struct Common {
 void add_common(CLI::App* cmd, Common& c) {
   cmd->add_option("--traversal", c.traversal, "stack, short1 ... short8, trail or trail2 (binary only)")
       ->capture_default_str();
-  cmd->add_option("--arity", c.arity, "children per node: 2, 4 or 8")
-      ->check(CLI::IsMember({2, 4, 8}))
-      ->capture_default_str();
+  cmd->add_option("--arity", c.arity, "children per node: 2, 4 or 8 (default: 8 for meshes, 4 for points)")
+      ->check(CLI::IsMember({2, 4, 8}));
   cmd->add_option("--threads", c.threads, "worker threads (0: all cores)")->capture_default_str();
   cmd->add_option("--stats-json", c.stats_json, "write traversal counters summed over all queries");
 }
@@ -56,19 +63,19 @@ void write_stats(const Common& c, const tb::TraversalStats& stats, double build_
   if (!c.stats_json.empty()) tb::app::write_text(c.stats_json, tb::app::stats_json(stats, build_s, query_s));
 }
 
-tb::TraversalStats* stats_if(const Common& c, tb::TraversalStats& s) { return c.stats_json.empty() ? nullptr : &s; }
-
 int run_raycast(const std::string& mesh_path, const std::string& rays_path, const std::string& out,
                 const Common& c) {
-  const tb::Traversal traversal = c.checked_traversal();
+  const tb::BuildOptions bo = c.build_options(tb::MeshBvh::default_build_options());
+  tb::TraversalStats stats;
+  const auto o = c.run_options<tb::RayOptions>(bo, stats);
   const tb::TriangleMesh mesh = tb::io::load_mesh(mesh_path);
   const auto rays = tb::app::read_rays_csv(rays_path);
   tb::app::Timer build_timer;
-  const tb::MeshBvh bvh(mesh, c.build_options());
+  const tb::MeshBvh bvh(mesh, bo);
   const double build_s = build_timer.seconds();
-  tb::TraversalStats stats;
+  std::vector<tb::Hit> hits(rays.size());
   tb::app::Timer query_timer;
-  const auto hits = bvh.intersect_batch(rays, traversal, c.threads, stats_if(c, stats));
+  bvh.intersect_batch(rays, hits, o);
   const double query_s = query_timer.seconds();
 
   std::string text = "ray,prim,t,u,v\n";
@@ -83,7 +90,7 @@ int run_raycast(const std::string& mesh_path, const std::string& rays_path, cons
   write_stats(c, stats, build_s, query_s);
   fmt::print("{} rays, {} hits, {} triangles; build {:.3f} s, queries {:.3f} s ({}, arity {})\n", rays.size(),
              std::count_if(hits.begin(), hits.end(), [](const tb::Hit& h) { return bool(h); }),
-             mesh.size(), build_s, query_s, tb::to_string(traversal), c.arity);
+             mesh.size(), build_s, query_s, tb::to_string(o.traversal), bo.arity);
   return 0;
 }
 
@@ -93,48 +100,59 @@ struct PointArgs {
 };
 
 // Rows query,rank,index,distance for every list.
-std::string neighbor_csv(const tb::NeighborLists& lists) {
-  std::string text = "query,rank,index,distance\n";
-  for (std::size_t q = 0; q < lists.size(); ++q) {
-    std::size_t rank = 0;
-    for (const auto& n : lists[q]) text += fmt::format("{},{},{},{:.9g}\n", q, rank++, n.index, n.distance());
-  }
-  return text;
+// One CSV row per neighbour found (missing neighbours, index == size(), are left out).
+void neighbor_rows(std::string& text, std::size_t q, std::span<const tb::Neighbor> list, std::size_t n) {
+  std::size_t rank = 0;
+  for (const auto& nb : list)
+    if (nb.index < n) text += fmt::format("{},{},{},{:.9g}\n", q, rank++, nb.index, nb.distance());
 }
 
-int run_point_query(const PointArgs& a, const Common& c, const char* what,
-                    const std::function<tb::NeighborLists(const tb::PointBvh&, const std::vector<tb::Vec3>&,
-                                                          tb::Traversal, tb::TraversalStats*)>& query) {
-  const tb::Traversal traversal = c.checked_traversal();
+// kNN (k > 0) or radius search (k = 0) of every query, written into caller-owned results: a
+// Q x k table for kNN, compressed rows for radius search.
+int run_point_query(const PointArgs& a, const Common& c, const char* what, std::size_t k,
+                    const tb::KnnOptions& knn_options, float r, const tb::RadiusOptions& radius_options) {
+  const tb::BuildOptions bo = c.build_options(tb::PointBvh::default_build_options());
+  tb::TraversalStats stats;
+  const auto ko = c.run_options<tb::KnnOptions>(bo, stats, knn_options);
+  const auto ro = c.run_options<tb::RadiusOptions>(bo, stats, radius_options);
   const auto points = tb::app::read_points(a.points, a.drop_non_finite);
   const auto queries = tb::app::read_points(a.queries, a.drop_non_finite);
   tb::app::Timer build_timer;
-  const tb::PointBvh bvh(points, c.build_options(tb::PointBvh::default_build_options()));
+  const tb::PointBvh bvh(points, bo);
   const double build_s = build_timer.seconds();
-  tb::TraversalStats stats;
+  std::vector<tb::Neighbor> table;
+  tb::NeighborLists lists;
   tb::app::Timer query_timer;
-  const tb::NeighborLists lists = query(bvh, queries, traversal, stats_if(c, stats));
+  if (k > 0) {
+    table.resize(queries.size() * k);
+    bvh.knn_batch(queries, k, table, ko);
+  } else {
+    bvh.radius_batch(queries, r, lists, ro);
+  }
   const double query_s = query_timer.seconds();
-  tb::app::write_text(a.out, neighbor_csv(lists));
+  std::string text = "query,rank,index,distance\n";
+  for (std::size_t q = 0; q < queries.size(); ++q)
+    neighbor_rows(text, q, k > 0 ? std::span<const tb::Neighbor>(table).subspan(q * k, k) : lists[q], bvh.size());
+  tb::app::write_text(a.out, text);
   write_stats(c, stats, build_s, query_s);
-  fmt::print("{}: {} queries on {} points, {} neighbours; build {:.3f} s, queries {:.3f} s ({})\n", what,
-             queries.size(), points.size(), lists.neighbors.size(), build_s, query_s, tb::to_string(traversal));
+  fmt::print("{}: {} queries on {} points; build {:.3f} s, queries {:.3f} s ({}, arity {})\n", what,
+             queries.size(), points.size(), build_s, query_s, tb::to_string(ko.traversal), bo.arity);
   return 0;
 }
 
 int run_closest(const std::string& mesh_path, const PointArgs& a, double max_distance, const Common& c) {
-  tb::ClosestPointOptions o;
-  o.traversal = c.checked_traversal();
+  const tb::BuildOptions bo = c.build_options(tb::MeshBvh::default_build_options());
+  tb::TraversalStats stats;
+  tb::ClosestPointOptions o = c.run_options<tb::ClosestPointOptions>(bo, stats);
   o.max_distance = max_distance;
   const tb::TriangleMesh mesh = tb::io::load_mesh(mesh_path);
   const auto queries = tb::app::read_points(a.queries, a.drop_non_finite);
   tb::app::Timer build_timer;
-  const tb::MeshBvh bvh(mesh, c.build_options());
+  const tb::MeshBvh bvh(mesh, bo);
   const double build_s = build_timer.seconds();
-  tb::TraversalStats stats;
-  o.stats = stats_if(c, stats);
+  std::vector<tb::ClosestPoint> results(queries.size());
   tb::app::Timer query_timer;
-  const auto results = bvh.closest_points(queries, o, c.threads);
+  bvh.closest_point_batch(queries, results, o);
   const double query_s = query_timer.seconds();
   std::string text = "query,prim,distance,x,y,z,u,v\n";
   for (std::size_t q = 0; q < results.size(); ++q) {
@@ -156,10 +174,11 @@ int run_closest(const std::string& mesh_path, const PointArgs& a, double max_dis
 int run_render(const std::string& mesh_path, int width, int height, const std::string& out,
                const Common& c) {
   if (width <= 0 || height <= 0) throw tb::InvalidInput("--width and --height must be positive");
-  const tb::Traversal traversal = c.checked_traversal();
+  const tb::BuildOptions bo = c.build_options(tb::MeshBvh::default_build_options());
+  const tb::Traversal traversal = c.checked_traversal(bo);
   const tb::TriangleMesh mesh = mesh_path.empty() ? tb::scene::demo_scene() : tb::io::load_mesh(mesh_path);
   tb::app::Timer build_timer;
-  const tb::MeshBvh bvh(mesh, c.build_options());
+  const tb::MeshBvh bvh(mesh, bo);
   const double build_s = build_timer.seconds();
 
   tb::Vec3 eye(0.0f, 0.0f, 3.7f), target(0.0f, 0.0f, 0.0f), light(0.0f, 0.9f, 0.4f);
@@ -178,12 +197,12 @@ int run_render(const std::string& mesh_path, int width, int height, const std::s
   tb::app::Timer query_timer;
   tb::parallel_for(static_cast<std::size_t>(width) * static_cast<std::size_t>(height), t,
                         [&](std::size_t b, std::size_t e, int th) {
-    tb::TraversalStats* s = &per[static_cast<std::size_t>(th)];
+    const tb::RayOptions ro{.traversal = traversal, .stats = &per[static_cast<std::size_t>(th)]};
     for (std::size_t p = b; p < e; ++p) {
       const int x = static_cast<int>(p % static_cast<std::size_t>(width));
       const int y = static_cast<int>(p / static_cast<std::size_t>(width));
       const tb::Ray ray = camera.ray(x, y);
-      const tb::Hit h = bvh.intersect(ray, traversal, s);
+      const tb::Hit h = bvh.intersect(ray, ro);
       tb::Vec3 color(0.05f, 0.06f, 0.08f);
       if (h) {
         const auto& f = mesh.triangles[static_cast<std::size_t>(h.prim)];
@@ -197,7 +216,7 @@ int run_render(const std::string& mesh_path, int width, int height, const std::s
         float direct = std::max(0.0f, n.dot(l));
         if (direct > 0.0f) {
           const tb::Ray shadow(pos + 1e-4f * n, l, 0.0f, dist * 0.999f);
-          if (bvh.occluded(shadow, traversal, s)) direct = 0.0f;
+          if (bvh.occluded(shadow, ro)) direct = 0.0f;
         }
         // Albedo by orientation: warm walls one way, cool the other, so the picture reads.
         const tb::Vec3 albedo = 0.55f * tb::Vec3(0.9f, 0.85f, 0.8f) + 0.35f * n.cwiseAbs();
@@ -289,25 +308,15 @@ int main(int argc, char** argv) {
     if (*raycast) return run_raycast(mesh, rays, out, rc);
     if (*knn) {
       if (k <= 0) throw tb::InvalidInput("-k must be >= 1 (got " + std::to_string(k) + ")");
-      return run_point_query(ka, kc, "knn", [&](const tb::PointBvh& b, const std::vector<tb::Vec3>& q,
-                                                tb::Traversal t, tb::TraversalStats* s) {
-        tb::KnnOptions o;
-        o.max_radius = knn_max_radius;
-        o.traversal = t;
-        o.stats = s;
-        return b.knn_batch(q, static_cast<std::size_t>(k), o, kc.threads);
-      });
+      tb::KnnOptions o;
+      o.max_radius = knn_max_radius;
+      return run_point_query(ka, kc, "knn", static_cast<std::size_t>(k), o, 0.0f, {});
     }
     if (*radius) {
       if (max_count < 0) throw tb::InvalidInput("--max-count must be >= 0");
-      return run_point_query(ra, rdc, "radius", [&](const tb::PointBvh& b, const std::vector<tb::Vec3>& q,
-                                                    tb::Traversal t, tb::TraversalStats* s) {
-        tb::RadiusOptions o;
-        o.max_count = static_cast<std::size_t>(max_count);
-        o.traversal = t;
-        o.stats = s;
-        return b.radius_batch(q, r, o, rdc.threads);
-      });
+      tb::RadiusOptions o;
+      o.max_count = static_cast<std::size_t>(max_count);
+      return run_point_query(ra, rdc, "radius", 0, {}, r, o);
     }
     if (*closest) return run_closest(cmesh, ca, max_distance, cc);
     if (*render) return run_render(rmesh, width, height, rout, rr);

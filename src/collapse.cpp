@@ -108,7 +108,7 @@ WideBvh<N> collapse(const Bvh& binary) {
   WideBvh<N> out;
   if (binary.empty()) return out;
   if (binary.depth > kMaxTrailDepth) throw InvalidInput("collapse: binary tree deeper than the trail allows");
-  out.root_box = binary.nodes[0].box();
+  out.bounds = binary.nodes[0].box();
   out.nodes.reserve(binary.nodes.size() / 2);
   Collapser<N> c(binary);
   out.root_ref = c.build(out, 0, 0);

@@ -1,9 +1,10 @@
 #include <cmath>
 #include <sstream>
 
+#include "batch.hpp"
+#include "dispatch.hpp"
 #include "trailbvh/error.hpp"
 #include "trailbvh/mesh_bvh.hpp"
-#include "trailbvh/queries/batch.hpp"
 
 namespace trailbvh {
 
@@ -27,25 +28,6 @@ void TriangleMesh::validate() const {
   }
 }
 
-TriangleMesh TriangleMesh::from_eigen(
-    const Eigen::Ref<const Eigen::Matrix<float, Eigen::Dynamic, 3>>& v,
-    const Eigen::Ref<const Eigen::Matrix<int, Eigen::Dynamic, 3>>& f) {
-  TriangleMesh m;
-  m.vertices.reserve(static_cast<std::size_t>(v.rows()));
-  for (Eigen::Index i = 0; i < v.rows(); ++i) m.vertices.emplace_back(v(i, 0), v(i, 1), v(i, 2));
-  m.triangles.reserve(static_cast<std::size_t>(f.rows()));
-  for (Eigen::Index i = 0; i < f.rows(); ++i) {
-    std::array<std::uint32_t, 3> t{};
-    for (int k = 0; k < 3; ++k) {
-      if (f(i, k) < 0)
-        throw InvalidInput("mesh triangle " + std::to_string(i) + " has a negative vertex index");
-      t[static_cast<std::size_t>(k)] = static_cast<std::uint32_t>(f(i, k));
-    }
-    m.triangles.push_back(t);
-  }
-  return m;
-}
-
 MeshBvh::MeshBvh(const TriangleMesh& mesh, const BuildOptions& options) {
   mesh.validate();
   std::vector<Box> bounds(mesh.size());
@@ -65,47 +47,88 @@ MeshBvh::MeshBvh(const TriangleMesh& mesh, const BuildOptions& options) {
   }
 }
 
-}  // namespace trailbvh
-
-namespace trailbvh {
 namespace {
 void check_max_distance(double d) {
   if (std::isnan(d) || d < 0.0)
-    throw InvalidInput("max_distance must be >= 0 (got " + std::to_string(d) + ")");
+    throw InvalidInput("closest point: max_distance must be >= 0 (got " + std::to_string(d) + ")");
 }
 }  // namespace
 
-ClosestPoint MeshBvh::closest_point(const Vec3& q, const ClosestPointOptions& o) const {
+void MeshBvh::check_closest_point(const Vec3& q, const ClosestPointOptions& o) {
   detail::check_query_point(q, "closest-point query");
   check_max_distance(o.max_distance);
-  return trees_.query(o.traversal, o.stats, [&](const auto& tree, auto& policy, auto& obs) {
-    return closest_point_on(tree, q, o.max_distance, policy, obs);
+}
+
+Hit MeshBvh::intersect(const Ray& ray, const RayOptions& o) const {
+  return detail::dispatch(trees_, o.traversal, o.stats, [&](const auto& tree, auto& p, auto& obs) {
+    return intersect_on(tree, ray, p, obs);
   });
 }
 
-std::vector<ClosestPoint> MeshBvh::closest_points(std::span<const Vec3> queries,
-                                                  const ClosestPointOptions& o, int threads) const {
-  check_max_distance(o.max_distance);
-  detail::check_query_points(queries);
-  return detail::run_batch<ClosestPoint>(queries, threads, o.stats, [&](const Vec3& q, TraversalStats* s) {
-    return trees_.query(o.traversal, s, [&](const auto& tree, auto& policy, auto& obs) {
-      return closest_point_on(tree, q, o.max_distance, policy, obs);
+bool MeshBvh::occluded(const Ray& ray, const RayOptions& o) const {
+  return detail::dispatch(trees_, o.traversal, o.stats, [&](const auto& tree, auto& p, auto& obs) {
+    return occluded_on(tree, ray, p, obs);
+  });
+}
+
+ClosestPoint MeshBvh::closest_point(const Vec3& q, const ClosestPointOptions& o) const {
+  check_closest_point(q, o);
+  return detail::dispatch(trees_, o.traversal, o.stats, [&](const auto& tree, auto& p, auto& obs) {
+    return closest_point_on(tree, q, o, p, obs);
+  });
+}
+
+// Rays are checked when constructed, so the ray batches check only their output.
+void MeshBvh::intersect_batch(std::span<const Ray> rays, std::span<Hit> out, const RayOptions& o) const {
+  detail::check_output_size(out.size(), rays.size(), "intersect_batch");
+  detail::check_traversal(o.traversal, arity());
+  detail::run_batch(rays.size(), o.threads, o.stats, [&](std::size_t i, TraversalStats* s) {
+    out[i] = detail::dispatch(trees_, o.traversal, s, [&](const auto& tree, auto& p, auto& obs) {
+      return intersect_on(tree, rays[i], p, obs);
     });
   });
 }
 
-std::vector<Hit> MeshBvh::intersect_batch(std::span<const Ray> rays, Traversal traversal, int threads,
-                                          TraversalStats* stats) const {
-  return detail::run_batch<Hit>(rays, threads, stats, [&](const Ray& r, TraversalStats* s) {
-    return intersect(r, traversal, s);
+void MeshBvh::occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t> out, const RayOptions& o) const {
+  detail::check_output_size(out.size(), rays.size(), "occluded_batch");
+  detail::check_traversal(o.traversal, arity());
+  detail::run_batch(rays.size(), o.threads, o.stats, [&](std::size_t i, TraversalStats* s) {
+    out[i] = detail::dispatch(trees_, o.traversal, s, [&](const auto& tree, auto& p, auto& obs) {
+      return static_cast<std::uint8_t>(occluded_on(tree, rays[i], p, obs));
+    });
   });
 }
 
-std::vector<std::uint8_t> MeshBvh::occluded_batch(std::span<const Ray> rays, Traversal traversal,
-                                                  int threads, TraversalStats* stats) const {
-  return detail::run_batch<std::uint8_t>(rays, threads, stats, [&](const Ray& r, TraversalStats* s) {
-    return static_cast<std::uint8_t>(occluded(r, traversal, s));
+void MeshBvh::closest_point_batch(std::span<const Vec3> queries, std::span<ClosestPoint> out,
+                                  const ClosestPointOptions& o) const {
+  detail::check_output_size(out.size(), queries.size(), "closest_point_batch");
+  check_max_distance(o.max_distance);
+  detail::check_traversal(o.traversal, arity());
+  detail::check_query_points(queries);
+  detail::run_batch(queries.size(), o.threads, o.stats, [&](std::size_t i, TraversalStats* s) {
+    out[i] = detail::dispatch(trees_, o.traversal, s, [&](const auto& tree, auto& p, auto& obs) {
+      return closest_point_on(tree, queries[i], o, p, obs);
+    });
   });
+}
+
+std::vector<Hit> MeshBvh::intersect_batch(std::span<const Ray> rays, const RayOptions& o) const {
+  std::vector<Hit> out(rays.size());
+  intersect_batch(rays, out, o);
+  return out;
+}
+
+std::vector<std::uint8_t> MeshBvh::occluded_batch(std::span<const Ray> rays, const RayOptions& o) const {
+  std::vector<std::uint8_t> out(rays.size());
+  occluded_batch(rays, out, o);
+  return out;
+}
+
+std::vector<ClosestPoint> MeshBvh::closest_point_batch(std::span<const Vec3> queries,
+                                                       const ClosestPointOptions& o) const {
+  std::vector<ClosestPoint> out(queries.size());
+  closest_point_batch(queries, out, o);
+  return out;
 }
 
 }  // namespace trailbvh

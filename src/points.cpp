@@ -1,76 +1,37 @@
+#include <algorithm>
 #include <cmath>
+#include <limits>
 #include <sstream>
 
+#include "batch.hpp"
+#include "dispatch.hpp"
 #include "trailbvh/error.hpp"
 #include "trailbvh/point_bvh.hpp"
-#include "trailbvh/queries/batch.hpp"
 
 namespace trailbvh {
 namespace {
 
-void check_k(std::size_t k) {
-  if (k == 0) throw InvalidInput("kNN: k must be >= 1 (got 0)");
-}
-void check_radius(float r, const char* what) {
+void check_non_negative(float r, const char* what) {
   if (std::isnan(r) || r < 0.0f) {
     std::ostringstream s;
     s << what << " must be >= 0 (got " << r << ")";
     throw InvalidInput(s.str());
   }
 }
-float squared(float r) { return r * r; }
 
-std::vector<Neighbor> knn_query(const PointBvh& bvh, const Vec3& q, std::size_t k, const KnnOptions& o,
-                                TraversalStats* stats) {
-  const bool heap = o.candidates == Candidates::heap ||
-                    (o.candidates == Candidates::automatic && k > kSortedCandidatesMaxK);
-  return bvh.trees().query(o.traversal, stats, [&](const auto& tree, auto& policy, auto& obs) {
-    return heap ? bvh.knn_on<HeapCandidates>(tree, q, k, squared(o.max_radius), policy, obs)
-                : bvh.knn_on<SortedCandidates>(tree, q, k, squared(o.max_radius), policy, obs);
-  });
-}
-
-std::vector<Neighbor> radius_query(const PointBvh& bvh, const Vec3& q, float r, const RadiusOptions& o,
-                                   TraversalStats* stats) {
-  if (o.max_count > 0) {
-    // The nearest max_count within r: a kNN bounded by the radius.
-    KnnOptions k;
-    k.max_radius = r;
-    k.traversal = o.traversal;
-    return knn_query(bvh, q, o.max_count, k, stats);
-  }
-  return bvh.trees().query(o.traversal, stats, [&](const auto& tree, auto& policy, auto& obs) {
-    return bvh.radius_on(tree, q, squared(r), policy, obs);
-  });
-}
-
-NeighborLists flatten(std::vector<std::vector<Neighbor>>&& lists) {
-  NeighborLists out;
-  out.offsets.reserve(lists.size() + 1);
-  std::size_t total = 0;
-  for (const auto& l : lists) total += l.size();
-  out.neighbors.reserve(total);
-  for (auto& l : lists) {
-    out.neighbors.insert(out.neighbors.end(), l.begin(), l.end());
-    out.offsets.push_back(out.neighbors.size());
-  }
-  return out;
-}
+// Per-worker buffers of a radius batch: each query's list is appended to its worker's buffer,
+// then all are copied into the compressed rows in query order. No vector per query.
+struct Span {
+  std::uint32_t worker = 0;
+  std::size_t first = 0, count = 0;
+};
 
 }  // namespace
 
-std::vector<Vec3> points_from_matrix(const Eigen::Ref<const Eigen::Matrix<float, Eigen::Dynamic, 3>>& m) {
-  std::vector<Vec3> p(static_cast<std::size_t>(m.rows()));
-  for (Eigen::Index i = 0; i < m.rows(); ++i) p[static_cast<std::size_t>(i)] = m.row(i).transpose();
-  return p;
-}
-
-PointBvh::PointBvh(const Eigen::Ref<const Eigen::Matrix<float, Eigen::Dynamic, 3>>& points,
-                   const BuildOptions& options)
-    : PointBvh(points_from_matrix(points), options) {}
-
 PointBvh::PointBvh(std::span<const Vec3> points, const BuildOptions& options) {
   detail::check_query_points(points, "point");
+  if (points.size() >= std::numeric_limits<std::uint32_t>::max())
+    throw InvalidInput("a point index holds at most 2^32 - 2 points (got " + std::to_string(points.size()) + ")");
   std::vector<Box> bounds(points.size());
   for (std::size_t i = 0; i < points.size(); ++i) bounds[i] = Box(points[i], points[i]);
   trees_ = Trees(bounds, points, options);
@@ -78,34 +39,127 @@ PointBvh::PointBvh(std::span<const Vec3> points, const BuildOptions& options) {
   for (std::size_t i = 0; i < points.size(); ++i) points_[i] = points[bvh().prim_index[i]];
 }
 
-std::vector<Neighbor> PointBvh::knn(const Vec3& q, std::size_t k, const KnnOptions& o) const {
-  check_k(k);
-  check_radius(o.max_radius, "kNN: max_radius");
+void PointBvh::check_knn_options(std::size_t k, const KnnOptions& o) {
+  if (k == 0) throw InvalidInput("kNN: k must be >= 1 (got 0)");
+  check_non_negative(o.max_radius, "kNN: max_radius");
+}
+
+void PointBvh::check_radius_value(float r) { check_non_negative(r, "radius search: r"); }
+
+void PointBvh::check_knn(const Vec3& q, std::size_t k, std::size_t out_size, const KnnOptions& o) const {
+  check_knn_options(k, o);
   detail::check_query_point(q, "kNN query");
-  return knn_query(*this, q, k, o, o.stats);
+  if (out_size < std::min(k, size()))
+    throw InvalidInput("kNN: the output has " + std::to_string(out_size) + " entries, needs min(k, size()) = " +
+                       std::to_string(std::min(k, size())));
+}
+
+void PointBvh::check_radius(const Vec3& q, float r) {
+  check_radius_value(r);
+  detail::check_query_point(q, "radius query");
+}
+
+std::size_t PointBvh::knn(const Vec3& q, std::size_t k, std::span<Neighbor> out, const KnnOptions& o) const {
+  check_knn(q, k, out.size(), o);
+  return detail::dispatch(trees_, o.traversal, o.stats, [&](const auto& tree, auto& p, auto& obs) {
+    return knn_on(tree, q, k, out, o, p, obs);
+  });
+}
+
+void PointBvh::radius(const Vec3& q, float r, std::vector<Neighbor>& out, const RadiusOptions& o) const {
+  check_radius(q, r);
+  out.clear();
+  detail::dispatch(trees_, o.traversal, o.stats, [&](const auto& tree, auto& p, auto& obs) {
+    radius_on(tree, q, r, out, o, p, obs);
+    return 0;
+  });
+}
+
+std::vector<Neighbor> PointBvh::knn(const Vec3& q, std::size_t k, const KnnOptions& o) const {
+  std::vector<Neighbor> out(std::min(k, size()));
+  out.resize(knn(q, k, out, o));
+  return out;
 }
 
 std::vector<Neighbor> PointBvh::radius(const Vec3& q, float r, const RadiusOptions& o) const {
-  check_radius(r, "radius search: r");
-  detail::check_query_point(q, "radius query");
-  return radius_query(*this, q, r, o, o.stats);
+  std::vector<Neighbor> out;
+  radius(q, r, out, o);
+  return out;
 }
 
-NeighborLists PointBvh::knn_batch(std::span<const Vec3> queries, std::size_t k, const KnnOptions& o,
-                                  int threads) const {
-  check_k(k);
-  check_radius(o.max_radius, "kNN: max_radius");
+void PointBvh::knn_batch(std::span<const Vec3> queries, std::size_t k, std::span<Neighbor> out,
+                         const KnnOptions& o) const {
+  check_knn_options(k, o);
+  if (queries.size() > std::numeric_limits<std::size_t>::max() / k) throw InvalidInput("kNN batch: queries.size() * k overflows");
+  detail::check_output_size(out.size(), queries.size() * k, "knn_batch");
+  detail::check_traversal(o.traversal, arity());
   detail::check_query_points(queries);
-  return flatten(detail::run_batch<std::vector<Neighbor>>(
-      queries, threads, o.stats, [&](const Vec3& q, TraversalStats* s) { return knn_query(*this, q, k, o, s); }));
+  const Neighbor missing{static_cast<std::uint32_t>(size()), std::numeric_limits<float>::infinity()};
+  detail::run_batch(queries.size(), o.threads, o.stats, [&](std::size_t i, TraversalStats* s) {
+    const std::span<Neighbor> row = out.subspan(i * k, k);
+    const std::size_t n = detail::dispatch(trees_, o.traversal, s, [&](const auto& tree, auto& p, auto& obs) {
+      return knn_on(tree, queries[i], k, row, o, p, obs);
+    });
+    std::fill(row.begin() + static_cast<std::ptrdiff_t>(n), row.end(), missing);
+  });
 }
 
-NeighborLists PointBvh::radius_batch(std::span<const Vec3> queries, float r, const RadiusOptions& o,
-                                     int threads) const {
-  check_radius(r, "radius search: r");
+void PointBvh::radius_batch(std::span<const Vec3> queries, float r, NeighborLists& out,
+                            const RadiusOptions& o) const {
+  check_radius_value(r);
+  detail::check_traversal(o.traversal, arity());
   detail::check_query_points(queries);
-  return flatten(detail::run_batch<std::vector<Neighbor>>(
-      queries, threads, o.stats, [&](const Vec3& q, TraversalStats* s) { return radius_query(*this, q, r, o, s); }));
+  const auto workers = static_cast<std::size_t>(resolve_threads(o.threads));
+  std::vector<std::vector<Neighbor>> buffers(workers);
+  std::vector<TraversalStats> per(o.stats ? workers : 0);
+  std::vector<Span> spans(queries.size());
+  parallel_for(queries.size(), o.threads, [&](std::size_t b, std::size_t e, int worker) {
+    const auto w = static_cast<std::size_t>(worker);
+    std::vector<Neighbor>& buf = buffers[w];
+    TraversalStats* s = o.stats ? &per[w] : nullptr;
+    for (std::size_t i = b; i < e; ++i) {
+      const std::size_t first = buf.size();
+      detail::dispatch(trees_, o.traversal, s, [&](const auto& tree, auto& p, auto& obs) {
+        radius_on(tree, queries[i], r, buf, o, p, obs);
+        return 0;
+      });
+      spans[i] = Span{static_cast<std::uint32_t>(worker), first, buf.size() - first};
+    }
+  });
+  if (o.stats)
+    for (const auto& st : per) *o.stats += st;
+  out.offsets.resize(queries.size() + 1);
+  out.offsets[0] = 0;
+  for (std::size_t i = 0; i < queries.size(); ++i) out.offsets[i + 1] = out.offsets[i] + spans[i].count;
+  out.neighbors.resize(out.offsets.back());
+  for (std::size_t i = 0; i < queries.size(); ++i) {
+    const auto& buf = buffers[spans[i].worker];
+    std::copy_n(buf.begin() + static_cast<std::ptrdiff_t>(spans[i].first), spans[i].count,
+                out.neighbors.begin() + static_cast<std::ptrdiff_t>(out.offsets[i]));
+  }
+}
+
+NeighborLists PointBvh::knn_batch(std::span<const Vec3> queries, std::size_t k, const KnnOptions& o) const {
+  check_knn_options(k, o);
+  detail::check_traversal(o.traversal, arity());
+  const std::size_t kk = std::min(k, size());
+  std::vector<Neighbor> table(queries.size() * kk);
+  NeighborLists lists;
+  if (kk > 0) knn_batch(queries, kk, table, o);
+  else detail::check_query_points(queries);
+  lists.offsets.resize(queries.size() + 1, 0);
+  lists.neighbors.reserve(table.size());
+  for (std::size_t i = 0; i < queries.size(); ++i) {
+    for (std::size_t j = 0; j < kk && table[i * kk + j].index < size(); ++j) lists.neighbors.push_back(table[i * kk + j]);
+    lists.offsets[i + 1] = lists.neighbors.size();
+  }
+  return lists;
+}
+
+NeighborLists PointBvh::radius_batch(std::span<const Vec3> queries, float r, const RadiusOptions& o) const {
+  NeighborLists lists;
+  radius_batch(queries, r, lists, o);
+  return lists;
 }
 
 }  // namespace trailbvh

@@ -10,6 +10,19 @@ add_executable(trailbvh_tests
 target_link_libraries(trailbvh_tests PRIVATE trailbvh GTest::gtest_main trailbvh_warnings)
 gtest_discover_tests(trailbvh_tests DISCOVERY_TIMEOUT 60)
 
+# Allocations per query: counts every operator new, so in an executable of its own.
+add_executable(trailbvh_alloc_tests test_alloc.cpp)
+target_link_libraries(trailbvh_alloc_tests PRIVATE trailbvh GTest::gtest_main trailbvh_warnings)
+# The replaced operator new and delete pair malloc with free on purpose; GCC's check of new/delete
+# pairs sees only the names once they are inlined.
+target_compile_options(trailbvh_alloc_tests PRIVATE $<$<CXX_COMPILER_ID:GNU>:-Wno-mismatched-new-delete>)
+gtest_discover_tests(trailbvh_alloc_tests DISCOVERY_TIMEOUT 60)
+
+# The layers follow the folders: no header includes one of a layer above it.
+add_test(NAME header_layers_follow_the_folders
+  COMMAND ${CMAKE_COMMAND} -DINCLUDE_DIR=${PROJECT_SOURCE_DIR}/include/trailbvh
+    -P ${CMAKE_CURRENT_SOURCE_DIR}/layering.cmake)
+
 if(TARGET trailbvh_io)
   add_executable(trailbvh_io_tests test_io.cpp)
   target_link_libraries(trailbvh_io_tests PRIVATE trailbvh_io GTest::gtest_main trailbvh_warnings)
@@ -30,7 +43,8 @@ if(NOT TRAILBVH_SANITIZE)
 add_test(NAME readme_example_against_installed_package
   COMMAND ${CMAKE_COMMAND}
     -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DBINARY_DIR=${PROJECT_BINARY_DIR}
-    -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/install_test
+    -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/install_test -DCXX=${CMAKE_CXX_COMPILER}
+    -DEXPECTED_VERSION=${PROJECT_VERSION} -DLIBDIR=${CMAKE_INSTALL_LIBDIR}
     -P ${CMAKE_CURRENT_SOURCE_DIR}/install_test.cmake)
 endif()
 

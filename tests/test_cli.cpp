@@ -80,7 +80,7 @@ TEST(Cli, RaycastMatchesTheLibraryUnderEveryTraversal) {
     EXPECT_EQ(line, "ray,prim,t,u,v");
     std::size_t n = 0, misses = 0;
     while (std::getline(in, line)) {
-      const Hit h = bvh.intersect(rays[n], Traversal::stack);
+      const Hit h = bvh.intersect(rays[n], {.traversal = Traversal::stack});
       std::stringstream s(line);
       std::string cell;
       std::getline(s, cell, ',');

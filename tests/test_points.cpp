@@ -68,9 +68,8 @@ void check_knn_policy(const PointBvh& bvh, const std::vector<Vec3>& qs,
     for (std::size_t ki = 0; ki < ks.size(); ++ki) {
       Policy p;
       LeafCounter obs;
-      const auto got = ks[ki] <= kSortedCandidatesMaxK
-                           ? bvh.knn<SortedCandidates>(qs[qi], ks[ki], std::numeric_limits<float>::infinity(), p, obs)
-                           : bvh.knn<HeapCandidates>(qs[qi], ks[ki], std::numeric_limits<float>::infinity(), p, obs);
+      const auto got = test_util::knn_with(bvh, qs[qi], ks[ki], p, obs,
+                                           ks[ki] <= kSortedCandidatesMaxK ? Candidates::sorted : Candidates::heap);
       ASSERT_EQ(got, expected[qi][ki]) << label << " query " << qi << " k " << ks[ki];
       ASSERT_LE(obs.max_leaf_visits(), 1) << label << " query " << qi << " k " << ks[ki] << ": a leaf twice";
     }
@@ -119,7 +118,7 @@ TEST(Knn, EveryPolicyMatchesBruteForceOnEveryDistribution) {
   for (PointDistribution d : kAllDistributions) {
     const std::size_t n = d == PointDistribution::uniform ? 100000 : 20000;
     const auto pts = scene::points(d, n, 17);
-    const PointBvh bvh(pts);
+    const PointBvh bvh(pts);  // the binary policies below run on its binary tree
     const auto qs = make_queries(pts, 24, 5);
     std::vector<std::vector<std::vector<Neighbor>>> expected(qs.size());
     for (std::size_t qi = 0; qi < qs.size(); ++qi) {
@@ -149,14 +148,18 @@ TEST(Knn, SortedListAndHeapAgree) {
 
 TEST(Knn, MaxRadiusIsInclusiveAndHonoured) {
   const auto pts = scene::points(PointDistribution::clustered, 20000, 4);
-  const PointBvh bvh(pts);
-  for (const Vec3& q : make_queries(pts, 30, 2))
-    for (Traversal t : kAllTraversals) {
-      KnnOptions o;
-      o.max_radius = 0.01f;
-      o.traversal = t;
-      ASSERT_EQ(bvh.knn(q, 50, o), brute_force_knn(pts, q, 50, 0.01f * 0.01f));
-    }
+  const auto qs = make_queries(pts, 30, 2);
+  for (int arity : test_util::kArities) {
+    const PointBvh bvh(pts, test_util::with_arity(arity, PointBvh::default_build_options()));
+    for (const Vec3& q : qs)
+      for (Traversal t : kAllTraversals) {
+        if (!applies(t, arity)) continue;
+        KnnOptions o;
+        o.max_radius = 0.01f;
+        o.traversal = t;
+        ASSERT_EQ(bvh.knn(q, 50, o), brute_force_knn(pts, q, 50, 0.01f * 0.01f)) << arity << " " << to_string(t);
+      }
+  }
   // A point exactly at the maximum radius is found.
   const std::vector<Vec3> two = {{0, 0, 0}, {3, 4, 0}};
   const PointBvh small(two);
@@ -211,33 +214,37 @@ TEST(Knn, ShrinkingRadiusFixIsNeeded) {
   o.max_leaf_size = 1;
   const PointBvh bvh(pts, o);
   ASSERT_EQ(bvh.bvh().nodes.size(), 3u);
-  const float inf = std::numeric_limits<float>::infinity();
   TrailPolicy<2, 0> fixed;
   LeafCounter with_fix;
-  const auto r = bvh.knn<SortedCandidates>(Vec3(0, 0, 0), 1, inf, fixed, with_fix);
+  const auto r = test_util::knn_with(bvh, Vec3(0, 0, 0), 1, fixed, with_fix, Candidates::sorted);
   ASSERT_EQ(r.size(), 1u);
   EXPECT_EQ(r[0].index, 0u);
   EXPECT_EQ(with_fix.max_leaf_visits(), 1);
   TrailPolicy<2, 0, std::uint32_t, false> broken;
   LeafCounter without_fix;
-  (void)bvh.knn<SortedCandidates>(Vec3(0, 0, 0), 1, inf, broken, without_fix);
+  (void)test_util::knn_with(bvh, Vec3(0, 0, 0), 1, broken, without_fix, Candidates::sorted);
   EXPECT_EQ(without_fix.max_leaf_visits(), 2) << "the scene no longer exercises the fix";
 }
 
 TEST(Radius, EveryPolicyMatchesBruteForce) {
   for (PointDistribution d : kAllDistributions) {
     const auto pts = scene::points(d, 20000, 8);
-    const PointBvh bvh(pts);
     Box b;
     for (const auto& p : pts) b.extend(p);
     const float r = 0.02f * std::max(b.extent().maxCoeff(), 1e-3f);
-    for (const Vec3& q : make_queries(pts, 20, 3)) {
-      auto expected = brute_force_knn(pts, q, pts.size(), r * r);
-      for (Traversal t : kAllTraversals) {
-        RadiusOptions o;
-        o.traversal = t;
-        ASSERT_EQ(bvh.radius(q, r, o), expected) << scene::to_string(d) << " " << to_string(t);
-      }
+    const auto qs = make_queries(pts, 20, 3);
+    std::vector<std::vector<Neighbor>> expected;
+    for (const Vec3& q : qs) expected.push_back(brute_force_knn(pts, q, pts.size(), r * r));
+    for (int arity : test_util::kArities) {
+      const PointBvh bvh(pts, test_util::with_arity(arity, PointBvh::default_build_options()));
+      for (std::size_t i = 0; i < qs.size(); ++i)
+        for (Traversal t : kAllTraversals) {
+          if (!applies(t, arity)) continue;
+          RadiusOptions o;
+          o.traversal = t;
+          ASSERT_EQ(bvh.radius(qs[i], r, o), expected[i])
+              << scene::to_string(d) << " arity " << arity << " " << to_string(t);
+        }
     }
   }
 }
@@ -275,7 +282,8 @@ TEST(PointBatch, EqualsSingleQueriesOnOneAndTwoThreads) {
     TraversalStats batch_stats, single_stats;
     KnnOptions o;
     o.stats = &batch_stats;
-    const NeighborLists lists = bvh.knn_batch(qs, 10, o, threads);
+    o.threads = threads;
+    const NeighborLists lists = bvh.knn_batch(qs, 10, o);
     ASSERT_EQ(lists.size(), qs.size());
     KnnOptions s;
     s.stats = &single_stats;
@@ -286,7 +294,9 @@ TEST(PointBatch, EqualsSingleQueriesOnOneAndTwoThreads) {
     EXPECT_EQ(batch_stats.queries, qs.size());
     EXPECT_EQ(batch_stats.nodes_visited, single_stats.nodes_visited);
     EXPECT_EQ(batch_stats.restarts, single_stats.restarts);
-    const NeighborLists rl = bvh.radius_batch(qs, 0.01f, {}, threads);
+    RadiusOptions ro;
+    ro.threads = threads;
+    const NeighborLists rl = bvh.radius_batch(qs, 0.01f, ro);
     for (std::size_t i = 0; i < qs.size(); ++i) {
       const auto one = bvh.radius(qs[i], 0.01f);
       ASSERT_TRUE(std::equal(one.begin(), one.end(), rl[i].begin(), rl[i].end())) << i;
@@ -358,24 +368,28 @@ TEST(ClosestPoint, EveryPolicyMatchesBruteForce) {
   std::vector<std::pair<std::string, TriangleMesh>> meshes = {
       {"demo", scene::demo_scene()}, {"soup", scene::random_triangles(4000, 5, 0.05f)}, {"slivers", slivers()}};
   for (const auto& [name, m] : meshes) {
-    const MeshBvh bvh(m);
+    const MeshBvh bvh2(m, test_util::with_arity(2)), bvh4(m, test_util::with_arity(4)), bvh8(m);
+    ASSERT_EQ(bvh8.arity(), 8);
+    const MeshBvh* by_arity[] = {&bvh2, &bvh4, &bvh8};
     Box b;
     for (const auto& v : m.vertices) b.extend(v);
     const auto qs = near_surface(m, 150, 0.02f * b.extent().norm(), 4);
     for (std::size_t i = 0; i < qs.size(); ++i) {
       const ClosestPoint ref = brute_closest(m, qs[i]);
-      for (Traversal t : kAllTraversals) {
-        ClosestPointOptions o;
-        o.traversal = t;
-        const ClosestPoint got = bvh.closest_point(qs[i], o);
-        ASSERT_EQ(got.prim, ref.prim) << name << " " << to_string(t) << " query " << i;
-        ASSERT_EQ(got.distance_squared, ref.distance_squared) << name << " " << to_string(t);
-      }
+      for (const MeshBvh* bvh : by_arity)
+        for (Traversal t : kAllTraversals) {
+          if (!applies(t, bvh->arity())) continue;
+          ClosestPointOptions o;
+          o.traversal = t;
+          const ClosestPoint got = bvh->closest_point(qs[i], o);
+          ASSERT_EQ(got.prim, ref.prim) << name << " arity " << bvh->arity() << " " << to_string(t) << " query " << i;
+          ASSERT_EQ(got.distance_squared, ref.distance_squared) << name << " arity " << bvh->arity() << " " << to_string(t);
+        }
       FullStackPolicy<2> fs;
       TrailPolicy<2, 0> tr;
       LeafCounter a, c;
-      (void)bvh.closest_point(qs[i], std::numeric_limits<double>::infinity(), fs, a);
-      (void)bvh.closest_point(qs[i], std::numeric_limits<double>::infinity(), tr, c);
+      (void)bvh2.closest_point(qs[i], {}, fs, a);
+      (void)bvh2.closest_point(qs[i], {}, tr, c);
       ASSERT_LE(c.max_leaf_visits(), 1) << name << " query " << i;
       ASSERT_EQ(a.s.leaves_visited, c.s.leaves_visited) << name << " query " << i;
     }
@@ -416,12 +430,454 @@ TEST(ClosestPoint, BatchEqualsSingleOnOneAndTwoThreads) {
   const MeshBvh bvh(m);
   const auto qs = near_surface(m, 400, 0.05f, 8);
   for (int threads : {1, 2}) {
-    const auto batch = bvh.closest_points(qs, {}, threads);
+    ClosestPointOptions o;
+    o.threads = threads;
+    const auto batch = bvh.closest_point_batch(qs, o);
     for (std::size_t i = 0; i < qs.size(); ++i) {
       const ClosestPoint one = bvh.closest_point(qs[i]);
       ASSERT_EQ(batch[i].prim, one.prim);
       ASSERT_EQ(batch[i].distance_squared, one.distance_squared);
       ASSERT_EQ(batch[i].point, one.point);
+    }
+  }
+}
+
+// =================================================================================================
+// The API: Eigen input of every layout, and the caller-memory forms against the convenience forms
+// (and brute force). (Meant for tests/test_api.cpp; kept here until that file is in the build.)
+// =================================================================================================
+
+namespace {
+
+// The kNN answers of `bvh` equal those of `ref` (the same tree, the same points in leaf order).
+void expect_same_knn(const PointBvh& bvh, const PointBvh& ref, const std::vector<Vec3>& qs, const std::string& what) {
+  ASSERT_EQ(bvh.size(), ref.size()) << what;
+  EXPECT_EQ(bvh.leaf_points(), ref.leaf_points()) << what;
+  for (std::size_t i = 0; i < qs.size(); ++i)
+    for (std::size_t k : {1u, 8u, 40u}) ASSERT_EQ(bvh.knn(qs[i], k), ref.knn(qs[i], k)) << what << " query " << i << " k " << k;
+}
+
+// Queries at each of `pts` find that point, at distance 0, as their nearest.
+void expect_points_are(const PointBvh& bvh, const std::vector<Vec3>& pts, const std::string& what) {
+  ASSERT_EQ(bvh.size(), pts.size()) << what;
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    const auto nn = bvh.knn(pts[i], 1);
+    ASSERT_EQ(nn.size(), 1u) << what;
+    EXPECT_EQ(nn[0].index, i) << what << " point " << i;
+    EXPECT_EQ(nn[0].distance_squared, 0.0f) << what << " point " << i;
+    EXPECT_EQ(bvh.knn(pts[i] + Vec3(0.3f, -0.2f, 0.1f), 3), brute_force_knn(pts, pts[i] + Vec3(0.3f, -0.2f, 0.1f), 3))
+        << what << " point " << i;
+  }
+}
+
+std::vector<Ray> api_rays(const TriangleMesh& m, std::size_t n, std::uint64_t seed) {
+  Rng rng(seed);
+  Box b;
+  for (const auto& v : m.vertices) b.extend(v);
+  std::vector<Ray> rays;
+  for (std::size_t i = 0; i < n; ++i) {
+    const Vec3 o(rng.uniform(b.min.x(), b.max.x()), rng.uniform(b.min.y(), b.max.y()), rng.uniform(b.min.z(), b.max.z()));
+    Vec3 d(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1));
+    if (d.isZero()) d.x() = 1;
+    // Every third ray is short, so that some rays miss and some are not occluded.
+    rays.emplace_back(o, d, 0.0f, i % 3 == 0 ? 0.05f : std::numeric_limits<float>::infinity());
+  }
+  return rays;
+}
+
+}  // namespace
+
+TEST(Api, PointsFromEveryEigenLayoutEqualTheVectorInput) {
+  const auto pts = scene::points(PointDistribution::clustered, 5000, 41);
+  const auto n = static_cast<Eigen::Index>(pts.size());
+  const PointBvh ref(pts);
+  const auto qs = make_queries(pts, 30, 42);
+  for (const Vec3& q : qs) ASSERT_EQ(ref.knn(q, 8), brute_force_knn(pts, q, 8));
+
+  Eigen::Matrix<float, Eigen::Dynamic, 3> col_major(n, 3);
+  Eigen::Matrix<float, Eigen::Dynamic, 3, Eigen::RowMajor> row_major(n, 3);
+  Eigen::Matrix3Xf by_column(3, n);
+  Eigen::MatrixXd rows_d(n, 3), cols_d(3, n);
+  std::vector<float> flat(3 * pts.size());
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const Vec3& p = pts[static_cast<std::size_t>(i)];
+    col_major.row(i) = p.transpose();
+    row_major.row(i) = p.transpose();
+    by_column.col(i) = p;
+    rows_d.row(i) = p.cast<double>().transpose();
+    cols_d.col(i) = p.cast<double>();
+    for (int a = 0; a < 3; ++a) flat[3 * static_cast<std::size_t>(i) + static_cast<std::size_t>(a)] = p[a];
+  }
+  expect_same_knn(PointBvh(col_major), ref, qs, "Matrix<float, Dynamic, 3>");
+  expect_same_knn(PointBvh(row_major), ref, qs, "Matrix<float, Dynamic, 3, RowMajor>");
+  expect_same_knn(PointBvh(by_column), ref, qs, "Matrix3Xf");
+  expect_same_knn(PointBvh(rows_d), ref, qs, "MatrixXd N x 3");
+  expect_same_knn(PointBvh(cols_d), ref, qs, "MatrixXd 3 x N");
+  const Eigen::Map<const Eigen::Matrix<float, Eigen::Dynamic, 3, Eigen::RowMajor>> map_rows(flat.data(), n, 3);
+  expect_same_knn(PointBvh(map_rows), ref, qs, "Map N x 3 over a float array");
+  const Eigen::Map<const Eigen::Matrix3Xf> map_cols(flat.data(), 3, n);
+  expect_same_knn(PointBvh(map_cols), ref, qs, "Map 3 x N over a float array");
+  // Build options pass through.
+  auto o = PointBvh::default_build_options();
+  o.arity = 8;
+  const PointBvh wide(row_major, o);
+  EXPECT_EQ(wide.arity(), 8);
+  expect_same_knn(wide, PointBvh(pts, o), qs, "Matrix<float, Dynamic, 3, RowMajor>, arity 8");
+}
+
+TEST(Api, EigenShapesAndTheThreeByThreeCase) {
+  Eigen::MatrixXf bad = Eigen::MatrixXf::Zero(4, 5);
+  try {
+    const PointBvh b(bad);
+    FAIL() << "expected InvalidInput";
+  } catch (const InvalidInput& e) {
+    EXPECT_NE(std::string(e.what()).find("4 x 5"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(PointBvh(Eigen::MatrixXd::Zero(2, 7)), InvalidInput);
+
+  // Not symmetric: its rows and its columns are different point sets.
+  Eigen::MatrixXf m3(3, 3);
+  m3 << 0, 1, 2,
+        10, 20, 30,
+        -5, 7, 100;
+  std::vector<Vec3> rows, cols;
+  for (Eigen::Index i = 0; i < 3; ++i) {
+    rows.emplace_back(m3.row(i).transpose());
+    cols.emplace_back(m3.col(i));
+  }
+  // A dynamic 3 x 3 matrix: three points, one per row (numpy's convention).
+  expect_points_are(PointBvh(m3), rows, "MatrixXf 3 x 3");
+  // A type that fixes 3 columns: one per row, 3 x 3 or not.
+  const Eigen::Matrix3f fixed = m3;
+  expect_points_are(PointBvh(fixed), rows, "Matrix3f");
+  // A type that fixes 3 rows only: one per column.
+  const Eigen::Matrix3Xf by_column = m3;
+  ASSERT_EQ(by_column.cols(), 3);
+  expect_points_are(PointBvh(by_column), cols, "Matrix3Xf with 3 columns");
+  // And the rows really are not the columns.
+  EXPECT_NE(PointBvh(m3).knn(cols[0], 1)[0].distance_squared, 0.0f);
+}
+
+TEST(Api, MeshFromEigenEqualsTheRowMajorInput) {
+  const TriangleMesh s = scene::sphere(Vec3(0.1f, 0.2f, 0.3f), 1.0f, 8, 16);
+  const auto nv = static_cast<Eigen::Index>(s.vertices.size());
+  const auto nf = static_cast<Eigen::Index>(s.triangles.size());
+  ASSERT_NE(nv, 3);
+  ASSERT_NE(nf, 3);
+  Eigen::Matrix<float, Eigen::Dynamic, 3, Eigen::RowMajor> vr(nv, 3);
+  Eigen::Matrix<int, Eigen::Dynamic, 3, Eigen::RowMajor> fr(nf, 3);
+  Eigen::MatrixXd vd(nv, 3);
+  Eigen::Matrix3Xi fc(3, nf);
+  for (Eigen::Index i = 0; i < nv; ++i) {
+    vr.row(i) = s.vertices[static_cast<std::size_t>(i)].transpose();
+    vd.row(i) = s.vertices[static_cast<std::size_t>(i)].cast<double>().transpose();
+  }
+  for (Eigen::Index i = 0; i < nf; ++i)
+    for (Eigen::Index a = 0; a < 3; ++a) {
+      const int v = static_cast<int>(s.triangles[static_cast<std::size_t>(i)][static_cast<std::size_t>(a)]);
+      fr(i, a) = v;
+      fc(a, i) = v;
+    }
+  const TriangleMesh from_rows = TriangleMesh::from_eigen(vr, fr);
+  EXPECT_EQ(from_rows.vertices, s.vertices);
+  EXPECT_EQ(from_rows.triangles, s.triangles);
+  const TriangleMesh mixed = TriangleMesh::from_eigen(vd, fc);
+  EXPECT_EQ(mixed.vertices, from_rows.vertices);
+  EXPECT_EQ(mixed.triangles, from_rows.triangles);
+  // The index built from it answers as the one from the original mesh.
+  const MeshBvh a(s), b(mixed);
+  for (const Ray& r : api_rays(s, 50, 3)) {
+    const Hit ha = a.intersect(r), hb = b.intersect(r);
+    ASSERT_EQ(ha.prim, hb.prim);
+    ASSERT_EQ(ha.t, hb.t);
+  }
+  // A negative face index, in either layout.
+  Eigen::Matrix3Xi neg = fc;
+  neg(1, 4) = -1;
+  try {
+    (void)TriangleMesh::from_eigen(vd, neg);
+    FAIL() << "expected InvalidInput";
+  } catch (const InvalidInput& e) {
+    EXPECT_NE(std::string(e.what()).find("triangle 4"), std::string::npos) << e.what();
+  }
+  fr(2, 0) = -7;
+  EXPECT_THROW((void)TriangleMesh::from_eigen(vr, fr), InvalidInput);
+  // Faces of a shape that is neither F x 3 nor 3 x F.
+  EXPECT_THROW((void)TriangleMesh::from_eigen(vd, Eigen::MatrixXi::Zero(4, 5)), InvalidInput);
+}
+
+TEST(Api, KnnAndRadiusIntoCallerMemoryEqualTheConvenienceForms) {
+  const auto pts = scene::points(PointDistribution::clustered, 3000, 51);
+  const std::vector<Vec3> few(pts.begin(), pts.begin() + 20);
+  const auto qs = make_queries(pts, 60, 52);
+  Box box;
+  for (const auto& p : pts) box.extend(p);
+  const float r = 0.03f * box.extent().maxCoeff();
+  const Neighbor garbage{12345u, -1.0f};
+  for (int arity : test_util::kArities) {
+    const BuildOptions bo = test_util::with_arity(arity, PointBvh::default_build_options());
+    const PointBvh bvh(pts, bo), tiny(few, bo);
+    const Neighbor missing{static_cast<std::uint32_t>(pts.size()), std::numeric_limits<float>::infinity()};
+    const Neighbor missing_tiny{static_cast<std::uint32_t>(few.size()), std::numeric_limits<float>::infinity()};
+    for (Traversal t : kAllTraversals) {
+      const std::string what = "arity " + std::to_string(arity) + " " + to_string(t);
+      KnnOptions ko;
+      ko.traversal = t;
+      RadiusOptions ro;
+      ro.traversal = t;
+      if (!applies(t, arity)) {
+        // Rejected before anything runs, batch or single.
+        std::vector<Neighbor> table(qs.size() * 5);
+        NeighborLists lists;
+        std::vector<Neighbor> one(5);
+        EXPECT_THROW(bvh.knn_batch(qs, 5, table, ko), InvalidInput) << what;
+        EXPECT_THROW(bvh.radius_batch(qs, r, lists, ro), InvalidInput) << what;
+        EXPECT_THROW(bvh.knn(qs[0], 5, one, ko), InvalidInput) << what;
+        EXPECT_THROW(bvh.radius(qs[0], r, one, ro), InvalidInput) << what;
+        continue;
+      }
+      // kNN into a span: larger than needed, only the first n are written.
+      for (std::size_t k : {1u, 7u, 40u}) {
+        std::vector<Neighbor> out(k + 3, garbage);
+        for (std::size_t i = 0; i < qs.size(); ++i) {
+          std::fill(out.begin(), out.end(), garbage);
+          const std::size_t n = bvh.knn(qs[i], k, out, ko);
+          ASSERT_EQ(n, k) << what;
+          const auto expected = brute_force_knn(pts, qs[i], k);
+          ASSERT_TRUE(std::equal(out.begin(), out.begin() + static_cast<std::ptrdiff_t>(n), expected.begin(), expected.end()))
+              << what << " query " << i << " k " << k;
+          ASSERT_EQ(bvh.knn(qs[i], k, ko), expected) << what;
+          for (std::size_t j = n; j < out.size(); ++j) ASSERT_EQ(out[j], garbage) << what << " wrote past n";
+        }
+        // A short output throws.
+        std::vector<Neighbor> short_out(k - 1);
+        EXPECT_THROW(bvh.knn(qs[0], k, short_out, ko), InvalidInput) << what;
+      }
+      // k > size(): the output needs only size() entries.
+      {
+        std::vector<Neighbor> out(few.size());
+        for (const Vec3& q : qs) {
+          ASSERT_EQ(tiny.knn(q, 30, out, ko), few.size()) << what;
+          ASSERT_EQ(out, brute_force_knn(few, q, 30)) << what;
+        }
+      }
+      // Radius into one reused vector (an empty answer after a full one clears it).
+      {
+        std::vector<Neighbor> buf;
+        RadiusOptions capped = ro;
+        capped.max_count = 3;
+        for (const Vec3& q : qs) {
+          for (const Vec3& at : {q, Vec3(q + Vec3::Constant(1e4f))}) {
+            bvh.radius(at, r, buf, ro);
+            const auto expected = brute_force_knn(pts, at, pts.size(), r * r);
+            ASSERT_EQ(buf, expected) << what;
+            ASSERT_EQ(buf, bvh.radius(at, r, ro)) << what;
+            bvh.radius(at, r, buf, capped);
+            ASSERT_EQ(buf, bvh.radius(at, r, capped)) << what;
+            ASSERT_EQ(buf.size(), std::min<std::size_t>(3, expected.size())) << what;
+            ASSERT_TRUE(std::equal(buf.begin(), buf.end(), expected.begin())) << what;
+          }
+        }
+      }
+      for (int threads : {1, 2}) {
+        const std::string wt = what + " threads " + std::to_string(threads);
+        KnnOptions kb = ko;
+        kb.threads = threads;
+        RadiusOptions rb = ro;
+        rb.threads = threads;
+        // knn_batch into a Q x k table, equal to the lists and to one query at a time; the
+        // counters sum those of the single queries.
+        {
+          const std::size_t k = 10;
+          TraversalStats batch_stats, single_stats;
+          std::vector<Neighbor> table(qs.size() * k, garbage);
+          KnnOptions counted = kb;
+          counted.stats = &batch_stats;
+          bvh.knn_batch(qs, k, table, counted);
+          const NeighborLists lists = bvh.knn_batch(qs, k, kb);
+          ASSERT_EQ(lists.size(), qs.size()) << wt;
+          KnnOptions single = ko;
+          single.stats = &single_stats;
+          for (std::size_t i = 0; i < qs.size(); ++i) {
+            const std::span<const Neighbor> row(table.data() + i * k, k);
+            const auto one = bvh.knn(qs[i], k, single);
+            ASSERT_TRUE(std::equal(row.begin(), row.end(), one.begin(), one.end())) << wt << " query " << i;
+            ASSERT_TRUE(std::equal(lists[i].begin(), lists[i].end(), one.begin(), one.end())) << wt << " query " << i;
+          }
+          EXPECT_EQ(batch_stats.queries, qs.size()) << wt;
+          EXPECT_EQ(batch_stats.nodes_visited, single_stats.nodes_visited) << wt;
+          EXPECT_EQ(batch_stats.box_tests, single_stats.box_tests) << wt;
+          // A wrong output size throws, one too few or one too many.
+          EXPECT_THROW(bvh.knn_batch(qs, k, std::span<Neighbor>(table).first(table.size() - 1), kb), InvalidInput) << wt;
+          std::vector<Neighbor> longer(table.size() + 1);
+          EXPECT_THROW(bvh.knn_batch(qs, k, longer, kb), InvalidInput) << wt;
+        }
+        // k > size(): the entries after the size() found are {size(), +inf}, scipy's marker.
+        {
+          const std::size_t k = few.size() + 5;
+          std::vector<Neighbor> table(qs.size() * k, garbage);
+          tiny.knn_batch(qs, k, table, kb);
+          const NeighborLists lists = tiny.knn_batch(qs, k, kb);
+          for (std::size_t i = 0; i < qs.size(); ++i) {
+            const auto expected = brute_force_knn(few, qs[i], k);
+            ASSERT_EQ(expected.size(), few.size());
+            for (std::size_t j = 0; j < k; ++j)
+              ASSERT_EQ(table[i * k + j], j < expected.size() ? expected[j] : missing_tiny) << wt << " query " << i << " rank " << j;
+            ASSERT_TRUE(std::equal(lists[i].begin(), lists[i].end(), expected.begin(), expected.end())) << wt;
+          }
+        }
+        // With max_radius: the rows end in missing markers where fewer are within it.
+        {
+          const std::size_t k = 10;
+          KnnOptions bounded = kb;
+          bounded.max_radius = r;
+          std::vector<Neighbor> table(qs.size() * k, garbage);
+          bvh.knn_batch(qs, k, table, bounded);
+          const NeighborLists lists = bvh.knn_batch(qs, k, bounded);
+          std::size_t short_rows = 0, full_rows = 0;
+          for (std::size_t i = 0; i < qs.size(); ++i) {
+            const auto expected = brute_force_knn(pts, qs[i], k, r * r);
+            (expected.size() < k ? short_rows : full_rows) += 1;
+            for (std::size_t j = 0; j < k; ++j)
+              ASSERT_EQ(table[i * k + j], j < expected.size() ? expected[j] : missing) << wt << " query " << i << " rank " << j;
+            ASSERT_TRUE(std::equal(lists[i].begin(), lists[i].end(), expected.begin(), expected.end())) << wt;
+          }
+          EXPECT_GT(short_rows, 0u) << "the radius should leave some rows short";
+          EXPECT_GT(full_rows, 0u) << "the radius should fill some rows";
+        }
+        // radius_batch into lists reused from another batch, plain and capped.
+        {
+          NeighborLists lists;
+          bvh.radius_batch(std::span<const Vec3>(qs).first(7), 3 * r, lists, rb);
+          ASSERT_EQ(lists.size(), 7u);
+          bvh.radius_batch(qs, r, lists, rb);
+          ASSERT_EQ(lists.size(), qs.size()) << wt;
+          const NeighborLists fresh = bvh.radius_batch(qs, r, rb);
+          ASSERT_EQ(fresh.offsets, lists.offsets) << wt;
+          ASSERT_EQ(fresh.neighbors, lists.neighbors) << wt;
+          for (std::size_t i = 0; i < qs.size(); ++i) {
+            const auto expected = brute_force_knn(pts, qs[i], pts.size(), r * r);
+            ASSERT_TRUE(std::equal(lists[i].begin(), lists[i].end(), expected.begin(), expected.end())) << wt << " query " << i;
+          }
+          RadiusOptions capped = rb;
+          capped.max_count = 4;
+          bvh.radius_batch(qs, r, lists, capped);
+          ASSERT_EQ(lists.size(), qs.size()) << wt;
+          for (std::size_t i = 0; i < qs.size(); ++i) {
+            const auto one = bvh.radius(qs[i], r, capped);
+            ASSERT_TRUE(std::equal(lists[i].begin(), lists[i].end(), one.begin(), one.end())) << wt << " query " << i;
+          }
+        }
+      }
+    }
+  }
+}
+
+TEST(Api, MeshBatchesIntoSpansEqualTheConvenienceForms) {
+  const TriangleMesh m = scene::demo_scene();
+  const auto rays = api_rays(m, 300, 61);
+  const auto qs = near_surface(m, 200, 0.05f, 62);
+  std::vector<Hit> bf_hit;
+  std::vector<bool> bf_any;
+  std::vector<ClosestPoint> bf_closest;
+  std::size_t hits = 0, misses = 0;
+  for (const Ray& r : rays) {
+    bf_hit.push_back(test_util::brute_force_hit(m, r));
+    bf_any.push_back(test_util::brute_force_any(m, r));
+    (bf_hit.back() ? hits : misses) += 1;
+  }
+  EXPECT_GT(hits, 0u);
+  EXPECT_GT(misses, 0u);
+  for (const Vec3& q : qs) bf_closest.push_back(brute_closest(m, q));
+  for (int arity : test_util::kArities) {
+    const MeshBvh bvh(m, test_util::with_arity(arity));
+    for (Traversal t : kAllTraversals) {
+      const std::string what = "arity " + std::to_string(arity) + " " + to_string(t);
+      std::vector<Hit> hit_out(rays.size());
+      std::vector<std::uint8_t> occ_out(rays.size());
+      std::vector<ClosestPoint> cp_out(qs.size());
+      if (!applies(t, arity)) {
+        EXPECT_THROW(bvh.intersect_batch(rays, hit_out, {.traversal = t}), InvalidInput) << what;
+        EXPECT_THROW(bvh.occluded_batch(rays, occ_out, {.traversal = t}), InvalidInput) << what;
+        ClosestPointOptions co;
+        co.traversal = t;
+        EXPECT_THROW(bvh.closest_point_batch(qs, cp_out, co), InvalidInput) << what;
+        continue;
+      }
+      for (int threads : {1, 2}) {
+        const std::string wt = what + " threads " + std::to_string(threads);
+        TraversalStats batch_stats, single_stats;
+        const RayOptions ro{.traversal = t, .threads = threads};
+        const RayOptions counted{.traversal = t, .stats = &batch_stats, .threads = threads};
+        const RayOptions single{.traversal = t, .stats = &single_stats};
+        std::fill(hit_out.begin(), hit_out.end(), Hit{12345, -1.0f, 0.0f, 0.0f});
+        std::fill(occ_out.begin(), occ_out.end(), std::uint8_t{7});
+        bvh.intersect_batch(rays, hit_out, counted);
+        bvh.occluded_batch(rays, occ_out, ro);
+        const std::vector<Hit> hit_vec = bvh.intersect_batch(rays, ro);
+        const std::vector<std::uint8_t> occ_vec = bvh.occluded_batch(rays, ro);
+        ASSERT_EQ(hit_vec.size(), rays.size());
+        ASSERT_EQ(occ_vec, occ_out) << wt;
+        for (std::size_t i = 0; i < rays.size(); ++i) {
+          const Hit one = bvh.intersect(rays[i], single);
+          ASSERT_EQ(hit_out[i].prim, bf_hit[i].prim) << wt << " ray " << i;
+          ASSERT_EQ(hit_out[i].prim, one.prim) << wt << " ray " << i;
+          ASSERT_EQ(hit_vec[i].prim, one.prim) << wt << " ray " << i;
+          if (one) {
+            ASSERT_EQ(hit_out[i].t, bf_hit[i].t) << wt << " ray " << i;
+            ASSERT_EQ(hit_out[i].t, one.t) << wt << " ray " << i;
+            ASSERT_EQ(hit_out[i].u, one.u) << wt << " ray " << i;
+            ASSERT_EQ(hit_out[i].v, one.v) << wt << " ray " << i;
+            ASSERT_EQ(hit_vec[i].t, one.t) << wt << " ray " << i;
+          }
+          ASSERT_EQ(occ_out[i], bf_any[i] ? 1 : 0) << wt << " ray " << i;
+          ASSERT_EQ(occ_out[i], bvh.occluded(rays[i], ro) ? 1 : 0) << wt << " ray " << i;
+        }
+        EXPECT_EQ(batch_stats.queries, rays.size()) << wt;
+        EXPECT_EQ(batch_stats.nodes_visited, single_stats.nodes_visited) << wt;
+        // Closest points, unlimited and within a maximum distance (some then find nothing).
+        for (double max_distance : {std::numeric_limits<double>::infinity(), 0.02}) {
+          ClosestPointOptions co;
+          co.traversal = t;
+          co.threads = threads;
+          co.max_distance = max_distance;
+          std::fill(cp_out.begin(), cp_out.end(), ClosestPoint{12345, Vec3::Zero(), 0.0f, 0.0f, -1.0});
+          bvh.closest_point_batch(qs, cp_out, co);
+          const std::vector<ClosestPoint> cp_vec = bvh.closest_point_batch(qs, co);
+          std::size_t found = 0;
+          for (std::size_t i = 0; i < qs.size(); ++i) {
+            const ClosestPoint one = bvh.closest_point(qs[i], co);
+            const bool within = bf_closest[i].distance_squared <= max_distance * max_distance;
+            ASSERT_EQ(cp_out[i].prim, within ? bf_closest[i].prim : -1) << wt << " query " << i;
+            ASSERT_EQ(cp_out[i].prim, one.prim) << wt << " query " << i;
+            ASSERT_EQ(cp_vec[i].prim, one.prim) << wt << " query " << i;
+            ASSERT_EQ(cp_out[i].distance_squared, one.distance_squared) << wt << " query " << i;
+            ASSERT_EQ(cp_out[i].point, one.point) << wt << " query " << i;
+            ASSERT_EQ(cp_vec[i].distance_squared, one.distance_squared) << wt << " query " << i;
+            if (within) {
+              ASSERT_EQ(cp_out[i].distance_squared, bf_closest[i].distance_squared) << wt << " query " << i;
+              ++found;
+            }
+          }
+          EXPECT_GT(found, 0u) << wt;
+          if (max_distance < 1.0) {
+            EXPECT_LT(found, qs.size()) << wt << ": the maximum distance should leave some out";
+          }
+        }
+        // A wrong output size throws.
+        std::vector<Hit> hit_long(rays.size() + 1);
+        std::vector<std::uint8_t> occ_long(rays.size() + 1);
+        std::vector<ClosestPoint> cp_long(qs.size() + 1);
+        EXPECT_THROW(bvh.intersect_batch(rays, hit_long, ro), InvalidInput) << wt;
+        EXPECT_THROW(bvh.intersect_batch(rays, std::span<Hit>(hit_out).first(rays.size() - 1), ro), InvalidInput) << wt;
+        EXPECT_THROW(bvh.occluded_batch(rays, occ_long, ro), InvalidInput) << wt;
+        EXPECT_THROW(bvh.occluded_batch(rays, std::span<std::uint8_t>(occ_out).first(rays.size() - 1), ro), InvalidInput) << wt;
+        ClosestPointOptions co;
+        co.threads = threads;
+        co.traversal = t;
+        EXPECT_THROW(bvh.closest_point_batch(qs, cp_long, co), InvalidInput) << wt;
+        EXPECT_THROW(bvh.closest_point_batch(qs, std::span<ClosestPoint>(cp_out).first(qs.size() - 1), co), InvalidInput) << wt;
+      }
     }
   }
 }

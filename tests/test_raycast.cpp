@@ -118,7 +118,7 @@ void check_short_stacks(const NamedScene& sc, const MeshBvh& bvh, const std::vec
 
 TEST(RayCast, EveryPolicyMatchesFullStackAndBruteForce) {
   for (const auto& sc : scenes()) {
-    const MeshBvh bvh(sc.mesh);
+    const MeshBvh bvh(sc.mesh, test_util::with_arity(2));  // the policies below are binary
     const auto rays = test_rays(sc.mesh, 5, 150);
     std::vector<Hit> expected;
     std::vector<bool> any;
@@ -146,13 +146,13 @@ TEST(RayCast, EveryPolicyMatchesFullStackAndBruteForce) {
 
 TEST(RayCast, RuntimeSelectionMatchesAndCountsSensibly) {
   const TriangleMesh m = scene::demo_scene();
-  const MeshBvh bvh(m);
+  const MeshBvh bvh(m, test_util::with_arity(2));  // every traversal, trail2 included
   const auto rays = test_rays(m, 9, 100);
   std::map<Traversal, TraversalStats> stats;
   for (Traversal t : kAllTraversals)
     for (const Ray& r : rays) {
-      const Hit h = bvh.intersect(r, t, &stats[t]);
-      const Hit ref = bvh.intersect(r, Traversal::stack);
+      const Hit h = bvh.intersect(r, {.traversal = t, .stats = &stats[t]});
+      const Hit ref = bvh.intersect(r, {.traversal = Traversal::stack});
       ASSERT_EQ(h.prim, ref.prim);
     }
   const auto& full = stats[Traversal::stack];
@@ -230,7 +230,7 @@ TEST(RayCast, WatertightThroughSharedEdgesAndVertices) {
         // a silhouette vertex may round to either side of it.
         if ((target - Vec3(0.1f, 0.2f, 0.3f)).normalized().dot(-toward.normalized()) < 0.2f) continue;
         ++tried;
-        misses += !bvh.intersect(Ray(eye, toward), Traversal::trail);
+        misses += !bvh.intersect(Ray(eye, toward), {.traversal = Traversal::trail});
       }
     }
   }
@@ -242,17 +242,23 @@ TEST(RayCast, IntervalIsHonoured) {
   TriangleMesh m;
   m.vertices = {{2, -1, -1}, {2, 1, -1}, {2, 0, 1}};
   m.triangles = {{0, 1, 2}};
-  const MeshBvh bvh(m);
   const Vec3 o(0, 0, 0), d(1, 0, 0);
-  for (Traversal t : kAllTraversals) {
-    EXPECT_TRUE(bvh.intersect(Ray(o, d, 0.0f, 2.0f), t)) << to_string(t);   // tmax inclusive
-    EXPECT_FALSE(bvh.intersect(Ray(o, d, 0.0f, 1.99f), t)) << to_string(t);
-    EXPECT_TRUE(bvh.intersect(Ray(o, d, 2.0f, 5.0f), t)) << to_string(t);   // tmin inclusive
-    EXPECT_FALSE(bvh.intersect(Ray(o, d, 2.01f, 5.0f), t)) << to_string(t);
-    EXPECT_FALSE(bvh.intersect(Ray(o, -d), t)) << to_string(t);
-    EXPECT_TRUE(bvh.occluded(Ray(o, d, 0.0f, 3.0f), t));
-    EXPECT_FALSE(bvh.occluded(Ray(o, d, 0.0f, 1.0f), t));
+  for (int arity : test_util::kArities) {
+    const MeshBvh bvh(m, test_util::with_arity(arity));
+    for (Traversal t : kAllTraversals) {
+      if (!applies(t, arity)) continue;
+      const RayOptions ro{.traversal = t};
+      const std::string what = "arity " + std::to_string(arity) + " " + to_string(t);
+      EXPECT_TRUE(bvh.intersect(Ray(o, d, 0.0f, 2.0f), ro)) << what;   // tmax inclusive
+      EXPECT_FALSE(bvh.intersect(Ray(o, d, 0.0f, 1.99f), ro)) << what;
+      EXPECT_TRUE(bvh.intersect(Ray(o, d, 2.0f, 5.0f), ro)) << what;   // tmin inclusive
+      EXPECT_FALSE(bvh.intersect(Ray(o, d, 2.01f, 5.0f), ro)) << what;
+      EXPECT_FALSE(bvh.intersect(Ray(o, -d), ro)) << what;
+      EXPECT_TRUE(bvh.occluded(Ray(o, d, 0.0f, 3.0f), ro)) << what;
+      EXPECT_FALSE(bvh.occluded(Ray(o, d, 0.0f, 1.0f), ro)) << what;
+    }
   }
+  const MeshBvh bvh(m);
   const Hit h = bvh.intersect(Ray(o, d));
   EXPECT_FLOAT_EQ(h.t, 2.0f);
   // The hit point rebuilt from the barycentrics is on the ray.
@@ -265,12 +271,18 @@ TEST(RayCast, TiesGoToTheLowestPrimitiveIndex) {
   TriangleMesh m;
   m.vertices = {{2, -1, -1}, {2, 1, -1}, {2, 0, 1}};
   m.triangles = {{0, 1, 2}, {0, 1, 2}, {0, 1, 2}};
-  for (int leaf : {1, 4}) {
-    BuildOptions o;
-    o.max_leaf_size = leaf;
-    const MeshBvh bvh(m, o);
-    for (Traversal t : kAllTraversals) EXPECT_EQ(bvh.intersect(Ray({0, 0, 0}, {1, 0, 0}), t).prim, 0);
-  }
+  for (int leaf : {1, 4})
+    for (int arity : test_util::kArities) {
+      BuildOptions o;
+      o.max_leaf_size = leaf;
+      o.arity = arity;
+      const MeshBvh bvh(m, o);
+      for (Traversal t : kAllTraversals) {
+        if (!applies(t, arity)) continue;
+        EXPECT_EQ(bvh.intersect(Ray({0, 0, 0}, {1, 0, 0}), {.traversal = t}).prim, 0)
+            << "leaf " << leaf << " arity " << arity << " " << to_string(t);
+      }
+    }
 }
 
 TEST(RayCast, DegenerateTrianglesAreNeverHit) {
@@ -282,17 +294,20 @@ TEST(RayCast, DegenerateTrianglesAreNeverHit) {
 }
 
 TEST(RayCast, EmptyMeshEveryRayMisses) {
-  const MeshBvh bvh(TriangleMesh{});
-  EXPECT_TRUE(bvh.bvh().empty());
   Rng rng(1);
-  for (Traversal t : kAllTraversals) {
-    TraversalStats s;
-    for (int i = 0; i < 10; ++i) {
-      const Ray r(Vec3(rng.uniform(), rng.uniform(), rng.uniform()), random_dir(rng));
-      EXPECT_FALSE(bvh.intersect(r, t, &s));
-      EXPECT_FALSE(bvh.occluded(r, t, &s));
+  for (int arity : test_util::kArities) {
+    const MeshBvh bvh(TriangleMesh{}, test_util::with_arity(arity));
+    EXPECT_TRUE(bvh.bvh().empty());
+    for (Traversal t : kAllTraversals) {
+      if (!applies(t, arity)) continue;
+      TraversalStats s;
+      for (int i = 0; i < 10; ++i) {
+        const Ray r(Vec3(rng.uniform(), rng.uniform(), rng.uniform()), random_dir(rng));
+        EXPECT_FALSE(bvh.intersect(r, {.traversal = t, .stats = &s}));
+        EXPECT_FALSE(bvh.occluded(r, {.traversal = t, .stats = &s}));
+      }
+      EXPECT_EQ(s.nodes_visited, 0u) << "arity " << arity << " " << to_string(t);
     }
-    EXPECT_EQ(s.nodes_visited, 0u);
   }
 }
 

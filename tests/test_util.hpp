@@ -8,6 +8,7 @@
 #include "trailbvh/geometry/distance.hpp"
 #include "trailbvh/geometry/triangle.hpp"
 #include "trailbvh/mesh.hpp"
+#include "trailbvh/point_bvh.hpp"
 #include "trailbvh/queries/point_queries.hpp"
 #include "trailbvh/traversal/stats.hpp"
 
@@ -65,6 +66,38 @@ inline std::vector<Neighbor> brute_force_knn(const std::vector<Vec3>& pts, const
   std::partial_sort(all.begin(), all.begin() + static_cast<std::ptrdiff_t>(m), all.end(), nearer);
   all.resize(m);
   return all;
+}
+
+/// PointBvh::knn with your own policy and observer, into a new vector. `max_radius` is Euclidean
+/// (KnnOptions::max_radius); `candidates` picks the candidate list.
+template <class Policy, class Observer>
+std::vector<Neighbor> knn_with(const PointBvh& bvh, const Vec3& q, std::size_t k, Policy& policy, Observer& obs,
+                               Candidates candidates = Candidates::automatic,
+                               float max_radius = std::numeric_limits<float>::infinity()) {
+  std::vector<Neighbor> out(std::min(k, bvh.size()));
+  KnnOptions o;
+  o.candidates = candidates;
+  o.max_radius = max_radius;
+  out.resize(bvh.knn(q, k, out, o, policy, obs));
+  return out;
+}
+
+/// PointBvh::radius with your own policy and observer (r Euclidean), into a new vector.
+template <class Policy, class Observer>
+std::vector<Neighbor> radius_with(const PointBvh& bvh, const Vec3& q, float r, Policy& policy, Observer& obs,
+                                  const RadiusOptions& options = {}) {
+  std::vector<Neighbor> out;
+  bvh.radius(q, r, out, options, policy, obs);
+  return out;
+}
+
+/// The arities an index can be built with.
+inline constexpr int kArities[] = {2, 4, 8};
+
+/// Build options of arity a (the rest the defaults given).
+inline BuildOptions with_arity(int a, BuildOptions o = {}) {
+  o.arity = a;
+  return o;
 }
 
 }  // namespace trailbvh::test_util

@@ -77,7 +77,7 @@ void check_collapsed(const Bvh& bin, const WideBvh<N>& w) {
       walk(n.child[s], depth + 1, c);
     }
   };
-  walk(w.root(), 0, w.root_box);
+  walk(w.root(), 0, w.bounds);
   for (std::size_t i = 0; i < seen.size(); ++i) ASSERT_EQ(seen[i], 1) << "leaf position " << i;
   EXPECT_EQ(w.depth, deepest);
   EXPECT_LE(w.depth, WideBvh<N>::kMaxDepth);
@@ -104,11 +104,11 @@ void mesh_matrix(const TriangleMesh& m, const std::vector<Ray>& rays, const std:
   std::vector<Hit> hits;
   std::vector<ClosestPoint> closest;
   for (const Ray& r : rays) hits.push_back(test_util::brute_force_hit(m, r));
-  const MeshBvh reference(m);
+  const MeshBvh reference(m, test_util::with_arity(2));
   for (const Vec3& q : queries) {
     FullStackPolicy<2> p;
     NoStats none;
-    closest.push_back(reference.closest_point(q, std::numeric_limits<double>::infinity(), p, none));
+    closest.push_back(reference.closest_point(q, {}, p, none));
   }
   for_each_policy<A>([&](auto policy, const char* name) {
     using P = decltype(policy);
@@ -128,7 +128,7 @@ void mesh_matrix(const TriangleMesh& m, const std::vector<Ray>& rays, const std:
     for (std::size_t i = 0; i < queries.size(); ++i) {
       P p;
       LeafCounter c;
-      const ClosestPoint cp = bvh.closest_point(queries[i], std::numeric_limits<double>::infinity(), p, c);
+      const ClosestPoint cp = bvh.closest_point(queries[i], {}, p, c);
       ASSERT_EQ(cp.prim, closest[i].prim) << "arity " << A << " " << name << " query " << i;
       ASSERT_EQ(cp.distance_squared, closest[i].distance_squared);
       ASSERT_LE(c.max_leaf_visits(), 1) << "arity " << A << " " << name << " closest " << i;
@@ -155,13 +155,13 @@ void point_matrix(const std::vector<Vec3>& pts, const std::vector<Vec3>& queries
       for (std::size_t j = 0; j < 3; ++j) {
         P p;
         LeafCounter c;
-        const auto got = bvh.template knn<SortedCandidates>(queries[i], ks[j], inf, p, c);
+        const auto got = test_util::knn_with(bvh, queries[i], ks[j], p, c, Candidates::sorted);
         ASSERT_EQ(got, knn_expected[i][j]) << "arity " << A << " " << name << " query " << i << " k " << ks[j];
         ASSERT_LE(c.max_leaf_visits(), 1) << "arity " << A << " " << name << " kNN " << i;
       }
       P p;
       LeafCounter c;
-      const auto got = bvh.radius(queries[i], radius * radius, p, c);
+      const auto got = test_util::radius_with(bvh, queries[i], radius, p, c);
       ASSERT_EQ(got, radius_expected[i]) << "arity " << A << " " << name;
       ASSERT_LE(c.max_leaf_visits(), 1);
     }
@@ -266,11 +266,13 @@ TEST(Wide, TraversalOnTheDeepestTrees) {
   for (std::uint32_t i = 0; i < deep.prim_index.size(); ++i) pts.push_back(chain_point(i));
   const float inf = std::numeric_limits<float>::infinity();
   auto run = [&](const auto& tree, auto policy, const Vec3& q, std::size_t k) {
-    KnnVisitor<SortedCandidates> v(q, k, inf, pts.data(), deep.prim_index.data());
+    std::vector<Neighbor> out(k);
+    KnnVisitor<SortedCandidates> v(q, out, k, inf, pts.data(), deep.prim_index.data());
     LeafCounter c;
     traverse(tree, v, policy, c);
     EXPECT_LE(c.max_leaf_visits(), 1);
-    return v.take();
+    out.resize(v.finish());
+    return out;
   };
   for (std::uint32_t i = 0; i < pts.size(); i += 4) {
     const Vec3 q = chain_point(i) + Vec3(0.3f, 0.2f, 0);
@@ -290,17 +292,19 @@ TEST(Wide, RuntimeArityAndTraversalSelection) {
   const TriangleMesh m = scene::demo_scene();
   const auto rays = some_rays(m, 9, 100);
   const MeshBvh ref(m);
-  for (int arity : {2, 4, 8}) {
+  for (int arity : test_util::kArities) {
     BuildOptions o;
     o.arity = arity;
     const MeshBvh bvh(m, o);
     for (Traversal t : kAllTraversals) {
       if (!applies(t, arity)) {
-        EXPECT_THROW((void)bvh.intersect(rays[0], t), InvalidInput);
+        EXPECT_THROW((void)bvh.intersect(rays[0], {.traversal = t}), InvalidInput);
         continue;
       }
       TraversalStats s;
-      for (const Ray& r : rays) ASSERT_EQ(bvh.intersect(r, t, &s).prim, ref.intersect(r, Traversal::stack).prim);
+      for (const Ray& r : rays)
+        ASSERT_EQ(bvh.intersect(r, {.traversal = t, .stats = &s}).prim,
+                  ref.intersect(r, {.traversal = Traversal::stack}).prim);
       // A node test is `arity` box tests, plus one for the root per query; the 2-bit trail skips some.
       const std::uint64_t tested = s.queries + static_cast<std::uint64_t>(arity) * (s.nodes_visited - s.leaves_visited);
       if (t == Traversal::trail2) {
@@ -314,15 +318,22 @@ TEST(Wide, RuntimeArityAndTraversalSelection) {
   bad.arity = 3;
   EXPECT_THROW(MeshBvh(m, bad), InvalidInput);
   // A policy of another arity than the one built is an error, not a crash.
-  const MeshBvh two(m);
+  const MeshBvh two(m, test_util::with_arity(2));
   TrailPolicy<4, 0> p4;
+  TrailPolicy<8, 0> p8;
   NoStats none;
   EXPECT_THROW((void)two.intersect(rays[0], p4, none), InvalidInput);
+  EXPECT_THROW((void)two.intersect(rays[0], p8, none), InvalidInput);
+  // The default mesh index is 8-wide: a 4-wide policy has no tree there either.
+  ASSERT_EQ(ref.arity(), 8);
+  EXPECT_THROW((void)ref.intersect(rays[0], p4, none), InvalidInput);
 }
 
 TEST(Wide, TwoBitTrailSavesBoxTestsWithTheSameResults) {
   const auto pts = scene::points(scene::PointDistribution::clustered, 50000, 11);
-  const PointBvh bvh(pts);
+  auto po = PointBvh::default_build_options();
+  po.arity = 2;  // the 2-bit trail runs on binary trees only
+  const PointBvh bvh(pts, po);
   const auto qs = scene::points(scene::PointDistribution::uniform, 300, 12);
   TraversalStats one, two;
   for (const Vec3& q : qs) {
@@ -336,12 +347,14 @@ TEST(Wide, TwoBitTrailSavesBoxTestsWithTheSameResults) {
   EXPECT_LT(two.box_tests, one.box_tests);
   EXPECT_EQ(two.leaves_visited, one.leaves_visited);
   // It may restart more: on the restart path it no longer sees that a sibling was culled since,
-  // which the 1-bit trail records at once (TRAILS.md, "Two bits per level").
+  // which the 1-bit trail records at once (docs/TRAILS.md, "Two bits per level").
   EXPECT_GE(two.restarts, one.restarts);
   const TriangleMesh m = scene::demo_scene();
-  const MeshBvh mb(m);
+  const MeshBvh mb(m, test_util::with_arity(2));
   TraversalStats r1, r2;
-  for (const Ray& r : some_rays(m, 13, 500)) ASSERT_EQ(mb.intersect(r, Traversal::trail, &r1).prim, mb.intersect(r, Traversal::trail2, &r2).prim);
+  for (const Ray& r : some_rays(m, 13, 500))
+    ASSERT_EQ(mb.intersect(r, {.traversal = Traversal::trail, .stats = &r1}).prim,
+              mb.intersect(r, {.traversal = Traversal::trail2, .stats = &r2}).prim);
   EXPECT_LT(r2.box_tests, r1.box_tests);
   std::printf("box tests, 2-bit / 1-bit trail: kNN %.3f, rays %.3f\n", double(two.box_tests) / double(one.box_tests),
               double(r2.box_tests) / double(r1.box_tests));

@@ -60,7 +60,7 @@ std::unique_ptr<ClosestPointPeer> make_cgal_closest() {
     s->tris.clear();
     for (const auto& f : m.triangles) {
       const K::Triangle_3 t(p3(m.vertices[f[0]]), p3(m.vertices[f[1]]), p3(m.vertices[f[2]]));
-      // CGAL's closest point on zero-area triangles is unsafe (PEERS.md): those are left out.
+      // CGAL's closest point on zero-area triangles is not safe to call (a known pitfall of its AABB tree): those are left out.
       if (!t.is_degenerate()) s->tris.push_back(t);
     }
     return median_seconds(1, [&] {

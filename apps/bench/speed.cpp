@@ -127,13 +127,14 @@ Table ray_speed(const Options& o, const std::vector<MeshScene>& scenes, bool& mi
       std::unique_ptr<MeshBvh> bvh;
       const double build = median_seconds(1, [&] { bvh = std::make_unique<MeshBvh>(s.mesh, b); });
       if (reference.empty()) {
-        reference = bvh->intersect_batch(rays, Traversal::stack, o.threads);
+        reference = bvh->intersect_batch(rays, {.traversal = Traversal::stack, .threads = o.threads});
         secondary = secondary_rays(s, rays, reference);
       }
       Speeds h{c.name(), 0, 0, build}, a{c.name(), 0, 0, -1};
+      const RayOptions ro{.traversal = c.traversal};
       for (int threads : {1, o.threads}) {
-        (threads == 1 ? h.one : h.all) = throughput(o, rays.size(), threads, [&](std::size_t i) { (void)bvh->intersect(rays[i], c.traversal); });
-        (threads == 1 ? a.one : a.all) = throughput(o, secondary.size(), threads, [&](std::size_t i) { (void)bvh->occluded(secondary[i], c.traversal); });
+        (threads == 1 ? h.one : h.all) = throughput(o, rays.size(), threads, [&](std::size_t i) { (void)bvh->intersect(rays[i], ro); });
+        (threads == 1 ? a.one : a.all) = throughput(o, secondary.size(), threads, [&](std::size_t i) { (void)bvh->occluded(secondary[i], ro); });
       }
       hit_ours.push_back(h);
       any_ours.push_back(a);
@@ -268,9 +269,16 @@ Table point_speed(const Options& o, const std::vector<PointSet>& sets, bool& mis
         ko.traversal = c.traversal;
         RadiusOptions ro;
         ro.traversal = c.traversal;
+        // Results into reused per-thread buffers, as the peers' (no allocation per query).
         for (int threads : {1, o.threads})
           (threads == 1 ? sp.one : sp.all) = throughput(o, qs.size(), threads, [&](std::size_t i) {
-            if (q.k) (void)bvh.knn(qs[i], q.k, ko); else (void)bvh.radius(qs[i], r, ro);
+            thread_local std::vector<Neighbor> out;
+            if (q.k) {
+              if (out.size() < q.k) out.resize(q.k);
+              (void)bvh.knn(qs[i], q.k, out, ko);
+            } else {
+              bvh.radius(qs[i], r, out, ro);
+            }
           });
         ours.push_back(sp);
       }

@@ -75,16 +75,18 @@ Table ray_overvisit(const Options& o, const std::vector<MeshScene>& scenes) {
       b.arity = arity;
       progress(fmt::format("{}: building arity {}", s.name, arity));
       const tb::MeshBvh bvh(s.mesh, b);
-      const auto hits = bvh.intersect_batch(primary, tb::Traversal::stack, o.threads);
+      std::vector<tb::Hit> hits(primary.size());
+      bvh.intersect_batch(primary, hits, {.traversal = tb::Traversal::stack, .threads = o.threads});
       const auto secondary = secondary_rays(s, primary, hits, o.secondary_stride);
       for (const auto& [kind, rays] : {std::pair{"primary", &primary}, std::pair{"secondary", &secondary}}) {
+        hits.resize(rays->size());
         tb::TraversalStats full;
-        (void)bvh.intersect_batch(*rays, tb::Traversal::stack, o.threads, &full);
+        bvh.intersect_batch(*rays, hits, {.traversal = tb::Traversal::stack, .stats = &full, .threads = o.threads});
         for (tb::Traversal tr : kRayTraversals) {
           if (!tb::applies(tr, arity)) continue;
           progress(fmt::format("{}: {} rays, arity {}, {}", s.name, kind, arity, tb::to_string(tr)));
           tb::TraversalStats st;
-          (void)bvh.intersect_batch(*rays, tr, o.threads, &st);
+          bvh.intersect_batch(*rays, hits, {.traversal = tr, .stats = &st, .threads = o.threads});
           add_row(t, {s.name, kind}, tr, arity, st, full);
         }
       }
@@ -134,11 +136,13 @@ Table point_overvisit(const Options& o, const std::vector<MeshScene>& scenes, co
       tb::BuildOptions b;
       b.arity = arity;
       const tb::MeshBvh bvh(s.mesh, b);
+      std::vector<tb::ClosestPoint> out(qs.size());
       tb::TraversalStats full;
       tb::ClosestPointOptions fo;
       fo.traversal = tb::Traversal::stack;
       fo.stats = &full;
-      (void)bvh.closest_points(qs, fo, o.threads);
+      fo.threads = o.threads;
+      bvh.closest_point_batch(qs, out, fo);
       for (tb::Traversal tr : kPointTraversals) {
         if (!tb::applies(tr, arity)) continue;
         progress(fmt::format("{}: closest point, arity {}, {}", s.name, arity, tb::to_string(tr)));
@@ -146,7 +150,8 @@ Table point_overvisit(const Options& o, const std::vector<MeshScene>& scenes, co
         tb::ClosestPointOptions co;
         co.traversal = tr;
         co.stats = &st;
-        (void)bvh.closest_points(qs, co, o.threads);
+        co.threads = o.threads;
+        bvh.closest_point_batch(qs, out, co);
         add_row(t, {s.name, "closest point"}, tr, arity, st, full);
       }
     }
@@ -158,12 +163,15 @@ Table point_overvisit(const Options& o, const std::vector<MeshScene>& scenes, co
       b.arity = arity;
       progress(fmt::format("{}: building arity {}", set.name, arity));
       const tb::PointBvh bvh(set.points, b);
+      std::vector<tb::Neighbor> table;
       for (std::size_t k : {1u, 10u, 50u, 100u}) {
+        table.resize(qs.size() * k);
         tb::TraversalStats full;
         tb::KnnOptions fo;
         fo.traversal = tb::Traversal::stack;
         fo.stats = &full;
-        (void)bvh.knn_batch(qs, k, fo, o.threads);
+        fo.threads = o.threads;
+        bvh.knn_batch(qs, k, table, fo);
         for (tb::Traversal tr : kPointTraversals) {
           if (!tb::applies(tr, arity)) continue;
           progress(fmt::format("{}: kNN k={}, arity {}, {}", set.name, k, arity, tb::to_string(tr)));
@@ -171,7 +179,8 @@ Table point_overvisit(const Options& o, const std::vector<MeshScene>& scenes, co
           tb::KnnOptions ko;
           ko.traversal = tr;
           ko.stats = &st;
-          (void)bvh.knn_batch(qs, k, ko, o.threads);
+          ko.threads = o.threads;
+          bvh.knn_batch(qs, k, table, ko);
           add_row(t, {set.name, "kNN k=" + std::to_string(k)}, tr, arity, st, full);
         }
       }

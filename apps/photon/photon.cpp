@@ -190,7 +190,7 @@ std::vector<Photon> trace_photons(const Scene& scene, const MeshBvh& bvh, const 
       for (int bounce = 0; bounce < o.max_bounces; ++bounce) {
         const Ray ray(pos, dir);
         const Hit h = counted(qr, sample, o.traversal,
-                              [&](Traversal t, TraversalStats* s) { return bvh.intersect(ray, t, s); });
+                              [&](Traversal t, TraversalStats* s) { return bvh.intersect(ray, {.traversal = t, .stats = s}); });
         if (!h) break;
         const Material& m = scene.materials[scene.material[static_cast<std::size_t>(h.prim)]];
         if (m.emission.squaredNorm() > 0.0f) break;  // absorbed by the light
@@ -223,10 +223,16 @@ std::vector<Photon> trace_photons(const Scene& scene, const MeshBvh& bvh, const 
 
 Vec3 estimate_irradiance(const PointBvh& map, const std::vector<Photon>& photons, const Vec3& x, const Vec3& n,
                          std::size_t k, Traversal traversal, TraversalStats* stats) {
+  std::vector<Neighbor> scratch(std::min(k, map.size()));
+  return estimate_irradiance(map, photons, x, n, k, traversal, stats, scratch);
+}
+
+Vec3 estimate_irradiance(const PointBvh& map, const std::vector<Photon>& photons, const Vec3& x, const Vec3& n,
+                         std::size_t k, Traversal traversal, TraversalStats* stats, std::span<Neighbor> scratch) {
   KnnOptions ko;
   ko.traversal = traversal;
   ko.stats = stats;
-  const auto nb = map.knn(x, k, ko);
+  const std::span<const Neighbor> nb = scratch.first(map.knn(x, k, scratch, ko));
   if (nb.empty()) return Vec3::Zero();
   const float r2 = nb.back().distance_squared;
   if (!(r2 > 0.0f)) return Vec3::Zero();
@@ -280,8 +286,10 @@ Image render(const Scene& scene, const Options& o, Report& report, const Progres
   img.rgb.assign(pixels * 3, 0);
   struct Worker {
     QueryReport closest, any, knn;
+    std::vector<Neighbor> neighbors;  // each density estimate's k nearest photons: no allocation per pixel
   };
   std::vector<Worker> per(static_cast<std::size_t>(resolve_threads(o.threads)));
+  for (auto& w : per) w.neighbors.resize(std::min(o.k, map.size()));
   std::atomic<std::size_t> done{0};
   parallel_for(pixels, o.threads, [&](std::size_t b, std::size_t e, int worker) {
     Worker& w = per[static_cast<std::size_t>(worker)];
@@ -291,7 +299,7 @@ Image render(const Scene& scene, const Options& o, Report& report, const Progres
       const int py = static_cast<int>(p / static_cast<std::size_t>(o.width));
       const Ray ray = camera.ray(px, py);
       const Hit h = counted(w.closest, sample, o.traversal,
-                            [&](Traversal tr, TraversalStats* s) { return bvh.intersect(ray, tr, s); });
+                            [&](Traversal tr, TraversalStats* s) { return bvh.intersect(ray, {.traversal = tr, .stats = s}); });
       Vec3 color = Vec3::Zero();
       if (h) {
         const Material& m = scene.materials[scene.material[static_cast<std::size_t>(h.prim)]];
@@ -313,13 +321,13 @@ Image render(const Scene& scene, const Options& o, Report& report, const Progres
             if (cx <= 0.0f || cy <= 0.0f) continue;
             const Ray shadow(x + eps * n, l, 0.0f, d - 2.0f * eps);
             const bool blocked = counted(w.any, sample && s == 0, o.traversal,
-                                         [&](Traversal tr, TraversalStats* st) { return bvh.occluded(shadow, tr, st); });
+                                         [&](Traversal tr, TraversalStats* st) { return bvh.occluded(shadow, {.traversal = tr, .stats = st}); });
             if (blocked) continue;
             direct += scene.area ? Vec3(light_le * (light_area * cx * cy / d2)) : Vec3(intensity * (cx / d2));
           }
           if (o.light_samples > 0) direct /= static_cast<float>(o.light_samples);
           const Vec3 indirect = counted(w.knn, sample, o.traversal, [&](Traversal tr, TraversalStats* st) {
-            return estimate_irradiance(map, photons, x, n, o.k, tr, st);
+            return estimate_irradiance(map, photons, x, n, o.k, tr, st, w.neighbors);
           });
           color += m.albedo.cwiseProduct(direct + indirect) / kPi;
         }

@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <functional>
 #include <string>
+#include <span>
 #include <vector>
 
 #include "trailbvh/mesh_bvh.hpp"
@@ -45,8 +46,8 @@ struct Options {
   int width = 512, height = 512;
   int light_samples = 16;  ///< shadow rays per pixel
   int max_bounces = 16;    ///< photon path length cap (Russian roulette ends most paths earlier)
-  Traversal traversal = Traversal::trail;
-  int arity = 2;           ///< children per node of every tree: 2, 4 or 8
+  Traversal traversal = kDefaultTraversal;
+  int arity = 4;           ///< children per node of both trees: 2, 4 or 8 (4: the fastest for kNN, near it for rays)
   int threads = 0;
   std::uint64_t seed = 1;
   float exposure = 1.0f;
@@ -91,6 +92,11 @@ std::vector<Photon> trace_photons(const Scene& scene, const MeshBvh& bvh, const 
 /// photons, with the normalised Epanechnikov kernel (2 / pi) (1 - d^2 / r^2) / r^2.
 Vec3 estimate_irradiance(const PointBvh& map, const std::vector<Photon>& photons, const Vec3& x,
                          const Vec3& n, std::size_t k, Traversal traversal, TraversalStats* stats = nullptr);
+/// The same with the neighbours found into `scratch` (at least min(k, map.size()) entries):
+/// allocates nothing.
+Vec3 estimate_irradiance(const PointBvh& map, const std::vector<Photon>& photons, const Vec3& x,
+                         const Vec3& n, std::size_t k, Traversal traversal, TraversalStats* stats,
+                         std::span<Neighbor> scratch);
 
 /// The whole job: build, trace, estimate, render.
 Image render(const Scene& scene, const Options& o, Report& report, const ProgressFn& progress = {});

@@ -1,11 +1,13 @@
 #pragma once
-// Triangle meshes: vertices and index triples, as the user gives them.
+/// @file
+/// Triangle meshes: vertices and index triples, as the user gives them.
 #include <array>
 #include <cstdint>
 #include <vector>
 
 #include <Eigen/Core>
 
+#include "trailbvh/eigen.hpp"
 #include "trailbvh/geometry/box.hpp"
 
 namespace trailbvh {
@@ -24,9 +26,17 @@ struct TriangleMesh {
   /// whose index is out of range.
   void validate() const;
 
-  /// From an Eigen vertex matrix (one row per vertex) and an index matrix (one row per triangle).
-  static TriangleMesh from_eigen(const Eigen::Ref<const Eigen::Matrix<float, Eigen::Dynamic, 3>>& v,
-                                 const Eigen::Ref<const Eigen::Matrix<int, Eigen::Dynamic, 3>>& f);
+  /// From an Eigen vertex matrix (float or double, V x 3 or 3 x V) and a face matrix (any integer
+  /// type, F x 3 or 3 x F), in either storage order or as maps over caller memory; a 3 x 3 matrix
+  /// holds one item per row unless its type fixes 3 rows only (items_by_column in eigen.hpp).
+  /// Throws InvalidInput for any other shape (naming it) and for a negative face index.
+  template <class V, class F>
+  static TriangleMesh from_eigen(const Eigen::MatrixBase<V>& vertices, const Eigen::MatrixBase<F>& faces) {
+    TriangleMesh m;
+    m.vertices = points_from_matrix(vertices, "vertices");
+    m.triangles = triangles_from_matrix(faces);
+    return m;
+  }
 };
 
 }  // namespace trailbvh

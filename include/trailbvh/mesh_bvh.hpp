@@ -1,108 +1,119 @@
 #pragma once
-// Ray casting on a triangle mesh: the BVH, the triangles in leaf order, and the queries.
+/// @file
+/// Ray casting and closest points on a triangle mesh: the BVH, the triangles in leaf order, and
+/// the queries.
 #include <cstdint>
-#include <limits>
 #include <span>
 #include <vector>
 
 #include "trailbvh/bvh/build.hpp"
-#include "trailbvh/bvh/trees.hpp"
+#include "trailbvh/index.hpp"
 #include "trailbvh/mesh.hpp"
+#include "trailbvh/options.hpp"
 #include "trailbvh/queries/point_queries.hpp"
 #include "trailbvh/queries/ray_queries.hpp"
 #include "trailbvh/traversal/engine.hpp"
-#include "trailbvh/traversal/select.hpp"
 
 namespace trailbvh {
-
-struct ClosestPointOptions {
-  double max_distance = std::numeric_limits<double>::infinity();  ///< inclusive
-  Traversal traversal = Traversal::trail;
-  TraversalStats* stats = nullptr;  ///< added to when given (batch calls: summed over queries)
-};
 
 /// A BVH over a triangle mesh. The triangles are copied into leaf order, so the mesh need not
 /// outlive it. Building validates the mesh (InvalidInput names the first non-finite vertex); an
 /// empty mesh builds an empty tree that every ray misses.
-class MeshBvh {
+///
+/// Every query has two forms: the everyday one, `query(args..., options)`, which runs under the
+/// options' traversal on the tree of the built arity (compiled in the library), and a generic one,
+/// `query(args..., policy, observer)`, for a policy and observer of your own, on the tree of the
+/// policy's arity. Batch forms are named `..._batch` and write into caller memory; the forms that
+/// return a std::vector allocate it.
+class MeshBvh : public IndexTrees {
  public:
-  MeshBvh() = default;
-  explicit MeshBvh(const TriangleMesh& mesh, const BuildOptions& options = {});
+  /// Arity 8 (the fastest for rays in docs/RESULTS.md, within 5 % of arity 4 for closest points),
+  /// leaves of up to 4 triangles.
+  static BuildOptions default_build_options() {
+    BuildOptions o;
+    o.arity = 8;
+    return o;
+  }
 
-  /// The binary tree (always built), and all trees.
-  [[nodiscard]] const Bvh& bvh() const { return trees_.binary(); }
-  [[nodiscard]] const Trees& trees() const { return trees_; }
-  [[nodiscard]] int arity() const { return trees_.arity(); }
+  MeshBvh() = default;
+  explicit MeshBvh(const TriangleMesh& mesh, const BuildOptions& options = default_build_options());
+
+  /// Number of triangles.
   [[nodiscard]] std::size_t size() const { return tris_.size(); }
 
-  /// Closest hit under the chosen traversal, on the tree of the built arity. Stats, when given,
-  /// are added to. trail2 on a wide tree throws InvalidInput.
-  [[nodiscard]] Hit intersect(const Ray& ray, Traversal traversal = Traversal::trail,
-                              TraversalStats* stats = nullptr) const {
-    return trees_.query(traversal, stats, [&](const auto& tree, auto& p, auto& o) { return intersect_on(tree, ray, p, o); });
-  }
-  /// Any hit in [tmin, tmax] under the chosen traversal.
-  [[nodiscard]] bool occluded(const Ray& ray, Traversal traversal = Traversal::trail,
-                              TraversalStats* stats = nullptr) const {
-    return trees_.query(traversal, stats, [&](const auto& tree, auto& p, auto& o) { return occluded_on(tree, ray, p, o); });
-  }
-  /// Batch forms, on `threads` threads (0: all); entry i equals the single query on rays[i].
-  /// Rays are checked when constructed, so these do not throw.
-  [[nodiscard]] std::vector<Hit> intersect_batch(std::span<const Ray> rays, Traversal traversal = Traversal::trail,
-                                                 int threads = 0, TraversalStats* stats = nullptr) const;
-  [[nodiscard]] std::vector<std::uint8_t> occluded_batch(std::span<const Ray> rays,
-                                                         Traversal traversal = Traversal::trail,
-                                                         int threads = 0, TraversalStats* stats = nullptr) const;
-  /// The closest point of the mesh to q within max_distance (inclusive; +inf: no limit).
-  /// Throws InvalidInput for a non-finite query or a negative or NaN max_distance.
+  /// The closest hit in [ray.tmin, ray.tmax]; `prim = -1` for a miss. trail2 on a wide tree throws
+  /// InvalidInput.
+  [[nodiscard]] Hit intersect(const Ray& ray, const RayOptions& options = {}) const;
+  /// Whether anything is hit in [ray.tmin, ray.tmax].
+  [[nodiscard]] bool occluded(const Ray& ray, const RayOptions& options = {}) const;
+  /// The closest point of the mesh to q within options.max_distance (inclusive); `prim = -1`
+  /// when there is none. Throws InvalidInput for a non-finite q or a negative or NaN max_distance.
   [[nodiscard]] ClosestPoint closest_point(const Vec3& q, const ClosestPointOptions& options = {}) const;
-  /// One closest point per query, on `threads` threads (0: all); the same as one call each.
-  [[nodiscard]] std::vector<ClosestPoint> closest_points(std::span<const Vec3> queries,
-                                                         const ClosestPointOptions& options = {},
-                                                         int threads = 0) const;
 
-  /// The same with a policy type of your own and an observer (see traversal/stats.hpp), on the
-  /// tree of the policy's arity (InvalidInput when that tree was not built).
-  template <class Policy, class Observer>
+  /// out[i] = intersect(rays[i]), on options.threads threads; out.size() must equal rays.size().
+  /// Allocates nothing per ray.
+  void intersect_batch(std::span<const Ray> rays, std::span<Hit> out, const RayOptions& options = {}) const;
+  /// out[i] = occluded(rays[i]) (1 or 0); out.size() must equal rays.size().
+  void occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t> out, const RayOptions& options = {}) const;
+  /// out[i] = closest_point(queries[i]); out.size() must equal queries.size(). All queries are
+  /// checked before any runs (InvalidInput names the first bad one).
+  void closest_point_batch(std::span<const Vec3> queries, std::span<ClosestPoint> out,
+                           const ClosestPointOptions& options = {}) const;
+  /// The batch forms into a new vector.
+  [[nodiscard]] std::vector<Hit> intersect_batch(std::span<const Ray> rays, const RayOptions& options = {}) const;
+  /// The batch form into a new vector.
+  [[nodiscard]] std::vector<std::uint8_t> occluded_batch(std::span<const Ray> rays,
+                                                         const RayOptions& options = {}) const;
+  /// The batch form into a new vector.
+  [[nodiscard]] std::vector<ClosestPoint> closest_point_batch(std::span<const Vec3> queries,
+                                                              const ClosestPointOptions& options = {}) const;
+
+  /// intersect() with your own policy and observer (traversal/concepts.hpp, traversal/stats.hpp),
+  /// on the tree of the policy's arity (InvalidInput when that tree was not built).
+  template <class Policy, TraversalObserver Observer>
   [[nodiscard]] Hit intersect(const Ray& ray, Policy& policy, Observer& obs) const {
-    return intersect_on(trees_.get<Policy::kArity>(), ray, policy, obs);
+    return intersect_on(tree_for<Policy::kArity>(), ray, policy, obs);
   }
-  template <class Policy, class Observer>
+  /// occluded() with your own policy and observer.
+  template <class Policy, TraversalObserver Observer>
   [[nodiscard]] bool occluded(const Ray& ray, Policy& policy, Observer& obs) const {
-    return occluded_on(trees_.get<Policy::kArity>(), ray, policy, obs);
+    return occluded_on(tree_for<Policy::kArity>(), ray, policy, obs);
   }
-  template <class Policy, class Observer>
-  [[nodiscard]] ClosestPoint closest_point(const Vec3& q, double max_distance, Policy& policy,
+  /// closest_point() with your own policy and observer; options.max_distance applies, its run
+  /// fields (traversal, stats, threads) do not.
+  template <class Policy, TraversalObserver Observer>
+  [[nodiscard]] ClosestPoint closest_point(const Vec3& q, const ClosestPointOptions& options, Policy& policy,
                                            Observer& obs) const {
-    return closest_point_on(trees_.get<Policy::kArity>(), q, max_distance, policy, obs);
+    check_closest_point(q, options);
+    return closest_point_on(tree_for<Policy::kArity>(), q, options, policy, obs);
   }
 
-  /// The queries on a given tree of this index.
+  /// Triangles in leaf order (what visitors read); bvh().prim_index maps them to mesh triangles.
+  [[nodiscard]] const std::vector<LeafTriangle>& leaf_triangles() const { return tris_; }
+
+ private:
+  static void check_closest_point(const Vec3& q, const ClosestPointOptions& options);
+
   template <class Tree, class Policy, class Observer>
-  [[nodiscard]] Hit intersect_on(const Tree& tree, const Ray& ray, Policy& policy, Observer& obs) const {
+  Hit intersect_on(const Tree& tree, const Ray& ray, Policy& policy, Observer& obs) const {
     ClosestHitVisitor v(RayData(ray), tris_.data(), bvh().prim_index.data());
     traverse(tree, v, policy, obs);
     return v.hit();
   }
   template <class Tree, class Policy, class Observer>
-  [[nodiscard]] bool occluded_on(const Tree& tree, const Ray& ray, Policy& policy, Observer& obs) const {
+  bool occluded_on(const Tree& tree, const Ray& ray, Policy& policy, Observer& obs) const {
     AnyHitVisitor v(RayData(ray), tris_.data());
     traverse(tree, v, policy, obs);
     return v.found();
   }
   template <class Tree, class Policy, class Observer>
-  [[nodiscard]] ClosestPoint closest_point_on(const Tree& tree, const Vec3& q, double max_distance,
-                                              Policy& policy, Observer& obs) const {
-    ClosestPointVisitor v(q, max_distance * max_distance, tris_.data(), bvh().prim_index.data());
+  ClosestPoint closest_point_on(const Tree& tree, const Vec3& q, const ClosestPointOptions& options,
+                                Policy& policy, Observer& obs) const {
+    ClosestPointVisitor v(q, options.max_distance * options.max_distance, tris_.data(), bvh().prim_index.data());
     traverse(tree, v, policy, obs);
     return v.result();
   }
 
-  /// Triangles in leaf order (what visitors read), and the original index of each.
-  [[nodiscard]] const std::vector<LeafTriangle>& leaf_triangles() const { return tris_; }
-
- private:
-  Trees trees_;
   std::vector<LeafTriangle> tris_;
 };
 

@@ -1,43 +1,29 @@
 #pragma once
-// k-nearest-neighbour and radius search on a point set.
+/// @file
+/// k-nearest-neighbour and radius search on a point set.
 #include <cstdint>
-#include <limits>
 #include <span>
 #include <vector>
 
 #include <Eigen/Core>
 
 #include "trailbvh/bvh/build.hpp"
-#include "trailbvh/bvh/trees.hpp"
+#include "trailbvh/eigen.hpp"
+#include "trailbvh/index.hpp"
+#include "trailbvh/options.hpp"
 #include "trailbvh/queries/point_queries.hpp"
 #include "trailbvh/traversal/engine.hpp"
-#include "trailbvh/traversal/select.hpp"
 
 namespace trailbvh {
 
-/// How a kNN query keeps its candidates: a sorted list (fast for small k) or a max-heap.
-enum class Candidates { automatic, sorted, heap };
-/// automatic picks the sorted list up to this k, the heap above.
-inline constexpr std::size_t kSortedCandidatesMaxK = 32;
-
-struct KnnOptions {
-  float max_radius = std::numeric_limits<float>::infinity();  ///< Euclidean, inclusive
-  Traversal traversal = Traversal::trail;
-  TraversalStats* stats = nullptr;  ///< added to when given (batch calls: summed over queries)
-  Candidates candidates = Candidates::automatic;
-};
-
-struct RadiusOptions {
-  std::size_t max_count = 0;  ///< 0: every point within r; else only the nearest max_count
-  Traversal traversal = Traversal::trail;
-  TraversalStats* stats = nullptr;
-};
-
-/// Results of a batch query: one list per query, stored back to back.
+/// Results of a batch query in compressed-row form: list q is
+/// neighbors[offsets[q] .. offsets[q + 1]). Reused across calls, it keeps its capacity.
 struct NeighborLists {
-  std::vector<std::size_t> offsets{0};  ///< list q is neighbors[offsets[q] .. offsets[q + 1])
-  std::vector<Neighbor> neighbors;
+  std::vector<std::size_t> offsets{0};  ///< size() + 1 entries, offsets[0] = 0
+  std::vector<Neighbor> neighbors;      ///< every list, back to back
+  /// Number of lists.
   [[nodiscard]] std::size_t size() const { return offsets.size() - 1; }
+  /// List q.
   [[nodiscard]] std::span<const Neighbor> operator[](std::size_t q) const {
     return {neighbors.data() + offsets[q], offsets[q + 1] - offsets[q]};
   }
@@ -49,16 +35,22 @@ struct NeighborLists {
 /// Distances: every `distance_squared` is squared Euclidean distance (what nanoflann and FLANN
 /// return); radii and `Neighbor::distance()` are plain Euclidean. A point is within radius r when
 /// its squared distance, computed in float, is <= r * r. Results are sorted by distance, then
-/// index, and are the same under every traversal policy and thread count.
-class PointBvh {
+/// index, and are the same under every traversal policy, arity and thread count.
+///
+/// Every query has the everyday form `query(args..., options)` (compiled in the library) and a
+/// generic form `query(args..., options, policy, observer)` for a policy and observer of your own
+/// (the options' run fields, traversal, stats and threads, are then unused). Each writes into
+/// caller memory; the forms that return vectors allocate them.
+class PointBvh : public IndexTrees {
  public:
-  /// Leaves of up to 16 points, always filled: a node of 16 or fewer points is a leaf. (The mesh
-  /// defaults, leaves of 4 and a node visit priced as one primitive test, split point sets down to
-  /// leaves of one or two points: a tree 8x larger, whose node visits are dependent cache misses
-  /// while 16 point tests stream from one or two cache lines. `trailbench` measured 1.5-2x the
-  /// kNN throughput with filled leaves of 16 on 1M points; docs/RESULTS.md.)
+  /// Arity 4 (the fastest for kNN in docs/RESULTS.md), leaves of up to 16 points, always filled:
+  /// a node of 16 or fewer points is a leaf. (The mesh defaults, leaves of 4 and a node visit
+  /// priced as one primitive test, split point sets down to leaves of one or two points: a tree
+  /// 8x larger, whose node visits are dependent cache misses while 16 point tests stream from one
+  /// or two cache lines; 1.5-2x slower kNN on 1M points.)
   static BuildOptions default_build_options() {
     BuildOptions o;
+    o.arity = 4;
     o.max_leaf_size = 16;
     o.traversal_cost = 16.0f;  // >= max_leaf_size: the SAH never splits a node that fits a leaf
     return o;
@@ -67,65 +59,110 @@ class PointBvh {
   PointBvh() = default;
   /// Throws InvalidInput naming the first non-finite point.
   explicit PointBvh(std::span<const Vec3> points, const BuildOptions& options = default_build_options());
-  /// From an N x 3 matrix, one point per row.
-  explicit PointBvh(const Eigen::Ref<const Eigen::Matrix<float, Eigen::Dynamic, 3>>& points,
-                    const BuildOptions& options = default_build_options());
+  /// From an Eigen matrix of float or double, N x 3 or 3 x N, either storage order, or a map over
+  /// caller memory (items_by_column in eigen.hpp says how a 3 x 3 one is read). Any other shape
+  /// throws InvalidInput naming it.
+  template <class Derived>
+  explicit PointBvh(const Eigen::MatrixBase<Derived>& points, const BuildOptions& options = default_build_options())
+      : PointBvh(points_from_matrix(points), options) {}
 
+  /// Number of points; also the index that marks a missing neighbour in knn_batch.
   [[nodiscard]] std::size_t size() const { return points_.size(); }
-  /// The binary tree (always built), all trees, and the arity queries use.
-  [[nodiscard]] const Bvh& bvh() const { return trees_.binary(); }
-  [[nodiscard]] const Trees& trees() const { return trees_; }
-  [[nodiscard]] int arity() const { return trees_.arity(); }
   /// The points in leaf order.
   [[nodiscard]] const std::vector<Vec3>& leaf_points() const { return points_; }
 
-  /// The k nearest points to q (all of them when k > size()), within max_radius.
-  /// Throws InvalidInput for k = 0, a non-finite q, or a negative or NaN max_radius.
+  /// The k nearest points to q within options.max_radius, sorted, into out[0 .. n); returns n
+  /// (at most k and size()). `out` needs min(k, size()) entries. Allocates nothing. Throws
+  /// InvalidInput for k = 0, a short `out`, a non-finite q, or a negative or NaN max_radius.
+  std::size_t knn(const Vec3& q, std::size_t k, std::span<Neighbor> out, const KnnOptions& options = {}) const;
+  /// Every point within r of q (or the nearest options.max_count of them), sorted, into `out`
+  /// (cleared first; its capacity is reused, so a warmed-up vector allocates nothing). Throws
+  /// InvalidInput for a negative or NaN r or a non-finite q.
+  void radius(const Vec3& q, float r, std::vector<Neighbor>& out, const RadiusOptions& options = {}) const;
+  /// knn() into a new vector.
   [[nodiscard]] std::vector<Neighbor> knn(const Vec3& q, std::size_t k, const KnnOptions& options = {}) const;
-  /// Every point within r of q (or the nearest max_count of them). Throws InvalidInput for a
-  /// negative or NaN r or a non-finite q.
+  /// radius() into a new vector.
   [[nodiscard]] std::vector<Neighbor> radius(const Vec3& q, float r, const RadiusOptions& options = {}) const;
 
-  /// Batch forms, on `threads` threads (0: all); each list equals the single query's.
+  /// kNN of every query into a Q x k row-major table, scipy's (Q, k) shape: row q is
+  /// out[q * k .. q * k + k), sorted; a missing neighbour (k > size(), or beyond max_radius) is
+  /// `Neighbor{index = size(), distance_squared = +inf}`, as scipy's cKDTree marks it (n and inf).
+  /// out.size() must be queries.size() * k. Runs on options.threads threads and allocates nothing
+  /// per query. All queries are checked before any runs.
+  void knn_batch(std::span<const Vec3> queries, std::size_t k, std::span<Neighbor> out,
+                 const KnnOptions& options = {}) const;
+  /// radius() of every query into `out` in compressed-row form (its vectors are reused); no
+  /// vector per query.
+  void radius_batch(std::span<const Vec3> queries, float r, NeighborLists& out,
+                    const RadiusOptions& options = {}) const;
+  /// kNN of every query as lists (only the neighbours found: no missing markers).
   [[nodiscard]] NeighborLists knn_batch(std::span<const Vec3> queries, std::size_t k,
-                                        const KnnOptions& options = {}, int threads = 0) const;
+                                        const KnnOptions& options = {}) const;
+  /// radius_batch() into new lists.
   [[nodiscard]] NeighborLists radius_batch(std::span<const Vec3> queries, float r,
-                                           const RadiusOptions& options = {}, int threads = 0) const;
+                                           const RadiusOptions& options = {}) const;
 
-  /// kNN with your own policy and observer, on the tree of the policy's arity;
-  /// max_distance_squared inclusive.
-  template <class CandidateList, class Policy, class Observer>
-  std::vector<Neighbor> knn(const Vec3& q, std::size_t k, float max_distance_squared, Policy& policy,
-                            Observer& obs) const {
-    return knn_on<CandidateList>(trees_.get<Policy::kArity>(), q, k, max_distance_squared, policy, obs);
+  /// knn() with your own policy and observer, on the tree of the policy's arity (InvalidInput
+  /// when that tree was not built); options.max_radius and options.candidates apply.
+  template <class Policy, TraversalObserver Observer>
+  std::size_t knn(const Vec3& q, std::size_t k, std::span<Neighbor> out, const KnnOptions& options,
+                  Policy& policy, Observer& obs) const {
+    check_knn(q, k, out.size(), options);
+    return knn_on(tree_for<Policy::kArity>(), q, k, out, options, policy, obs);
   }
-  template <class Policy, class Observer>
-  std::vector<Neighbor> radius(const Vec3& q, float r2, Policy& policy, Observer& obs) const {
-    return radius_on(trees_.get<Policy::kArity>(), q, r2, policy, obs);
-  }
-  /// The queries on a given tree of this index.
-  template <class CandidateList, class Tree, class Policy, class Observer>
-  std::vector<Neighbor> knn_on(const Tree& tree, const Vec3& q, std::size_t k, float max_distance_squared,
-                               Policy& policy, Observer& obs) const {
-    if (k == 0 || points_.empty()) return {};
-    KnnVisitor<CandidateList> v(q, std::min(k, points_.size()), max_distance_squared, points_.data(),
-                                bvh().prim_index.data());
-    traverse(tree, v, policy, obs);
-    return v.take();
-  }
-  template <class Tree, class Policy, class Observer>
-  std::vector<Neighbor> radius_on(const Tree& tree, const Vec3& q, float r2, Policy& policy, Observer& obs) const {
-    RadiusVisitor v(q, r2, points_.data(), bvh().prim_index.data());
-    traverse(tree, v, policy, obs);
-    return v.take();
+  /// radius() with your own policy and observer; options.max_count applies.
+  template <class Policy, TraversalObserver Observer>
+  void radius(const Vec3& q, float r, std::vector<Neighbor>& out, const RadiusOptions& options, Policy& policy,
+              Observer& obs) const {
+    check_radius(q, r);
+    out.clear();
+    radius_on(tree_for<Policy::kArity>(), q, r, out, options, policy, obs);
   }
 
  private:
-  Trees trees_;
+  static void check_knn_options(std::size_t k, const KnnOptions& options);
+  static void check_radius_value(float r);
+  void check_knn(const Vec3& q, std::size_t k, std::size_t out_size, const KnnOptions& options) const;
+  static void check_radius(const Vec3& q, float r);
+
+  // kNN into out (min(k, size()) entries at least), without checks; returns the count found.
+  template <class Tree, class Policy, class Observer>
+  std::size_t knn_on(const Tree& tree, const Vec3& q, std::size_t k, std::span<Neighbor> out,
+                     const KnnOptions& o, Policy& policy, Observer& obs) const {
+    k = std::min(k, points_.size());
+    if (k == 0) return 0;
+    const bool heap = o.candidates == Candidates::heap ||
+                      (o.candidates == Candidates::automatic && k > kSortedCandidatesMaxK);
+    const float max_d2 = o.max_radius * o.max_radius;
+    if (heap) {
+      KnnVisitor<HeapCandidates> v(q, out, k, max_d2, points_.data(), bvh().prim_index.data());
+      traverse(tree, v, policy, obs);
+      return v.finish();
+    }
+    KnnVisitor<SortedCandidates> v(q, out, k, max_d2, points_.data(), bvh().prim_index.data());
+    traverse(tree, v, policy, obs);
+    return v.finish();
+  }
+  // Radius search appended to out (the nearest max_count when it is > 0), without checks.
+  template <class Tree, class Policy, class Observer>
+  void radius_on(const Tree& tree, const Vec3& q, float r, std::vector<Neighbor>& out, const RadiusOptions& o,
+                 Policy& policy, Observer& obs) const {
+    if (o.max_count > 0) {
+      // The nearest max_count within r: a kNN bounded by the radius, in the vector's tail.
+      const std::size_t first = out.size();
+      out.resize(first + std::min(o.max_count, points_.size()));
+      KnnOptions ko;
+      ko.max_radius = r;
+      const std::size_t n = knn_on(tree, q, o.max_count, std::span<Neighbor>(out).subspan(first), ko, policy, obs);
+      out.resize(first + n);
+      return;
+    }
+    RadiusVisitor v(q, r * r, out, points_.data(), bvh().prim_index.data());
+    traverse(tree, v, policy, obs);
+    v.finish();
+  }
+
   std::vector<Vec3> points_;
 };
-
-/// One row per point of an N x 3 matrix.
-std::vector<Vec3> points_from_matrix(const Eigen::Ref<const Eigen::Matrix<float, Eigen::Dynamic, 3>>& m);
 
 }  // namespace trailbvh

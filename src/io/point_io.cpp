@@ -9,7 +9,7 @@
 namespace trailbvh::io {
 
 namespace detail {
-std::vector<Vec3> load_pcd(const std::filesystem::path& path);  // pcd_io.cpp
+std::vector<Vec3> load_pcd(const std::filesystem::path& path);  // pcd_io.cpp (PCL) or no_pcd.cpp
 }
 
 namespace {
@@ -55,9 +55,7 @@ std::vector<Vec3> load_points(const std::filesystem::path& path, const PointLoad
   } else if (ext == ".ply") {
     pts = std::move(detail::read_with_openmesh(path).mesh.vertices);
   } else if (ext == ".pcd") {
-    if (!has_pcd())
-      throw IoError("point file '" + path.string() + "': this build of trailbvh has no PCD support (PCL)");
-    pts = detail::load_pcd(path);
+    pts = detail::load_pcd(path);  // pcd_io.cpp, or no_pcd.cpp's refusal
   } else {
     if (!std::ifstream(path)) throw IoError("cannot open point file '" + path.string() + "'");
     throw IoError("point file '" + path.string() + "': unknown format '" + path.extension().string() +

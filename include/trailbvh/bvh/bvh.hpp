@@ -6,9 +6,10 @@
 // prim_index[index .. index + count). Each node stores its own box, so visiting an inner node reads
 // its two children's boxes from one 64-byte stretch of memory.
 #include <cstdint>
-#include <span>
+#include <utility>
 #include <vector>
 
+#include "trailbvh/bvh/depth.hpp"
 #include "trailbvh/geometry/box.hpp"
 
 namespace trailbvh {
@@ -24,11 +25,6 @@ struct BvhNode {
 };
 static_assert(sizeof(BvhNode) == 32);
 
-/// The deepest inner node a binary BVH may have: the root is at depth 0, and the trail register
-/// gives one bit to each inner level from 0 to kMaxTrailDepth - 1 under its sentinel bit, 62 levels
-/// in a 64-bit register (see traversal/trail.hpp). Leaves may sit at depth kMaxTrailDepth.
-inline constexpr int kMaxTrailDepth = 62;
-
 class Bvh {
  public:
   static constexpr int arity = 2;
@@ -38,8 +34,21 @@ class Bvh {
   std::vector<std::uint32_t> prim_index;  ///< leaf order -> the caller's primitive index
   int depth = 0;                          ///< depth of the deepest leaf (root alone: 0)
 
+  /// @name The tree contract the traversal engine walks (trailbvh::TraversalTree)
+  /// @{
   [[nodiscard]] bool empty() const { return nodes.empty(); }
   [[nodiscard]] NodeId root() const { return 0; }
+  [[nodiscard]] Box root_box() const { return nodes[0].box(); }
+  [[nodiscard]] bool is_leaf(NodeId n) const { return nodes[n].is_leaf(); }
+  /// A leaf's primitives: leaf positions [first, first + count).
+  [[nodiscard]] std::pair<std::uint32_t, std::uint32_t> leaf_range(NodeId n) const {
+    return {nodes[n].index, nodes[n].count};
+  }
+  /// Children of an inner node: always two, adjacent in `nodes`.
+  [[nodiscard]] static constexpr int child_count(NodeId) { return 2; }
+  [[nodiscard]] NodeId child(NodeId n, int slot) const { return nodes[n].index + static_cast<std::uint32_t>(slot); }
+  [[nodiscard]] Box child_box(NodeId n, int slot) const { return nodes[child(n, slot)].box(); }
+  /// @}
   [[nodiscard]] const BvhNode& node(NodeId n) const { return nodes[n]; }
   [[nodiscard]] std::size_t leaf_count() const {
     std::size_t c = 0;

@@ -3,12 +3,10 @@
 // BuildOptions::arity asks for one. Both share one primitive order.
 #include <span>
 #include <string>
-#include <type_traits>
 
 #include "trailbvh/bvh/build.hpp"
 #include "trailbvh/bvh/wide_bvh.hpp"
 #include "trailbvh/error.hpp"
-#include "trailbvh/traversal/select.hpp"
 
 namespace trailbvh {
 
@@ -45,15 +43,6 @@ class Trees {
     if (arity_ == 4) return f(wide4_);
     if (arity_ == 8) return f(wide8_);
     return f(binary_);
-  }
-  /// Runs q(tree, policy, observer) on the built arity's tree under the chosen traversal,
-  /// counting into *stats when given (see run_query).
-  template <class Q>
-  decltype(auto) query(Traversal t, TraversalStats* stats, Q&& q) const {
-    return visit([&](const auto& tree) {
-      constexpr int arity = std::remove_cvref_t<decltype(tree)>::arity;
-      return run_query<arity>(t, stats, [&](auto& policy, auto& obs) { return q(tree, policy, obs); });
-    });
   }
 
  private:

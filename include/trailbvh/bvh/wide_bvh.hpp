@@ -2,15 +2,16 @@
 // 4- and 8-wide BVHs, collapsed from the binary SAH tree.
 //
 // Layout: an inner node stores its children's boxes structure-of-arrays (lo[axis][slot],
-// hi[axis][slot]), so one node test handles every child at once (traversal/simd.hpp), and a
+// hi[axis][slot]), so one node test handles every child at once (geometry/wide_box.hpp), and a
 // child reference per slot. A reference with the high bit set names a leaf (an index into
 // `leaves`: a range of leaf positions, as in the binary tree, whose primitive order it shares).
-#include <array>
 #include <cstdint>
+#include <utility>
 #include <vector>
 
 #include "trailbvh/bvh/bvh.hpp"
-#include "trailbvh/traversal/trail.hpp"
+#include "trailbvh/bvh/depth.hpp"
+#include "trailbvh/geometry/box.hpp"
 
 namespace trailbvh {
 
@@ -35,17 +36,32 @@ class WideBvh {
   static constexpr NodeId kLeafBit = 0x80000000u;
   /// Deepest inner level the N-ary trail register can hold (31 for N = 4, 21 for N = 8); leaves
   /// may sit one level deeper.
-  static constexpr int kMaxDepth = TrailCode<kTrailBits<N>>::kLevels;
+  static constexpr int kMaxDepth = max_inner_levels(N);
 
   std::vector<WideNode<N>> nodes;
   std::vector<WideLeaf> leaves;
-  Box root_box;
+  Box bounds;  ///< the root's box
   NodeId root_ref = 0;
   int depth = 0;  ///< depth of the deepest leaf (root alone: 0)
 
+  /// @name The tree contract the traversal engine walks (trailbvh::TraversalTree)
+  /// @{
   [[nodiscard]] bool empty() const { return nodes.empty() && leaves.empty(); }
   [[nodiscard]] NodeId root() const { return root_ref; }
+  [[nodiscard]] Box root_box() const { return bounds; }
   [[nodiscard]] static bool is_leaf(NodeId id) { return (id & kLeafBit) != 0; }
+  /// A leaf's primitives: leaf positions [first, first + count).
+  [[nodiscard]] std::pair<std::uint32_t, std::uint32_t> leaf_range(NodeId id) const {
+    const WideLeaf& l = leaf(id);
+    return {l.first, l.count};
+  }
+  [[nodiscard]] int child_count(NodeId id) const { return static_cast<int>(nodes[id].count); }
+  [[nodiscard]] NodeId child(NodeId id, int slot) const { return nodes[id].child[slot]; }
+  [[nodiscard]] Box child_box(NodeId id, int slot) const {
+    const WideNode<N>& n = nodes[id];
+    return {Vec3(n.lo[0][slot], n.lo[1][slot], n.lo[2][slot]), Vec3(n.hi[0][slot], n.hi[1][slot], n.hi[2][slot])};
+  }
+  /// @}
   [[nodiscard]] const WideLeaf& leaf(NodeId id) const { return leaves[id & ~kLeafBit]; }
   [[nodiscard]] const WideNode<N>& node(NodeId id) const { return nodes[id]; }
 };

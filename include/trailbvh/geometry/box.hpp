@@ -38,9 +38,6 @@ struct Box {
     const Vec3 e = extent();
     return e.x() >= e.y() ? (e.x() >= e.z() ? 0 : 2) : (e.y() >= e.z() ? 1 : 2);
   }
-  [[nodiscard]] bool contains(const Vec3& p) const {
-    return (p.array() >= min.array()).all() && (p.array() <= max.array()).all();
-  }
 };
 
 }  // namespace trailbvh

@@ -2,7 +2,7 @@
 // Distances for point queries.
 //
 // The restart trail needs a box's key never to exceed the distance of anything inside it, in
-// floating point too (TRAILS.md, point 2). point_box_distance_squared and distance_squared use the
+// floating point too (docs/TRAILS.md, point 2). point_box_distance_squared and distance_squared use the
 // same operations in the same order (with FMA contraction off): for a point inside the box each
 // per-axis difference rounds to at least the box's, squares and sums are monotone, so the box's key
 // is never larger than the point's distance.

@@ -74,7 +74,7 @@ struct RayData {
 
 /// Entry distance of a ray into a box: max(tmin, slab entry) when the ray's line meets the box at
 /// some t >= tmin, else NaN (culled under every bound). The result does not depend on tmax — the
-/// restart trail needs child keys that do not change while the ray shortens (TRAILS.md, point 1).
+/// restart trail needs child keys that do not change while the ray shortens (docs/TRAILS.md, point 1).
 /// The exit distance is scaled by 1 + 2 gamma(3) as in pbrt's robust slab test, so rounding never
 /// makes a box that contains a hit point look missed.
 inline float ray_box_entry(const RayData& r, const Vec3& lo, const Vec3& hi) {

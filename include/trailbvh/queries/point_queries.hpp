@@ -1,16 +1,19 @@
 #pragma once
-// Point-query visitors: k nearest neighbours, radius search, closest point on triangles.
+/// @file
+/// Point-query visitors: k nearest neighbours, radius search, closest point on triangles.
 // A point query is a ball whose radius only shrinks, as a ray's tmax does; children are ordered by
 // squared distance to the query point, ties by child index.
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <span>
 #include <vector>
 
 #include "trailbvh/geometry/distance.hpp"
 #include "trailbvh/geometry/wide_box.hpp"
 #include "trailbvh/queries/ray_queries.hpp"
+#include "trailbvh/traversal/concepts.hpp"
 
 namespace trailbvh {
 
@@ -28,50 +31,60 @@ inline bool nearer(const Neighbor& a, const Neighbor& b) {
          (a.distance_squared == b.distance_squared && a.index < b.index);
 }
 
-/// The k best candidates so far, kept sorted (insertion): the fastest for small k.
+/// The k best candidates so far, kept sorted (insertion) in caller memory: the fastest for small
+/// k. `out` holds at least k entries; the first size() of them are the candidates, sorted.
 class SortedCandidates {
  public:
-  explicit SortedCandidates(std::size_t k) : k_(k) { c_.reserve(k); }
-  [[nodiscard]] bool full() const { return c_.size() == k_; }
-  [[nodiscard]] float worst() const { return c_.back().distance_squared; }
-  void offer(const Neighbor& n) {
+  SortedCandidates(std::span<Neighbor> out, std::size_t k) : c_(out.data()), k_(k) {}
+  [[nodiscard]] bool full() const { return n_ == k_; }
+  [[nodiscard]] float worst() const { return c_[n_ - 1].distance_squared; }
+  void offer(const Neighbor& nb) {
     if (full()) {
-      if (!nearer(n, c_.back())) return;
-      c_.pop_back();
+      if (!nearer(nb, c_[n_ - 1])) return;
+      --n_;
     }
-    c_.insert(std::upper_bound(c_.begin(), c_.end(), n, nearer), n);
+    std::size_t i = n_++;
+    while (i > 0 && nearer(nb, c_[i - 1])) {
+      c_[i] = c_[i - 1];
+      --i;
+    }
+    c_[i] = nb;
   }
-  std::vector<Neighbor> take() { return std::move(c_); }
+  /// Leaves the candidates sorted in `out`; returns how many there are.
+  std::size_t finish() { return n_; }
 
  private:
+  Neighbor* c_;
   std::size_t k_;
-  std::vector<Neighbor> c_;
+  std::size_t n_ = 0;
 };
 
-/// The k best candidates so far in a max-heap: for large k.
+/// The k best candidates so far in a max-heap in caller memory: for large k.
 class HeapCandidates {
  public:
-  explicit HeapCandidates(std::size_t k) : k_(k) { c_.reserve(k); }
-  [[nodiscard]] bool full() const { return c_.size() == k_; }
-  [[nodiscard]] float worst() const { return c_.front().distance_squared; }
-  void offer(const Neighbor& n) {
+  HeapCandidates(std::span<Neighbor> out, std::size_t k) : c_(out.data()), k_(k) {}
+  [[nodiscard]] bool full() const { return n_ == k_; }
+  [[nodiscard]] float worst() const { return c_[0].distance_squared; }
+  void offer(const Neighbor& nb) {
     if (full()) {
-      if (!nearer(n, c_.front())) return;
-      std::pop_heap(c_.begin(), c_.end(), nearer);
-      c_.back() = n;
+      if (!nearer(nb, c_[0])) return;
+      std::pop_heap(c_, c_ + n_, nearer);
+      c_[n_ - 1] = nb;
     } else {
-      c_.push_back(n);
+      c_[n_++] = nb;
     }
-    std::push_heap(c_.begin(), c_.end(), nearer);
+    std::push_heap(c_, c_ + n_, nearer);
   }
-  std::vector<Neighbor> take() {
-    std::sort_heap(c_.begin(), c_.end(), nearer);
-    return std::move(c_);
+  /// Sorts the candidates in `out`; returns how many there are.
+  std::size_t finish() {
+    std::sort_heap(c_, c_ + n_, nearer);
+    return n_;
   }
 
  private:
+  Neighbor* c_;
   std::size_t k_;
-  std::vector<Neighbor> c_;
+  std::size_t n_ = 0;
 };
 
 /// The ordering keys of every point query: the squared distance from the query point to a box
@@ -89,62 +102,73 @@ class PointKeys {
   Vec3 q_;
 };
 
-/// k nearest neighbours within max_radius (squared: max_distance_squared, inclusive).
-/// The bound is the k-th best squared distance once k candidates are in.
+/// k nearest neighbours within max_distance_squared (inclusive), written to caller memory.
+/// The bound is widen_bound() of the k-th best squared distance once k candidates are in (of
+/// max_distance_squared before); a point is accepted against the exact value.
 template <class Candidates>
 class KnnVisitor : public PointKeys {
  public:
-  KnnVisitor(const Vec3& q, std::size_t k, float max_distance_squared, const Vec3* points,
-             const std::uint32_t* ids)
-      : PointKeys(q), points_(points), ids_(ids), c_(k), max_d2_(max_distance_squared),
-        bound_(max_distance_squared) {}
+  /// `out` holds at least k entries.
+  KnnVisitor(const Vec3& q, std::span<Neighbor> out, std::size_t k, float max_distance_squared,
+             const Vec3* points, const std::uint32_t* ids)
+      : PointKeys(q), points_(points), ids_(ids), c_(out, k), limit_(max_distance_squared), bound_(widen_bound(max_distance_squared)) {}
 
   [[nodiscard]] float bound() const { return bound_; }
   [[nodiscard]] bool done() const { return false; }
   std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {
     for (std::uint32_t i = first; i < first + count; ++i) {
       const float d2 = distance_squared(points_[i], q_);
-      if (d2 <= bound_) {
+      if (d2 <= limit_) {
         c_.offer(Neighbor{ids_[i], d2});
-        bound_ = c_.full() ? c_.worst() : max_d2_;
+        if (c_.full()) {
+          limit_ = c_.worst();
+          bound_ = widen_bound(limit_);
+        }
       }
     }
     return count;
   }
-  std::vector<Neighbor> take() { return c_.take(); }
+  /// Sorts the neighbours found into `out`; returns how many there are.
+  std::size_t finish() { return c_.finish(); }
 
  private:
   const Vec3* points_;
   const std::uint32_t* ids_;
   Candidates c_;
-  float max_d2_;
-  float bound_;  ///< the k-th best squared distance once k candidates are in, else max_d2_
+  float limit_;  ///< the k-th best squared distance once k candidates are in, else the maximum
+  float bound_;  ///< widen_bound(limit_)
 };
 
-/// Every point with squared distance <= r2 (the bound never changes).
+/// Every point with squared distance <= r2, appended to a caller's vector (its capacity is
+/// reused: no allocation once it is large enough). The bound never changes.
 class RadiusVisitor : public PointKeys {
  public:
-  RadiusVisitor(const Vec3& q, float r2, const Vec3* points, const std::uint32_t* ids)
-      : PointKeys(q), r2_(r2), points_(points), ids_(ids) {}
-  [[nodiscard]] float bound() const { return r2_; }
+  RadiusVisitor(const Vec3& q, float r2, std::vector<Neighbor>& out, const Vec3* points,
+                const std::uint32_t* ids)
+      : PointKeys(q), r2_(r2), bound_(widen_bound(r2)), points_(points), ids_(ids), out_(out),
+        first_(out.size()) {}
+  [[nodiscard]] float bound() const { return bound_; }
   [[nodiscard]] bool done() const { return false; }
   std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {
     for (std::uint32_t i = first; i < first + count; ++i) {
       const float d2 = distance_squared(points_[i], q_);
-      if (d2 <= r2_) found_.push_back(Neighbor{ids_[i], d2});
+      if (d2 <= r2_) out_.push_back(Neighbor{ids_[i], d2});
     }
     return count;
   }
-  std::vector<Neighbor> take() {
-    std::sort(found_.begin(), found_.end(), nearer);
-    return std::move(found_);
+  /// Sorts what this query appended; returns how many there are.
+  std::size_t finish() {
+    std::sort(out_.begin() + static_cast<std::ptrdiff_t>(first_), out_.end(), nearer);
+    return out_.size() - first_;
   }
 
  private:
   float r2_;
+  float bound_;
   const Vec3* points_;
   const std::uint32_t* ids_;
-  std::vector<Neighbor> found_;
+  std::vector<Neighbor>& out_;
+  std::size_t first_;
 };
 
 /// The closest point of a mesh to a query point: prim = -1 when nothing is within the maximum
@@ -159,16 +183,15 @@ struct ClosestPoint {
 };
 
 /// Closest point on triangles in leaf order. Distances are computed in double; the culling bound
-/// is the best distance so far rounded to float and widened by a few ulps, so the box of the best
-/// triangle is never culled by rounding (the trail's guarantee). Equal distances keep the lowest
-/// primitive index.
+/// is widen_bound() of the best distance so far, so the box of the best triangle is never culled
+/// by rounding (the trail's guarantee). Equal distances keep the lowest primitive index.
 class ClosestPointVisitor : public PointKeys {
  public:
   ClosestPointVisitor(const Vec3& q, double max_distance_squared, const LeafTriangle* tris,
                       const std::uint32_t* prims)
       : PointKeys(q), qd_(q.cast<double>()), tris_(tris), prims_(prims) {
     best_.distance_squared = max_distance_squared;
-    bound_ = widen(max_distance_squared);
+    bound_ = widen_bound(max_distance_squared);
   }
   [[nodiscard]] float bound() const { return bound_; }
   [[nodiscard]] bool done() const { return false; }
@@ -182,7 +205,7 @@ class ClosestPointVisitor : public PointKeys {
           (c.distance_squared == best_.distance_squared && (best_.prim < 0 || prim < best_.prim))) {
         best_ = ClosestPoint{prim, c.point.cast<float>(), static_cast<float>(c.u),
                              static_cast<float>(c.v), c.distance_squared};
-        bound_ = widen(c.distance_squared);
+        bound_ = widen_bound(c.distance_squared);
       }
     }
     return count;
@@ -190,11 +213,6 @@ class ClosestPointVisitor : public PointKeys {
   [[nodiscard]] const ClosestPoint& result() const { return best_; }
 
  private:
-  static float widen(double d2) {
-    if (!(d2 < static_cast<double>(std::numeric_limits<float>::max())))
-      return std::numeric_limits<float>::infinity();
-    return static_cast<float>(d2) * (1.0f + 8.0f * gamma_bound(3));
-  }
   Eigen::Vector3d qd_;
   const LeafTriangle* tris_;
   const std::uint32_t* prims_;

@@ -6,6 +6,7 @@
 #include "trailbvh/geometry/ray.hpp"
 #include "trailbvh/geometry/wide_box.hpp"
 #include "trailbvh/geometry/triangle.hpp"
+#include "trailbvh/traversal/concepts.hpp"
 
 namespace trailbvh {
 
@@ -21,13 +22,6 @@ struct Hit {
   float u = 0.0f, v = 0.0f;  ///< barycentrics: point = (1 - u - v) v0 + u v1 + v v2
   explicit operator bool() const { return prim >= 0; }
 };
-
-namespace detail {
-/// Culling bound for a ray that currently ends at t: t widened by a few ulps, so that a box is
-/// never culled by the rounding of its own slab test when it holds the hit at t. That keeps the
-/// trail's guarantee (the child we are inside never disappears; TRAILS.md, point 2).
-inline float ray_cull_bound(float t) { return t * (1.0f + 4.0f * gamma_bound(3)); }
-}  // namespace detail
 
 /// The ordering keys of every ray query: the entry distance into a box (one box, or all the
 /// boxes of a wide node at once), which does not depend on the current tmax.
@@ -45,10 +39,13 @@ class RayKeys {
 };
 
 /// Closest hit: the hit of smallest t in [tmin, tmax]; equal t keeps the lowest primitive index.
+/// The culling bound is widen_bound(t) of the closest hit so far, so a box is never culled by the
+/// rounding of its own slab test when it holds that hit (the child we are inside never
+/// disappears on a restart).
 class ClosestHitVisitor : public RayKeys {
  public:
   ClosestHitVisitor(const RayData& ray, const LeafTriangle* tris, const std::uint32_t* prims)
-      : RayKeys(ray), tris_(tris), prims_(prims), bound_(detail::ray_cull_bound(ray.tmax)) {
+      : RayKeys(ray), tris_(tris), prims_(prims), bound_(widen_bound(ray.tmax)) {
     hit_.t = ray.tmax;
   }
 
@@ -63,7 +60,7 @@ class ClosestHitVisitor : public RayKeys {
       const auto prim = static_cast<std::int32_t>(prims_[i]);
       if (h->t < hit_.t || hit_.prim < 0 || prim < hit_.prim) {
         hit_ = Hit{prim, h->t, h->u, h->v};
-        bound_ = detail::ray_cull_bound(h->t);
+        bound_ = widen_bound(h->t);
       }
     }
     return count;
@@ -84,7 +81,7 @@ class AnyHitVisitor : public RayKeys {
   /// Any hit ends the query, so children are searched in slot order, unsorted.
   static constexpr bool kUnordered = true;
   AnyHitVisitor(const RayData& ray, const LeafTriangle* tris)
-      : RayKeys(ray), tris_(tris), bound_(detail::ray_cull_bound(ray.tmax)) {}
+      : RayKeys(ray), tris_(tris), bound_(widen_bound(ray.tmax)) {}
 
   [[nodiscard]] float bound() const { return bound_; }
   [[nodiscard]] bool done() const { return found_; }

@@ -1,29 +1,71 @@
 #pragma once
-// The contracts between the traversal engine, its visitors and its policies, as C++20 concepts.
+/// @file
+/// The contracts between the traversal engine, its trees, visitors, observers and policies, as
+/// C++20 concepts, with the optional hooks as concepts of their own.
 #include <concepts>
 #include <cstdint>
+#include <limits>
+#include <utility>
 
 #include "trailbvh/geometry/box.hpp"
+#include "trailbvh/geometry/ray.hpp"
 
 namespace trailbvh {
 
 /// A box is culled when its key is not <= the visitor's bound. NaN keys are always culled.
 inline bool culled(float key, float bound) { return !(key <= bound); }
 
+/// The culling bound for a query whose current best (a ray's t, a squared distance) is `best`:
+/// `best` rounded to float and widened by 8 gamma_3, +inf for anything at or above float's
+/// maximum (and for +inf). The trail requires that the child we are inside is never culled on a
+/// restart; a box holding the current best has a key at most `best` up to the rounding of its
+/// own box test, and the widening covers that rounding (docs/TRAILS.md, point 2). It only
+/// ever makes culling more conservative: what a leaf accepts is still decided against the exact
+/// best. Every built-in visitor's bound() is made with it; use it in your own visitors.
+inline float widen_bound(double best) {
+  if (!(best < static_cast<double>(std::numeric_limits<float>::max())))
+    return std::numeric_limits<float>::infinity();
+  return static_cast<float>(best) * (1.0f + 8.0f * gamma_bound(3));
+}
+
 /// The sorted, non-culled children of an inner node: ascending key, ties by child slot.
 template <class NodeId, int Arity>
 struct Children {
-  int count = 0;
-  NodeId id[Arity];
-  float key[Arity];
-  int slot[Arity];  ///< the child's slot in its node (what the 2-bit trail records)
+  int count = 0;        ///< survivors
+  NodeId id[Arity];     ///< their node ids, nearest first
+  float key[Arity];     ///< their keys
+  int slot[Arity];      ///< the child's slot in its node (what the 2-bit trail records)
+};
+
+/// A tree the engine walks: a root with a box, inner nodes with up to `arity` children (each with
+/// a box), leaves with a range of leaf positions. Bvh and WideBvh<N> provide it.
+template <class T>
+concept TraversalTree = requires(const T& t, typename T::NodeId n, int slot) {
+  { T::arity } -> std::convertible_to<int>;
+  { t.empty() } -> std::convertible_to<bool>;
+  { t.root() } -> std::same_as<typename T::NodeId>;
+  { t.root_box() } -> std::same_as<Box>;
+  { t.is_leaf(n) } -> std::convertible_to<bool>;
+  { t.leaf_range(n) } -> std::same_as<std::pair<std::uint32_t, std::uint32_t>>;
+  { t.child_count(n) } -> std::convertible_to<int>;
+  { t.child(n, slot) } -> std::same_as<typename T::NodeId>;
+  { t.child_box(n, slot) } -> std::same_as<Box>;
+};
+
+/// Optional tree hook: inner nodes that store their children's boxes structure-of-arrays
+/// (`node(n).lo[axis][slot]`, `.hi`), so a visitor with WideKeys tests them all at once.
+template <class T>
+concept SoaNodeTree = TraversalTree<T> && requires(const T& t, typename T::NodeId n) {
+  { t.node(n).lo[0][0] } -> std::convertible_to<float>;
+  { t.node(n).hi[0][0] } -> std::convertible_to<float>;
 };
 
 /// What a query tells the engine.
 ///  - key(lo, hi): how far the box [lo, hi] is: the ordering key of a child (ray entry distance,
 ///    squared point-box distance). NaN means culled. It must not depend on the current bound, so
-///    that the survivors of a restart are a prefix of the first ordering (TRAILS.md).
-///  - bound(): keys above it are culled. It may only shrink during a query.
+///    that the survivors of a restart are a prefix of the first ordering (docs/TRAILS.md).
+///  - bound(): keys above it are culled. It may only shrink during a query; make it with
+///    widen_bound() so rounding never culls the box that holds the current best.
 ///  - leaf(first, count): process the primitives at leaf positions [first, first + count); returns
 ///    the number of primitive tests made.
 ///  - done(): true ends the traversal at once (any-hit queries).
@@ -34,6 +76,21 @@ concept TraversalVisitor = requires(V& v, const V& cv, const Vec3& p, std::uint3
   { v.leaf(i, i) } -> std::same_as<std::uint32_t>;
   { cv.done() } -> std::same_as<bool>;
 };
+
+/// Optional visitor hook: `static constexpr bool kUnordered = true` says that the order of the
+/// children does not matter (any hit: the first hit ends the query). The engine then keeps the
+/// survivors in slot order instead of sorting them; the order is still fixed per node, which is
+/// all the trail needs.
+template <class V>
+concept UnorderedVisitor = TraversalVisitor<V> && requires { requires V::kUnordered; };
+
+/// Optional visitor hook: `keys<N>(lo, hi, out)` computes the keys of all N children of a wide
+/// node at once from its structure-of-arrays boxes (SIMD), equal to key() lane by lane.
+template <class V, int N>
+concept WideKeysVisitor = TraversalVisitor<V> &&
+    requires(const V& v, const float (&lo)[3][N], const float (&hi)[3][N], float* out) {
+      v.template keys<N>(lo, hi, out);
+    };
 
 /// What the engine reports to: see stats.hpp (NoStats, Stats).
 template <class O>
@@ -46,16 +103,6 @@ concept TraversalObserver = requires(O& o, std::uint32_t n, std::uint64_t c, boo
   o.pop();
 };
 
-/// A tree the engine walks: a root with a box, inner nodes with up to `arity` children, leaves
-/// with a range of leaf positions.
-template <class T>
-concept TraversalTree = requires(const T& t, typename T::NodeId n) {
-  { T::arity } -> std::convertible_to<int>;
-  { t.empty() } -> std::convertible_to<bool>;
-  { t.root() } -> std::same_as<typename T::NodeId>;
-  { t.node(n).is_leaf() } -> std::convertible_to<bool>;
-};
-
 /// A traversal policy owns the traversal state of one query (a stack, a trail ...).
 ///  - begin(root): start a query at the root.
 ///  - descend(children, observer): at an entered inner node with these sorted survivors, pick the
@@ -63,19 +110,23 @@ concept TraversalTree = requires(const T& t, typename T::NodeId n) {
 ///  - finish(node, bound, observer): the subtree last entered is finished; set `node` to the next
 ///    node to enter (from a stack, or the root on a restart) and return true, or return false when
 ///    the traversal is over.
-///  - kArity: the branching factor it is written for; kSteers and steer(): a policy that knows
-///    the way down on a restart without testing boxes (the 2-bit trail) returns the child slot to
-///    enter, or -1 to have the children tested as usual.
+///  - kArity: the branching factor it is written for.
 template <class P, class NodeId, int Arity, class O>
 concept TraversalPolicy =
     requires(P& p, NodeId& n, const Children<NodeId, Arity>& ch, float bound, O& obs) {
       { P::kNone } -> std::convertible_to<NodeId>;
       requires P::kArity == Arity;
-      { P::kSteers } -> std::convertible_to<bool>;
       p.begin(n);
       { p.descend(ch, obs) } -> std::same_as<NodeId>;
       { p.finish(n, bound, obs) } -> std::same_as<bool>;
-      { p.steer() } -> std::same_as<int>;
     };
+
+/// Optional policy hook: a policy that knows the way down on a restart without testing boxes (the
+/// 2-bit trail) has steer(), called first at each entered inner node: the child slot to enter, or
+/// -1 to have the children tested as usual. Policies without it need not write it.
+template <class P>
+concept SteeringPolicy = requires(P& p) {
+  { p.steer() } -> std::same_as<int>;
+};
 
 }  // namespace trailbvh

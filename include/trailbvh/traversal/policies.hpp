@@ -6,7 +6,7 @@
 #include <cstdint>
 #include <limits>
 
-#include "trailbvh/bvh/bvh.hpp"
+#include "trailbvh/bvh/depth.hpp"
 #include "trailbvh/traversal/concepts.hpp"
 #include "trailbvh/traversal/trail.hpp"
 
@@ -19,15 +19,14 @@ class FullStackPolicy {
  public:
   static constexpr NodeId kNone = std::numeric_limits<NodeId>::max();
   static constexpr int kArity = Arity;
-  static constexpr bool kSteers = false;
-  static constexpr int kCapacity = (Arity - 1) * kMaxTrailDepth + 1;
-  static constexpr const char* name() { return "stack"; }
+  /// Entries: (Arity - 1) a level, over the deepest tree the builders make.
+  static constexpr int kCapacity = (Arity - 1) * max_inner_levels(Arity) + 1;
   /// Bytes of traversal state a query keeps (the stack at its deepest is what matters; this is
   /// the reserved size).
   static constexpr std::size_t state_bytes() { return sizeof(Entry) * kCapacity; }
 
+  /// Starts a query.
   void begin(NodeId) { size_ = 0; }
-  static int steer() { return -1; }
 
   template <class O>
   NodeId descend(const Children<NodeId, Arity>& ch, O& obs) {
@@ -93,9 +92,7 @@ class TrailPolicy {
   using Word = typename Code::Word;
   static constexpr NodeId kNone = std::numeric_limits<NodeId>::max();
   static constexpr int kArity = Arity;
-  static constexpr bool kSteers = TwoBit;
   static constexpr int kStackSize = StackSize;
-  static constexpr const char* name() { return TwoBit ? "trail2" : StackSize == 0 ? "trail" : "short"; }
   static constexpr std::size_t state_bytes() {
     return (TwoBit ? 4 : 3) * sizeof(Word) + StackSize * sizeof(Entry) +
            (StackSize ? sizeof(std::uint32_t) : 0);
@@ -110,14 +107,15 @@ class TrailPolicy {
     if constexpr (StackSize > 0) size_ = 0;
   }
 
-  /// 2-bit trail: on the restart path (above the pop level) the recorded slot; else -1.
-  int steer() {
-    if constexpr (TwoBit) {
-      const Word cl = Code::child_level(level_);
-      if (cl > pop_) {
-        level_ = cl;
-        return (path_ & cl) ? 1 : 0;
-      }
+  /// 2-bit trail only (SteeringPolicy): on the restart path (above the pop level) the recorded
+  /// slot; else -1.
+  int steer()
+    requires TwoBit
+  {
+    const Word cl = Code::child_level(level_);
+    if (cl > pop_) {
+      level_ = cl;
+      return (path_ & cl) ? 1 : 0;
     }
     return -1;
   }

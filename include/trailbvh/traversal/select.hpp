@@ -11,19 +11,25 @@
 
 namespace trailbvh {
 
+/// How a query walks the tree: a full stack, the restart trail with a short stack of 1 to 8
+/// entries, the stackless restart trail, or the stackless 2-bit trail (binary trees only).
 enum class Traversal { stack, short1, short2, short3, short4, short5, short6, short7, short8, trail, trail2 };
 
-/// Every traversal, and those that apply to every arity (all but trail2, binary only).
+/// Every traversal.
 inline constexpr std::array<Traversal, 11> kAllTraversals = {
     Traversal::stack,  Traversal::short1, Traversal::short2, Traversal::short3,
     Traversal::short4, Traversal::short5, Traversal::short6, Traversal::short7,
     Traversal::short8, Traversal::trail,  Traversal::trail2};
-inline constexpr std::array<Traversal, 10> kWideTraversals = {
-    Traversal::stack,  Traversal::short1, Traversal::short2, Traversal::short3, Traversal::short4,
-    Traversal::short5, Traversal::short6, Traversal::short7, Traversal::short8, Traversal::trail};
 
+/// The traversal every query uses unless its options say otherwise: the full stack, the fastest
+/// policy in every speed table of docs/RESULTS.md (one thread, 1M points and four scenes). Every
+/// policy returns the same answer; the trails and short stacks keep far less state per query.
+inline constexpr Traversal kDefaultTraversal = Traversal::stack;
+
+/// Whether traversal t runs on a tree of the given arity (trail2 is for binary trees only).
 inline bool applies(Traversal t, int arity) { return t != Traversal::trail2 || arity == 2; }
 
+/// "stack", "short1" ... "short8", "trail" or "trail2".
 inline std::string to_string(Traversal t) {
   if (t == Traversal::stack) return "stack";
   if (t == Traversal::trail) return "trail";

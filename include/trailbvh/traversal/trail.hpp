@@ -19,6 +19,8 @@
 #include <bit>
 #include <cstdint>
 
+#include "trailbvh/bvh/depth.hpp"
+
 namespace trailbvh {
 
 template <int Bits>
@@ -64,5 +66,10 @@ struct TrailCode {
 /// Trail bits per level for a tree with `Arity` children per node.
 template <int Arity>
 inline constexpr int kTrailBits = Arity <= 2 ? 1 : Arity <= 4 ? 2 : 3;
+
+// The builders bound every tree by bvh/depth.hpp; the trail holds exactly that many levels.
+static_assert(TrailCode<kTrailBits<2>>::kLevels == max_inner_levels(2));
+static_assert(TrailCode<kTrailBits<4>>::kLevels == max_inner_levels(4));
+static_assert(TrailCode<kTrailBits<8>>::kLevels == max_inner_levels(8));
 
 }  // namespace trailbvh

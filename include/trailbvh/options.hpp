@@ -1,0 +1,56 @@
+#pragma once
+/// @file
+/// The options of every query of MeshBvh and PointBvh: one struct per query type, the same three
+/// run fields in each (traversal, stats, threads). Every field holding a squared quantity ends in
+/// `_squared`; every other distance is Euclidean.
+#include <cstddef>
+#include <limits>
+
+#include "trailbvh/traversal/select.hpp"
+#include "trailbvh/traversal/stats.hpp"
+
+namespace trailbvh {
+
+/// Closest-hit and any-hit rays (MeshBvh::intersect, MeshBvh::occluded and their batch forms).
+/// The ray's own [tmin, tmax] limits the hit.
+struct RayOptions {
+  Traversal traversal = kDefaultTraversal;  ///< how the tree is walked; every choice gives the same answer
+  TraversalStats* stats = nullptr;          ///< added to when given (batch calls: summed over queries)
+  int threads = 0;                          ///< batch calls: worker threads, 0 = every core
+};
+
+/// Closest point on a mesh (MeshBvh::closest_point, MeshBvh::closest_point_batch).
+struct ClosestPointOptions {
+  double max_distance = std::numeric_limits<double>::infinity();  ///< Euclidean, inclusive
+  Traversal traversal = kDefaultTraversal;  ///< how the tree is walked; every choice gives the same answer
+  TraversalStats* stats = nullptr;          ///< added to when given (batch calls: summed over queries)
+  int threads = 0;                          ///< batch calls: worker threads, 0 = every core
+};
+
+/// How a kNN query keeps its candidates: a sorted list (fast for small k) or a max-heap.
+enum class Candidates {
+  automatic,  ///< the sorted list up to kSortedCandidatesMaxK, the heap above
+  sorted,     ///< insertion into a sorted list
+  heap        ///< a max-heap
+};
+/// Candidates::automatic picks the sorted list up to this k, the heap above.
+inline constexpr std::size_t kSortedCandidatesMaxK = 32;
+
+/// k nearest neighbours (PointBvh::knn, PointBvh::knn_batch).
+struct KnnOptions {
+  float max_radius = std::numeric_limits<float>::infinity();  ///< Euclidean, inclusive
+  Candidates candidates = Candidates::automatic;              ///< how candidates are kept
+  Traversal traversal = kDefaultTraversal;  ///< how the tree is walked; every choice gives the same answer
+  TraversalStats* stats = nullptr;          ///< added to when given (batch calls: summed over queries)
+  int threads = 0;                          ///< batch calls: worker threads, 0 = every core
+};
+
+/// Radius search (PointBvh::radius, PointBvh::radius_batch). The radius itself is an argument.
+struct RadiusOptions {
+  std::size_t max_count = 0;  ///< 0: every point within r; else only the nearest max_count
+  Traversal traversal = kDefaultTraversal;  ///< how the tree is walked; every choice gives the same answer
+  TraversalStats* stats = nullptr;          ///< added to when given (batch calls: summed over queries)
+  int threads = 0;                          ///< batch calls: worker threads, 0 = every core
+};
+
+}  // namespace trailbvh

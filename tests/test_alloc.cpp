@@ -1,0 +1,152 @@
+// Allocations per query: a warmed-up single query, and a batch per query, allocate nothing.
+// Every (unaligned) operator new of this program is counted (this test is an executable of its own);
+// all of them are replaced, so that every delete matches its new under AddressSanitizer.
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <cstdlib>
+#include <new>
+
+#include "trailbvh/mesh_bvh.hpp"
+#include "trailbvh/point_bvh.hpp"
+#include "trailbvh/scene/procedural.hpp"
+
+namespace {
+std::atomic<long> g_news{0};
+}  // namespace
+
+void* operator new(std::size_t n) {
+  g_news.fetch_add(1, std::memory_order_relaxed);
+  if (void* p = std::malloc(n ? n : 1)) return p;
+  throw std::bad_alloc();
+}
+void* operator new[](std::size_t n) {
+  g_news.fetch_add(1, std::memory_order_relaxed);
+  if (void* p = std::malloc(n ? n : 1)) return p;
+  throw std::bad_alloc();
+}
+void* operator new(std::size_t n, const std::nothrow_t&) noexcept {
+  g_news.fetch_add(1, std::memory_order_relaxed);
+  return std::malloc(n ? n : 1);
+}
+void* operator new[](std::size_t n, const std::nothrow_t&) noexcept {
+  g_news.fetch_add(1, std::memory_order_relaxed);
+  return std::malloc(n ? n : 1);
+}
+void operator delete(void* p, const std::nothrow_t&) noexcept { std::free(p); }
+void operator delete[](void* p, const std::nothrow_t&) noexcept { std::free(p); }
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete[](void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+
+using namespace trailbvh;
+
+namespace {
+
+// Allocations made by f().
+template <class F>
+long allocations(F&& f) {
+  const long before = g_news.load();
+  f();
+  return g_news.load() - before;
+}
+
+const Traversal kSome[] = {Traversal::stack, Traversal::short3, Traversal::trail, Traversal::trail2};
+
+}  // namespace
+
+TEST(Alloc, WarmedUpSingleQueriesAllocateNothing) {
+  const auto pts = scene::points(scene::PointDistribution::clustered, 20000, 1);
+  const auto qs = scene::points(scene::PointDistribution::uniform, 500, 2);
+  const TriangleMesh mesh = scene::demo_scene();
+  for (int arity : {2, 4, 8}) {
+    BuildOptions po = PointBvh::default_build_options(), mo = MeshBvh::default_build_options();
+    po.arity = mo.arity = arity;
+    const PointBvh points(pts, po);
+    const MeshBvh meshes(mesh, mo);
+    for (Traversal t : kSome) {
+      if (!applies(t, arity)) continue;
+      TraversalStats stats;
+      std::vector<Neighbor> out(64), found;
+      found.reserve(points.size());
+      KnnOptions ko;
+      ko.traversal = t;
+      ko.stats = &stats;
+      RadiusOptions ro;
+      ro.traversal = t;
+      RadiusOptions capped = ro;
+      capped.max_count = 10;
+      const RayOptions rays{.traversal = t, .stats = &stats};
+      ClosestPointOptions co;
+      co.traversal = t;
+      for (std::size_t k : {1u, 10u, 50u}) {  // 50: the heap
+        std::size_t short_lists = 0;
+        const long n = allocations([&] {
+          for (const Vec3& q : qs) short_lists += points.knn(q, k, out, ko) != k;
+        });
+        EXPECT_EQ(n, 0) << "kNN k=" << k << ", arity " << arity << ", " << to_string(t);
+        EXPECT_EQ(short_lists, 0u);
+      }
+      for (const Vec3& q : qs) points.radius(q, 0.05f, found, ro);  // warm up
+      EXPECT_EQ(allocations([&] {
+                  for (const Vec3& q : qs) points.radius(q, 0.05f, found, ro);
+                  for (const Vec3& q : qs) points.radius(q, 0.05f, found, capped);
+                }),
+                0)
+          << "radius, arity " << arity << ", " << to_string(t);
+      EXPECT_EQ(allocations([&] {
+                  for (const Vec3& q : qs) {
+                    const Ray r(q - Vec3(0, 0, 2), Vec3(0.1f, 0.2f, 1.0f));
+                    (void)meshes.intersect(r, rays);
+                    (void)meshes.occluded(r, rays);
+                    (void)meshes.closest_point(q, co);
+                  }
+                }),
+                0)
+          << "rays and closest points, arity " << arity << ", " << to_string(t);
+    }
+  }
+}
+
+TEST(Alloc, BatchesAllocateNothingPerQuery) {
+  const auto pts = scene::points(scene::PointDistribution::uniform, 20000, 3);
+  const PointBvh points(pts);
+  const MeshBvh mesh(scene::demo_scene());
+  for (int threads : {1, 2}) {
+    // The allocations of a batch (worker buffers and counters, threads) must not grow with its size.
+    long per_batch[2] = {0, 0};
+    int i = 0;
+    for (std::size_t nq : {1000u, 8000u}) {
+      const auto qs = scene::points(scene::PointDistribution::uniform, nq, 4);
+      std::vector<Ray> rays;
+      for (const Vec3& q : qs) rays.emplace_back(q - Vec3(0, 0, 2), Vec3(0.1f, 0.2f, 1.0f));
+      std::vector<Neighbor> table(nq * 10);
+      NeighborLists lists;
+      std::vector<Hit> hits(nq);
+      std::vector<std::uint8_t> blocked(nq);
+      std::vector<ClosestPoint> closest(nq);
+      TraversalStats stats;
+      KnnOptions ko;
+      ko.threads = threads;
+      ko.stats = &stats;
+      RadiusOptions ro;
+      ro.threads = threads;
+      const RayOptions rayo{.stats = &stats, .threads = threads};
+      ClosestPointOptions co;
+      co.threads = threads;
+      points.radius_batch(qs, 0.03f, lists, ro);  // warm up the output's vectors
+      per_batch[i++] = allocations([&] {
+        points.knn_batch(qs, 10, table, ko);
+        points.radius_batch(qs, 0.03f, lists, ro);
+        mesh.intersect_batch(rays, hits, rayo);
+        mesh.occluded_batch(rays, blocked, rayo);
+        mesh.closest_point_batch(qs, closest, co);
+      });
+      ASSERT_GT(lists.neighbors.size(), nq) << "the radius must find something";
+    }
+    // Fixed costs per batch (threads, per-worker buffers growing geometrically): a handful.
+    EXPECT_LE(per_batch[0], 200) << threads << " threads";
+    EXPECT_LE(per_batch[1], per_batch[0] + 40) << threads << " threads: allocations grow with the batch size";
+  }
+}
