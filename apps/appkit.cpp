@@ -13,8 +13,7 @@
 
 namespace trailbvh::app {
 
-void write_png(const std::filesystem::path& path, int width, int height,
-               const std::vector<std::uint8_t>& rgb) {
+void write_png(const std::filesystem::path& path, int width, int height, const std::vector<std::uint8_t>& rgb) {
   std::FILE* f = std::fopen(path.string().c_str(), "wb");
   if (!f) throw IoError("cannot write '" + path.string() + "'");
   png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, nullptr, nullptr, nullptr);
@@ -25,9 +24,8 @@ void write_png(const std::filesystem::path& path, int width, int height,
     throw IoError("libpng failed writing '" + path.string() + "'");
   }
   png_init_io(png, f);
-  png_set_IHDR(png, info, static_cast<png_uint_32>(width), static_cast<png_uint_32>(height), 8,
-               PNG_COLOR_TYPE_RGB, PNG_INTERLACE_NONE, PNG_COMPRESSION_TYPE_DEFAULT,
-               PNG_FILTER_TYPE_DEFAULT);
+  png_set_IHDR(png, info, static_cast<png_uint_32>(width), static_cast<png_uint_32>(height), 8, PNG_COLOR_TYPE_RGB,
+               PNG_INTERLACE_NONE, PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
   png_write_info(png, info);
   for (int y = 0; y < height; ++y)
     png_write_row(png, rgb.data() + static_cast<std::size_t>(y) * static_cast<std::size_t>(width) * 3);
@@ -74,7 +72,8 @@ std::vector<Ray> read_rays_csv(const std::filesystem::path& path) {
   std::vector<std::string> with_t = base;
   with_t.insert(with_t.end(), {"tmin", "tmax"});
   if (header != base && header != with_t)
-    throw IoError("rays file '" + path.string() + "': header must be ox,oy,oz,dx,dy,dz[,tmin,tmax], got '" + line + "'");
+    throw IoError("rays file '" + path.string() + "': header must be ox,oy,oz,dx,dy,dz[,tmin,tmax], got '" + line +
+                  "'");
   const std::size_t cols = header.size();
   std::vector<Ray> rays;
   std::size_t lineno = 1;
@@ -104,8 +103,8 @@ std::string stats_json(const TraversalStats& s, double build_seconds, double que
       "{{\"queries\": {}, \"nodes_visited\": {}, \"box_tests\": {}, \"leaves_visited\": {}, "
       "\"prim_tests\": {}, \"restarts\": {}, \"stack_pushes\": {}, \"stack_pops\": {}, "
       "\"max_stack_depth\": {}, \"build_seconds\": {:.6f}, \"query_seconds\": {:.6f}}}\n",
-      s.queries, s.nodes_visited, s.box_tests, s.leaves_visited, s.prim_tests, s.restarts,
-      s.stack_pushes, s.stack_pops, s.max_stack_depth, build_seconds, query_seconds);
+      s.queries, s.nodes_visited, s.box_tests, s.leaves_visited, s.prim_tests, s.restarts, s.stack_pushes, s.stack_pops,
+      s.max_stack_depth, build_seconds, query_seconds);
 }
 
 void write_text(const std::filesystem::path& path, const std::string& text) {

@@ -12,8 +12,7 @@
 namespace trailbvh::app {
 
 /// Writes an 8-bit RGB image (rows top to bottom). Throws IoError.
-void write_png(const std::filesystem::path& path, int width, int height,
-               const std::vector<std::uint8_t>& rgb);
+void write_png(const std::filesystem::path& path, int width, int height, const std::vector<std::uint8_t>& rgb);
 
 /// Reads a rays CSV: header ox,oy,oz,dx,dy,dz optionally followed by tmin,tmax. Throws IoError
 /// naming the file and line for malformed content, InvalidInput for a bad ray (zero direction ...).

@@ -80,7 +80,9 @@ int main(int argc, char** argv) {
   app.add_option("--width", o.width, "image width")->capture_default_str();
   app.add_option("--height", o.height, "image height")->capture_default_str();
   app.add_option("--light-samples", o.light_samples, "shadow rays per pixel")->capture_default_str();
-  app.add_option("--traversal", traversal, "stack, short1 ... short8, trail or trail2 (arity 2); every one gives the same picture")->capture_default_str();
+  app.add_option("--traversal", traversal,
+                 "stack, short1 ... short8, trail or trail2 (arity 2); every one gives the same picture")
+      ->capture_default_str();
   app.add_option("--arity", o.arity, "children per node: 2, 4 or 8")->capture_default_str();
   app.add_option("--threads", o.threads, "worker threads (0: all cores)")->capture_default_str();
   app.add_option("--seed", o.seed, "random seed")->capture_default_str();
@@ -112,12 +114,14 @@ int main(int argc, char** argv) {
     ph::Report r;
     const ph::Image img = ph::render(scene, o, r, std::ref(bar));
     tb::app::write_png(out, img.width, img.height, img.rgb);
-    fmt::print("phases: build {:.3f} s, photon tracing {:.3f} s ({} photons stored), photon map {:.3f} s, "
-               "density estimation and render {:.3f} s, total {:.3f} s\n",
-               r.build_seconds, r.trace_seconds, r.photons_stored, r.photon_build_seconds, r.render_seconds,
-               r.total_seconds);
-    fmt::print("traversal '{}' ({} bytes of traversal state per query; overvisit = nodes visited / full "
-               "stack's, on every 16th query):\n", tb::to_string(o.traversal), r.state_bytes);
+    fmt::print(
+        "phases: build {:.3f} s, photon tracing {:.3f} s ({} photons stored), photon map {:.3f} s, "
+        "density estimation and render {:.3f} s, total {:.3f} s\n",
+        r.build_seconds, r.trace_seconds, r.photons_stored, r.photon_build_seconds, r.render_seconds, r.total_seconds);
+    fmt::print(
+        "traversal '{}' ({} bytes of traversal state per query; overvisit = nodes visited / full "
+        "stack's, on every 16th query):\n",
+        tb::to_string(o.traversal), r.state_bytes);
     print_query("closest hit", r.closest_hit);
     print_query("any hit", r.any_hit);
     print_query("kNN", r.knn);

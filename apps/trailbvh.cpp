@@ -63,8 +63,7 @@ void write_stats(const Common& c, const tb::TraversalStats& stats, double build_
   if (!c.stats_json.empty()) tb::app::write_text(c.stats_json, tb::app::stats_json(stats, build_s, query_s));
 }
 
-int run_raycast(const std::string& mesh_path, const std::string& rays_path, const std::string& out,
-                const Common& c) {
+int run_raycast(const std::string& mesh_path, const std::string& rays_path, const std::string& out, const Common& c) {
   const tb::BuildOptions bo = c.build_options(tb::MeshBvh::default_build_options());
   tb::TraversalStats stats;
   const auto o = c.run_options<tb::RayOptions>(bo, stats);
@@ -89,8 +88,8 @@ int run_raycast(const std::string& mesh_path, const std::string& rays_path, cons
   tb::app::write_text(out, text);
   write_stats(c, stats, build_s, query_s);
   fmt::print("{} rays, {} hits, {} triangles; build {:.3f} s, queries {:.3f} s ({}, arity {})\n", rays.size(),
-             std::count_if(hits.begin(), hits.end(), [](const tb::Hit& h) { return bool(h); }),
-             mesh.size(), build_s, query_s, tb::to_string(o.traversal), bo.arity);
+             std::count_if(hits.begin(), hits.end(), [](const tb::Hit& h) { return bool(h); }), mesh.size(), build_s,
+             query_s, tb::to_string(o.traversal), bo.arity);
   return 0;
 }
 
@@ -135,8 +134,8 @@ int run_point_query(const PointArgs& a, const Common& c, const char* what, std::
     neighbor_rows(text, q, k > 0 ? std::span<const tb::Neighbor>(table).subspan(q * k, k) : lists[q], bvh.size());
   tb::app::write_text(a.out, text);
   write_stats(c, stats, build_s, query_s);
-  fmt::print("{}: {} queries on {} points; build {:.3f} s, queries {:.3f} s ({}, arity {})\n", what,
-             queries.size(), points.size(), build_s, query_s, tb::to_string(ko.traversal), bo.arity);
+  fmt::print("{}: {} queries on {} points; build {:.3f} s, queries {:.3f} s ({}, arity {})\n", what, queries.size(),
+             points.size(), build_s, query_s, tb::to_string(ko.traversal), bo.arity);
   return 0;
 }
 
@@ -158,8 +157,8 @@ int run_closest(const std::string& mesh_path, const PointArgs& a, double max_dis
   for (std::size_t q = 0; q < results.size(); ++q) {
     const auto& r = results[q];
     if (r)
-      text += fmt::format("{},{},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g}\n", q, r.prim, r.distance(),
-                          r.point.x(), r.point.y(), r.point.z(), r.u, r.v);
+      text += fmt::format("{},{},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g}\n", q, r.prim, r.distance(), r.point.x(),
+                          r.point.y(), r.point.z(), r.u, r.v);
     else
       text += fmt::format("{},-1,,,,,,\n", q);
   }
@@ -171,8 +170,7 @@ int run_closest(const std::string& mesh_path, const PointArgs& a, double max_dis
 }
 
 // A ray-cast picture: Lambert shading from a point light with shadow rays, plus a little ambient.
-int run_render(const std::string& mesh_path, int width, int height, const std::string& out,
-               const Common& c) {
+int run_render(const std::string& mesh_path, int width, int height, const std::string& out, const Common& c) {
   if (width <= 0 || height <= 0) throw tb::InvalidInput("--width and --height must be positive");
   const tb::BuildOptions bo = c.build_options(tb::MeshBvh::default_build_options());
   const tb::Traversal traversal = c.checked_traversal(bo);
@@ -196,48 +194,49 @@ int run_render(const std::string& mesh_path, int width, int height, const std::s
   std::vector<tb::TraversalStats> per(static_cast<std::size_t>(t));
   tb::app::Timer query_timer;
   tb::parallel_for(static_cast<std::size_t>(width) * static_cast<std::size_t>(height), t,
-                        [&](std::size_t b, std::size_t e, int th) {
-    const tb::RayOptions ro{.traversal = traversal, .stats = &per[static_cast<std::size_t>(th)]};
-    for (std::size_t p = b; p < e; ++p) {
-      const int x = static_cast<int>(p % static_cast<std::size_t>(width));
-      const int y = static_cast<int>(p / static_cast<std::size_t>(width));
-      const tb::Ray ray = camera.ray(x, y);
-      const tb::Hit h = bvh.intersect(ray, ro);
-      tb::Vec3 color(0.05f, 0.06f, 0.08f);
-      if (h) {
-        const auto& f = mesh.triangles[static_cast<std::size_t>(h.prim)];
-        const tb::Vec3 &a = mesh.vertices[f[0]], &bv = mesh.vertices[f[1]], &cv = mesh.vertices[f[2]];
-        tb::Vec3 n = (bv - a).cross(cv - a).normalized();
-        if (n.dot(ray.direction) > 0) n = -n;
-        const tb::Vec3 pos = ray.origin + h.t * ray.direction;
-        const tb::Vec3 to_light = light - pos;
-        const float dist = to_light.norm();
-        const tb::Vec3 l = to_light / dist;
-        float direct = std::max(0.0f, n.dot(l));
-        if (direct > 0.0f) {
-          const tb::Ray shadow(pos + 1e-4f * n, l, 0.0f, dist * 0.999f);
-          if (bvh.occluded(shadow, ro)) direct = 0.0f;
-        }
-        // Albedo by orientation: warm walls one way, cool the other, so the picture reads.
-        const tb::Vec3 albedo = 0.55f * tb::Vec3(0.9f, 0.85f, 0.8f) + 0.35f * n.cwiseAbs();
-        color = albedo * (0.12f + 0.95f * direct / (1.0f + 0.15f * dist * dist));
-      }
-      for (int k = 0; k < 3; ++k) {
-        const float g = std::pow(std::clamp(color[k], 0.0f, 1.0f), 1.0f / 2.2f);
-        rgb[p * 3 + static_cast<std::size_t>(k)] = static_cast<std::uint8_t>(std::lround(g * 255.0f));
-      }
-    }
-  });
+                   [&](std::size_t b, std::size_t e, int th) {
+                     const tb::RayOptions ro{.traversal = traversal, .stats = &per[static_cast<std::size_t>(th)]};
+                     for (std::size_t p = b; p < e; ++p) {
+                       const int x = static_cast<int>(p % static_cast<std::size_t>(width));
+                       const int y = static_cast<int>(p / static_cast<std::size_t>(width));
+                       const tb::Ray ray = camera.ray(x, y);
+                       const tb::Hit h = bvh.intersect(ray, ro);
+                       tb::Vec3 color(0.05f, 0.06f, 0.08f);
+                       if (h) {
+                         const auto& f = mesh.triangles[static_cast<std::size_t>(h.prim)];
+                         const tb::Vec3 &a = mesh.vertices[f[0]], &bv = mesh.vertices[f[1]], &cv = mesh.vertices[f[2]];
+                         tb::Vec3 n = (bv - a).cross(cv - a).normalized();
+                         if (n.dot(ray.direction) > 0) n = -n;
+                         const tb::Vec3 pos = ray.origin + h.t * ray.direction;
+                         const tb::Vec3 to_light = light - pos;
+                         const float dist = to_light.norm();
+                         const tb::Vec3 l = to_light / dist;
+                         float direct = std::max(0.0f, n.dot(l));
+                         if (direct > 0.0f) {
+                           const tb::Ray shadow(pos + 1e-4f * n, l, 0.0f, dist * 0.999f);
+                           if (bvh.occluded(shadow, ro)) direct = 0.0f;
+                         }
+                         // Albedo by orientation: warm walls one way, cool the other, so the picture reads.
+                         const tb::Vec3 albedo = 0.55f * tb::Vec3(0.9f, 0.85f, 0.8f) + 0.35f * n.cwiseAbs();
+                         color = albedo * (0.12f + 0.95f * direct / (1.0f + 0.15f * dist * dist));
+                       }
+                       for (int k = 0; k < 3; ++k) {
+                         const float g = std::pow(std::clamp(color[k], 0.0f, 1.0f), 1.0f / 2.2f);
+                         rgb[p * 3 + static_cast<std::size_t>(k)] = static_cast<std::uint8_t>(std::lround(g * 255.0f));
+                       }
+                     }
+                   });
   const double query_s = query_timer.seconds();
   tb::TraversalStats stats;
   for (const auto& s : per) stats += s;
   tb::app::write_png(out, width, height, rgb);
   write_stats(c, stats, build_s, query_s);
-  fmt::print("rendered {}x{} of {} triangles with '{}' traversal: build {:.3f} s, rays {:.3f} s, "
-             "{:.2f} nodes and {:.3f} restarts per ray\n", width, height, mesh.size(),
-             tb::to_string(traversal), build_s, query_s,
-             double(stats.nodes_visited) / double(std::max<std::uint64_t>(stats.queries, 1)),
-             double(stats.restarts) / double(std::max<std::uint64_t>(stats.queries, 1)));
+  fmt::print(
+      "rendered {}x{} of {} triangles with '{}' traversal: build {:.3f} s, rays {:.3f} s, "
+      "{:.2f} nodes and {:.3f} restarts per ray\n",
+      width, height, mesh.size(), tb::to_string(traversal), build_s, query_s,
+      double(stats.nodes_visited) / double(std::max<std::uint64_t>(stats.queries, 1)),
+      double(stats.restarts) / double(std::max<std::uint64_t>(stats.queries, 1)));
   fmt::print("picture: {}\n", std::filesystem::absolute(out).string());
   return 0;
 }

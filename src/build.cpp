@@ -123,8 +123,8 @@ class Builder {
  private:
   struct Split {
     bool valid = false;
-    int axis = 0, bin = 0;      // left side: bins [0, bin)
-    std::uint32_t left = 0;     // primitives on the left
+    int axis = 0, bin = 0;   // left side: bins [0, bin)
+    std::uint32_t left = 0;  // primitives on the left
     float cost = std::numeric_limits<float>::infinity();
   };
 
@@ -154,8 +154,7 @@ class Builder {
 
   // One pass over the primitives bins all three axes (the bins, counts and costs are those of
   // three separate passes, so the tree is the same; the pass reads each primitive once, not 3x).
-  Split find_sah_split(std::uint32_t begin, std::uint32_t end, const Box& box,
-                       const Box& cbox) const {
+  Split find_sah_split(std::uint32_t begin, std::uint32_t end, const Box& box, const Box& cbox) const {
     const bool by_area = box.half_area() > 0.0f;
     const float parent = measure(box, by_area);
     Split best;
@@ -198,22 +197,20 @@ class Builder {
         acc.extend(bb[axis][b - 1]);
         cnt += bc[axis][b - 1];
         if (cnt == 0 || right_count[b] == 0) continue;
-        const float cost = opt_.traversal_cost +
-                           (measure(acc, by_area) * static_cast<float>(cnt) +
-                            right_measure[b] * static_cast<float>(right_count[b])) / parent;
+        const float cost = opt_.traversal_cost + (measure(acc, by_area) * static_cast<float>(cnt) +
+                                                  right_measure[b] * static_cast<float>(right_count[b])) /
+                                                     parent;
         if (cost < best.cost) best = Split{true, axis, b, cnt, cost};
       }
     }
     return best;
   }
 
-  std::uint32_t partition_by_bin(std::uint32_t begin, std::uint32_t end, const Split& s,
-                                 const Box& cbox) {
+  std::uint32_t partition_by_bin(std::uint32_t begin, std::uint32_t end, const Split& s, const Box& cbox) {
     const float lo = cbox.min[s.axis];
     const float scale = static_cast<float>(opt_.bins) / (cbox.max[s.axis] - lo);
-    auto it = std::stable_partition(items_.begin() + begin, items_.begin() + end, [&](const Item& p) {
-      return bin_of(p.centroid[s.axis], lo, scale) < s.bin;
-    });
+    auto it = std::stable_partition(items_.begin() + begin, items_.begin() + end,
+                                    [&](const Item& p) { return bin_of(p.centroid[s.axis], lo, scale) < s.bin; });
     return static_cast<std::uint32_t>(it - items_.begin());
   }
 
@@ -268,24 +265,21 @@ void flatten(const TmpNode* t, std::uint32_t slot, std::vector<BvhNode>& out) {
 
 }  // namespace
 
-Bvh build_bvh(std::span<const Box> bounds, std::span<const Vec3> centroids,
-              const BuildOptions& options) {
+Bvh build_bvh(std::span<const Box> bounds, std::span<const Vec3> centroids, const BuildOptions& options) {
   if (bounds.size() != centroids.size())
     throw InvalidInput("build_bvh: " + std::to_string(bounds.size()) + " bounds but " +
                        std::to_string(centroids.size()) + " centroids");
   if (options.bins < 2 || options.bins > 64)
     throw InvalidInput("build_bvh: bins must be in [2, 64], got " + std::to_string(options.bins));
   if (options.max_leaf_size < 1)
-    throw InvalidInput("build_bvh: max_leaf_size must be >= 1, got " +
-                       std::to_string(options.max_leaf_size));
+    throw InvalidInput("build_bvh: max_leaf_size must be >= 1, got " + std::to_string(options.max_leaf_size));
   if (options.max_depth < 0 || options.max_depth > kMaxTrailDepth)
-    throw InvalidInput("build_bvh: max_depth must be in [0, " + std::to_string(kMaxTrailDepth) +
-                       "], got " + std::to_string(options.max_depth));
+    throw InvalidInput("build_bvh: max_depth must be in [0, " + std::to_string(kMaxTrailDepth) + "], got " +
+                       std::to_string(options.max_depth));
   if (bounds.size() >= std::numeric_limits<std::uint32_t>::max() / 2)
     throw InvalidInput("build_bvh: too many primitives (" + std::to_string(bounds.size()) + ")");
   for (std::size_t i = 0; i < bounds.size(); ++i) {
-    if (!bounds[i].min.allFinite() || !bounds[i].max.allFinite() || !centroids[i].allFinite() ||
-        bounds[i].empty()) {
+    if (!bounds[i].min.allFinite() || !bounds[i].max.allFinite() || !centroids[i].allFinite() || bounds[i].empty()) {
       std::ostringstream s;
       s << "build_bvh: primitive " << i << " has non-finite or empty bounds";
       throw InvalidInput(s.str());
@@ -295,8 +289,7 @@ Bvh build_bvh(std::span<const Box> bounds, std::span<const Vec3> centroids,
   if (bounds.empty()) return bvh;
   Builder builder(bounds, centroids, options);
   auto& arena = builder.arenas().make();
-  const TmpNode* root =
-      builder.build(arena, 0, static_cast<std::uint32_t>(bounds.size()), 0);
+  const TmpNode* root = builder.build(arena, 0, static_cast<std::uint32_t>(bounds.size()), 0);
   bvh.nodes.reserve(2 * bounds.size());
   bvh.nodes.resize(1);
   flatten(root, 0, bvh.nodes);

@@ -27,9 +27,8 @@ class Collapser {
     const int remaining = WideBvh<N>::kMaxDepth - w;  // wide inner levels left, this one included
     std::vector<std::uint32_t> kids = {n.index, n.index + 1};
     greedy(kids);
-    const bool fits = std::all_of(kids.begin(), kids.end(), [&](std::uint32_t c) {
-      return height_[c] <= log2n * (remaining - 1);
-    });
+    const bool fits =
+        std::all_of(kids.begin(), kids.end(), [&](std::uint32_t c) { return height_[c] <= log2n * (remaining - 1); });
     if (!fits) {
       kids = {n.index, n.index + 1};
       for (int level = 1; level < log2n; ++level) {  // whole binary levels

@@ -12,17 +12,16 @@ void TriangleMesh::validate() const {
   for (std::size_t i = 0; i < vertices.size(); ++i) {
     if (!vertices[i].allFinite()) {
       std::ostringstream s;
-      s << "mesh vertex " << i << " is not finite (" << vertices[i].x() << ", " << vertices[i].y()
-        << ", " << vertices[i].z() << ")";
+      s << "mesh vertex " << i << " is not finite (" << vertices[i].x() << ", " << vertices[i].y() << ", "
+        << vertices[i].z() << ")";
       throw InvalidInput(s.str());
     }
   }
   for (std::size_t t = 0; t < triangles.size(); ++t) {
     for (std::uint32_t idx : triangles[t]) {
       if (idx >= vertices.size()) {
-        throw InvalidInput("mesh triangle " + std::to_string(t) + " refers to vertex " +
-                           std::to_string(idx) + " but the mesh has " +
-                           std::to_string(vertices.size()) + " vertices");
+        throw InvalidInput("mesh triangle " + std::to_string(t) + " refers to vertex " + std::to_string(idx) +
+                           " but the mesh has " + std::to_string(vertices.size()) + " vertices");
       }
     }
   }
@@ -60,22 +59,19 @@ void MeshBvh::check_closest_point(const Vec3& q, const ClosestPointOptions& o) {
 }
 
 Hit MeshBvh::intersect(const Ray& ray, const RayOptions& o) const {
-  return detail::dispatch(trees_, o.traversal, o.stats, [&](const auto& tree, auto& p, auto& obs) {
-    return intersect_on(tree, ray, p, obs);
-  });
+  return detail::dispatch(trees_, o.traversal, o.stats,
+                          [&](const auto& tree, auto& p, auto& obs) { return intersect_on(tree, ray, p, obs); });
 }
 
 bool MeshBvh::occluded(const Ray& ray, const RayOptions& o) const {
-  return detail::dispatch(trees_, o.traversal, o.stats, [&](const auto& tree, auto& p, auto& obs) {
-    return occluded_on(tree, ray, p, obs);
-  });
+  return detail::dispatch(trees_, o.traversal, o.stats,
+                          [&](const auto& tree, auto& p, auto& obs) { return occluded_on(tree, ray, p, obs); });
 }
 
 ClosestPoint MeshBvh::closest_point(const Vec3& q, const ClosestPointOptions& o) const {
   check_closest_point(q, o);
-  return detail::dispatch(trees_, o.traversal, o.stats, [&](const auto& tree, auto& p, auto& obs) {
-    return closest_point_on(tree, q, o, p, obs);
-  });
+  return detail::dispatch(trees_, o.traversal, o.stats,
+                          [&](const auto& tree, auto& p, auto& obs) { return closest_point_on(tree, q, o, p, obs); });
 }
 
 // Rays are checked when constructed, so the ray batches check only their output.

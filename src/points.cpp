@@ -50,8 +50,8 @@ void PointBvh::check_knn(const Vec3& q, std::size_t k, std::size_t out_size, con
   check_knn_options(k, o);
   detail::check_query_point(q, "kNN query");
   if (out_size < std::min(k, size()))
-    throw InvalidInput("kNN: the output has " + std::to_string(out_size) + " entries, needs min(k, size()) = " +
-                       std::to_string(std::min(k, size())));
+    throw InvalidInput("kNN: the output has " + std::to_string(out_size) +
+                       " entries, needs min(k, size()) = " + std::to_string(std::min(k, size())));
 }
 
 void PointBvh::check_radius(const Vec3& q, float r) {
@@ -61,9 +61,8 @@ void PointBvh::check_radius(const Vec3& q, float r) {
 
 std::size_t PointBvh::knn(const Vec3& q, std::size_t k, std::span<Neighbor> out, const KnnOptions& o) const {
   check_knn(q, k, out.size(), o);
-  return detail::dispatch(trees_, o.traversal, o.stats, [&](const auto& tree, auto& p, auto& obs) {
-    return knn_on(tree, q, k, out, o, p, obs);
-  });
+  return detail::dispatch(trees_, o.traversal, o.stats,
+                          [&](const auto& tree, auto& p, auto& obs) { return knn_on(tree, q, k, out, o, p, obs); });
 }
 
 void PointBvh::radius(const Vec3& q, float r, std::vector<Neighbor>& out, const RadiusOptions& o) const {
@@ -90,7 +89,8 @@ std::vector<Neighbor> PointBvh::radius(const Vec3& q, float r, const RadiusOptio
 void PointBvh::knn_batch(std::span<const Vec3> queries, std::size_t k, std::span<Neighbor> out,
                          const KnnOptions& o) const {
   check_knn_options(k, o);
-  if (queries.size() > std::numeric_limits<std::size_t>::max() / k) throw InvalidInput("kNN batch: queries.size() * k overflows");
+  if (queries.size() > std::numeric_limits<std::size_t>::max() / k)
+    throw InvalidInput("kNN batch: queries.size() * k overflows");
   detail::check_output_size(out.size(), queries.size() * k, "knn_batch");
   detail::check_traversal(o.traversal, arity());
   detail::check_query_points(queries);
@@ -104,8 +104,7 @@ void PointBvh::knn_batch(std::span<const Vec3> queries, std::size_t k, std::span
   });
 }
 
-void PointBvh::radius_batch(std::span<const Vec3> queries, float r, NeighborLists& out,
-                            const RadiusOptions& o) const {
+void PointBvh::radius_batch(std::span<const Vec3> queries, float r, NeighborLists& out, const RadiusOptions& o) const {
   check_radius_value(r);
   detail::check_traversal(o.traversal, arity());
   detail::check_query_points(queries);
@@ -145,12 +144,15 @@ NeighborLists PointBvh::knn_batch(std::span<const Vec3> queries, std::size_t k, 
   const std::size_t kk = std::min(k, size());
   std::vector<Neighbor> table(queries.size() * kk);
   NeighborLists lists;
-  if (kk > 0) knn_batch(queries, kk, table, o);
-  else detail::check_query_points(queries);
+  if (kk > 0)
+    knn_batch(queries, kk, table, o);
+  else
+    detail::check_query_points(queries);
   lists.offsets.resize(queries.size() + 1, 0);
   lists.neighbors.reserve(table.size());
   for (std::size_t i = 0; i < queries.size(); ++i) {
-    for (std::size_t j = 0; j < kk && table[i * kk + j].index < size(); ++j) lists.neighbors.push_back(table[i * kk + j]);
+    for (std::size_t j = 0; j < kk && table[i * kk + j].index < size(); ++j)
+      lists.neighbors.push_back(table[i * kk + j]);
     lists.offsets[i + 1] = lists.neighbors.size();
   }
   return lists;

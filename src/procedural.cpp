@@ -19,8 +19,7 @@ TriangleMesh box(const Vec3& lo, const Vec3& hi) {
   for (int i = 0; i < 8; ++i)
     m.vertices.emplace_back(i & 1 ? hi.x() : lo.x(), i & 2 ? hi.y() : lo.y(), i & 4 ? hi.z() : lo.z());
   // Two triangles per face, counter-clockwise seen from outside.
-  const std::uint32_t q[6][4] = {{0, 4, 6, 2}, {1, 3, 7, 5}, {0, 1, 5, 4},
-                                 {2, 6, 7, 3}, {0, 2, 3, 1}, {4, 5, 7, 6}};
+  const std::uint32_t q[6][4] = {{0, 4, 6, 2}, {1, 3, 7, 5}, {0, 1, 5, 4}, {2, 6, 7, 3}, {0, 2, 3, 1}, {4, 5, 7, 6}};
   for (const auto& f : q) {
     m.triangles.push_back({f[0], f[1], f[2]});
     m.triangles.push_back({f[0], f[2], f[3]});
@@ -36,14 +35,12 @@ TriangleMesh sphere(const Vec3& center, float radius, int rings, int segments) {
     const float th = pi * static_cast<float>(r) / static_cast<float>(rings);
     for (int s = 0; s < segments; ++s) {
       const float ph = 2.0f * pi * static_cast<float>(s) / static_cast<float>(segments);
-      m.vertices.push_back(center + radius * Vec3(std::sin(th) * std::cos(ph),
-                                                  std::sin(th) * std::sin(ph), std::cos(th)));
+      m.vertices.push_back(center +
+                           radius * Vec3(std::sin(th) * std::cos(ph), std::sin(th) * std::sin(ph), std::cos(th)));
     }
   }
   m.vertices.push_back(center + Vec3(0, 0, -radius));  // south pole
-  const auto ring = [&](int r, int s) {
-    return static_cast<std::uint32_t>(1 + (r - 1) * segments + (s % segments));
-  };
+  const auto ring = [&](int r, int s) { return static_cast<std::uint32_t>(1 + (r - 1) * segments + (s % segments)); };
   const auto south = static_cast<std::uint32_t>(m.vertices.size() - 1);
   for (int s = 0; s < segments; ++s) m.triangles.push_back({0, ring(1, s), ring(1, s + 1)});
   for (int r = 1; r + 1 < rings; ++r)
@@ -51,8 +48,7 @@ TriangleMesh sphere(const Vec3& center, float radius, int rings, int segments) {
       m.triangles.push_back({ring(r, s), ring(r + 1, s), ring(r + 1, s + 1)});
       m.triangles.push_back({ring(r, s), ring(r + 1, s + 1), ring(r, s + 1)});
     }
-  for (int s = 0; s < segments; ++s)
-    m.triangles.push_back({ring(rings - 1, s), south, ring(rings - 1, s + 1)});
+  for (int s = 0; s < segments; ++s) m.triangles.push_back({ring(rings - 1, s), south, ring(rings - 1, s + 1)});
   return m;
 }
 
@@ -107,12 +103,18 @@ TriangleMesh demo_scene() {
 
 const char* to_string(PointDistribution d) {
   switch (d) {
-    case PointDistribution::uniform: return "uniform";
-    case PointDistribution::clustered: return "clustered";
-    case PointDistribution::planar: return "planar";
-    case PointDistribution::collinear: return "collinear";
-    case PointDistribution::duplicates: return "duplicates";
-    case PointDistribution::far_from_origin: return "far_from_origin";
+    case PointDistribution::uniform:
+      return "uniform";
+    case PointDistribution::clustered:
+      return "clustered";
+    case PointDistribution::planar:
+      return "planar";
+    case PointDistribution::collinear:
+      return "collinear";
+    case PointDistribution::duplicates:
+      return "duplicates";
+    case PointDistribution::far_from_origin:
+      return "far_from_origin";
   }
   return "?";
 }

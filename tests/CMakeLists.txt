@@ -18,6 +18,19 @@ target_link_libraries(trailbvh_alloc_tests PRIVATE trailbvh GTest::gtest_main tr
 target_compile_options(trailbvh_alloc_tests PRIVATE $<$<CXX_COMPILER_ID:GNU>:-Wno-mismatched-new-delete>)
 gtest_discover_tests(trailbvh_alloc_tests DISCOVERY_TIMEOUT 60)
 
+# The code follows .clang-format (clang-format is one of the Quick start's packages).
+find_program(TRAILBVH_CLANG_FORMAT NAMES clang-format clang-format-14)
+if(TRAILBVH_CLANG_FORMAT)
+  file(GLOB_RECURSE _formatted CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/include/*.hpp ${PROJECT_SOURCE_DIR}/src/*.cpp
+       ${PROJECT_SOURCE_DIR}/src/*.hpp ${PROJECT_SOURCE_DIR}/apps/*.cpp ${PROJECT_SOURCE_DIR}/apps/*.hpp
+       ${PROJECT_SOURCE_DIR}/tests/*.cpp ${PROJECT_SOURCE_DIR}/tests/*.hpp)
+  add_test(NAME code_follows_clang_format
+    COMMAND ${TRAILBVH_CLANG_FORMAT} --dry-run --Werror --style=file ${_formatted}
+    WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+else()
+  message(WARNING "trailbvh: clang-format not found, the formatting test is not built")
+endif()
+
 # The layers follow the folders: no header includes one of a layer above it.
 add_test(NAME header_layers_follow_the_folders
   COMMAND ${CMAKE_COMMAND} -DINCLUDE_DIR=${PROJECT_SOURCE_DIR}/include/trailbvh

@@ -63,16 +63,16 @@ TEST(Cli, RaycastMatchesTheLibraryUnderEveryTraversal) {
     const Vec3 d(rng.uniform(-0.3f, 0.3f), rng.uniform(-0.3f, 0.3f), -1.0f);
     const float tmax = i % 10 == 0 ? 1.5f : 1e30f;
     rays.emplace_back(o, d, 0.0f, tmax);
-    csv << o.x() << "," << o.y() << "," << o.z() << "," << d.x() << "," << d.y() << "," << d.z()
-        << ",0," << tmax << "\n";
+    csv << o.x() << "," << o.y() << "," << o.z() << "," << d.x() << "," << d.y() << "," << d.z() << ",0," << tmax
+        << "\n";
   }
   csv.close();
   for (const char* t : {"stack", "short1", "short3", "short8", "trail"}) {
     const fs::path out = dir() / (std::string("out_") + t + ".csv");
     const fs::path stats = dir() / (std::string("stats_") + t + ".json");
-    ASSERT_EQ(run("raycast --mesh " + (dir() / "scene.obj").string() + " --rays " +
-                  (dir() / "rays.csv").string() + " --traversal " + t + " --threads 2 --stats-json " +
-                  stats.string() + " --out " + out.string()), 0)
+    ASSERT_EQ(run("raycast --mesh " + (dir() / "scene.obj").string() + " --rays " + (dir() / "rays.csv").string() +
+                  " --traversal " + t + " --threads 2 --stats-json " + stats.string() + " --out " + out.string()),
+              0)
         << slurp(dir() / "log.txt");
     std::ifstream in(out);
     std::string line;
@@ -118,7 +118,8 @@ TEST(Cli, ErrorsGoToStderrWithNonZeroExit) {
   EXPECT_NE(run("raycast --mesh " + box + " --rays " + (dir() / "header.csv").string() + " --out " + out), 0);
   EXPECT_NE(run("raycast --mesh /no/such.obj --rays " + (dir() / "ok.csv").string() + " --out " + out), 0);
   EXPECT_NE(slurp(dir() / "log.txt").find("/no/such.obj"), std::string::npos);
-  EXPECT_NE(run("raycast --mesh " + box + " --rays " + (dir() / "ok.csv").string() + " --traversal short9 --out " + out), 0);
+  EXPECT_NE(
+      run("raycast --mesh " + box + " --rays " + (dir() / "ok.csv").string() + " --traversal short9 --out " + out), 0);
   EXPECT_EQ(run("raycast --mesh " + box + " --rays " + (dir() / "ok.csv").string() + " --out " + out), 0);
   EXPECT_EQ(slurp(out).substr(0, 17), "ray,prim,t,u,v\n0,");
 }
@@ -172,7 +173,9 @@ TEST(Cli, KnnAndRadiusMatchTheLibrary) {
     const std::string common = " --points " + (dir() / "pts.xyz").string() + " --queries " +
                                (dir() / "q.xyz").string() + " --threads 2 --traversal " + t;
     ASSERT_EQ(run("knn" + common + " -k 7 --stats-json " + (dir() / "s.json").string() + " --out " +
-                  (dir() / "knn.csv").string()), 0) << slurp(dir() / "log.txt");
+                  (dir() / "knn.csv").string()),
+              0)
+        << slurp(dir() / "log.txt");
     std::string header;
     auto rows = read_rows(dir() / "knn.csv", &header);
     EXPECT_EQ(header, "query,rank,index,distance");
@@ -215,7 +218,8 @@ TEST(Cli, ClosestMatchesTheLibrary) {
   write_xyz(qs, dir() / "q.xyz");
   const auto queries = io::load_points(dir() / "q.xyz");
   ASSERT_EQ(run("closest --mesh " + (dir() / "scene.obj").string() + " --queries " + (dir() / "q.xyz").string() +
-                " --max-distance 0.1 --traversal short3 --out " + (dir() / "c.csv").string()), 0)
+                " --max-distance 0.1 --traversal short3 --out " + (dir() / "c.csv").string()),
+            0)
       << slurp(dir() / "log.txt");
   std::string header;
   const auto rows = read_rows(dir() / "c.csv", &header);

@@ -44,9 +44,7 @@ void expect_obj_content(const TriangleMesh& m) {
 
 }  // namespace
 
-TEST(MeshIo, ObjKeepsEveryFaceInFileOrder) {
-  expect_obj_content(io::load_mesh(write_file("soup.obj", kObj)));
-}
+TEST(MeshIo, ObjKeepsEveryFaceInFileOrder) { expect_obj_content(io::load_mesh(write_file("soup.obj", kObj))); }
 
 TEST(MeshIo, OffKeepsEveryFaceInFileOrder) {
   const std::string off =

@@ -125,7 +125,8 @@ TEST(Oracles, KnnAgainstFlannAndCgal) {
 }
 
 TEST(Oracles, RadiusAgainstFlann) {
-  for (PointDistribution d : {PointDistribution::uniform, PointDistribution::clustered, PointDistribution::duplicates}) {
+  for (PointDistribution d :
+       {PointDistribution::uniform, PointDistribution::clustered, PointDistribution::duplicates}) {
     const auto pts = scene::points(d, 50000, 5);
     const PointBvh bvh(pts);
     flann::Matrix<float> data(const_cast<float*>(pts[0].data()), pts.size(), 3, sizeof(Vec3));
@@ -142,8 +143,7 @@ TEST(Oracles, RadiusAgainstFlann) {
       ASSERT_EQ(ours.size(), fi[0].size()) << scene::to_string(d);
       // Same set: sort FLANN's by (distance, index) as ours are.
       std::vector<Neighbor> theirs;
-      for (std::size_t j = 0; j < fi[0].size(); ++j)
-        theirs.push_back({static_cast<std::uint32_t>(fi[0][j]), fd[0][j]});
+      for (std::size_t j = 0; j < fi[0].size(); ++j) theirs.push_back({static_cast<std::uint32_t>(fi[0][j]), fd[0][j]});
       std::sort(theirs.begin(), theirs.end(), nearer);
       ASSERT_EQ(ours, theirs) << scene::to_string(d);
     }

@@ -36,7 +36,7 @@ TEST(Photon, PictureIsBitIdenticalUnderEveryTraversalAndThreadCount) {
   EXPECT_GT(at(ref, 3, 20, 0), at(ref, 3, 20, 1) + 40);
   EXPECT_GT(at(ref, 36, 20, 1), at(ref, 36, 20, 0) + 20);
   const Traversal traversals[] = {Traversal::stack, Traversal::short1, Traversal::short3, Traversal::trail,
-                                   Traversal::trail2};
+                                  Traversal::trail2};
   for (int arity : {2, 4, 8}) {
     for (Traversal t : traversals) {
       if (!applies(t, arity)) continue;

@@ -17,9 +17,9 @@ using scene::PointDistribution;
 
 namespace {
 
-constexpr PointDistribution kAllDistributions[] = {
-    PointDistribution::uniform,    PointDistribution::clustered,  PointDistribution::planar,
-    PointDistribution::collinear,  PointDistribution::duplicates, PointDistribution::far_from_origin};
+constexpr PointDistribution kAllDistributions[] = {PointDistribution::uniform,    PointDistribution::clustered,
+                                                   PointDistribution::planar,     PointDistribution::collinear,
+                                                   PointDistribution::duplicates, PointDistribution::far_from_origin};
 
 using test_util::brute_force_knn;
 
@@ -28,11 +28,10 @@ ClosestPoint brute_closest(const TriangleMesh& m, const Vec3& q) {
   for (std::size_t i = 0; i < m.size(); ++i) {
     const auto& f = m.triangles[i];
     const TrianglePoint c = closest_point_on_triangle(q.cast<double>(), m.vertices[f[0]].cast<double>(),
-                                                      m.vertices[f[1]].cast<double>(),
-                                                      m.vertices[f[2]].cast<double>());
+                                                      m.vertices[f[1]].cast<double>(), m.vertices[f[2]].cast<double>());
     if (c.distance_squared < best.distance_squared) {
-      best = ClosestPoint{static_cast<std::int32_t>(i), c.point.cast<float>(), float(c.u), float(c.v),
-                          c.distance_squared};
+      best =
+          ClosestPoint{static_cast<std::int32_t>(i), c.point.cast<float>(), float(c.u), float(c.v), c.distance_squared};
     }
   }
   return best;
@@ -47,8 +46,13 @@ std::vector<Vec3> make_queries(const std::vector<Vec3>& pts, std::size_t n, std:
   std::vector<Vec3> q;
   for (std::size_t i = 0; i < n; ++i) {
     switch (i % 3) {
-      case 0: q.push_back(pts[rng.below(pts.size())]); break;
-      case 1: q.push_back(pts[rng.below(pts.size())] + 0.01f * b.extent().cwiseProduct(Vec3(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1)))); break;
+      case 0:
+        q.push_back(pts[rng.below(pts.size())]);
+        break;
+      case 1:
+        q.push_back(pts[rng.below(pts.size())] +
+                    0.01f * b.extent().cwiseProduct(Vec3(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1))));
+        break;
       default:
         q.push_back(Vec3(rng.uniform(b.min.x() - pad.x(), b.max.x() + pad.x()),
                          rng.uniform(b.min.y() - pad.y(), b.max.y() + pad.y()),
@@ -123,7 +127,8 @@ TEST(Knn, EveryPolicyMatchesBruteForceOnEveryDistribution) {
     std::vector<std::vector<std::vector<Neighbor>>> expected(qs.size());
     for (std::size_t qi = 0; qi < qs.size(); ++qi) {
       const auto all = brute_force_knn(pts, qs[qi], ks.back());
-      for (std::size_t k : ks) expected[qi].emplace_back(all.begin(), all.begin() + static_cast<std::ptrdiff_t>(std::min(k, all.size())));
+      for (std::size_t k : ks)
+        expected[qi].emplace_back(all.begin(), all.begin() + static_cast<std::ptrdiff_t>(std::min(k, all.size())));
     }
     const std::string name = scene::to_string(d);
     check_knn_policy<FullStackPolicy<2>>(bvh, qs, expected, ks, name + " stack");
@@ -334,7 +339,10 @@ std::vector<Vec3> near_surface(const TriangleMesh& m, std::size_t n, float sprea
   for (std::size_t i = 0; i < n; ++i) {
     const auto& f = m.triangles[rng.below(m.size())];
     float u = rng.uniform(), v = rng.uniform();
-    if (u + v > 1) { u = 1 - u; v = 1 - v; }
+    if (u + v > 1) {
+      u = 1 - u;
+      v = 1 - v;
+    }
     const Vec3 p = (1 - u - v) * m.vertices[f[0]] + u * m.vertices[f[1]] + v * m.vertices[f[2]];
     q.push_back(p + spread * Vec3(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1)));
   }
@@ -348,7 +356,8 @@ TEST(ClosestPoint, TriangleRoutineBeatsEverySample) {
   for (int i = 0; i < 2000; ++i) {
     const Eigen::Vector3d a(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1));
     const Eigen::Vector3d b(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1));
-    const Eigen::Vector3d c = i % 10 == 0 ? Eigen::Vector3d(0.5 * (a + b)) : Eigen::Vector3d(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1));
+    const Eigen::Vector3d c = i % 10 == 0 ? Eigen::Vector3d(0.5 * (a + b))
+                                          : Eigen::Vector3d(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1));
     const Eigen::Vector3d p(rng.uniform(-2, 2), rng.uniform(-2, 2), rng.uniform(-2, 2));
     const TrianglePoint cp = closest_point_on_triangle(p, a, b, c);
     ASSERT_GE(cp.u, -1e-12);
@@ -357,7 +366,10 @@ TEST(ClosestPoint, TriangleRoutineBeatsEverySample) {
     ASSERT_NEAR((cp.point - ((1 - cp.u - cp.v) * a + cp.u * b + cp.v * c)).norm(), 0.0, 1e-9);
     for (int s = 0; s < 200; ++s) {
       double u = rng.uniform(), v = rng.uniform();
-      if (u + v > 1) { u = 1 - u; v = 1 - v; }
+      if (u + v > 1) {
+        u = 1 - u;
+        v = 1 - v;
+      }
       const Eigen::Vector3d x = (1 - u - v) * a + u * b + v * c;
       ASSERT_LE(cp.distance_squared, (p - x).squaredNorm() + 1e-12) << i;
     }
@@ -383,7 +395,8 @@ TEST(ClosestPoint, EveryPolicyMatchesBruteForce) {
           o.traversal = t;
           const ClosestPoint got = bvh->closest_point(qs[i], o);
           ASSERT_EQ(got.prim, ref.prim) << name << " arity " << bvh->arity() << " " << to_string(t) << " query " << i;
-          ASSERT_EQ(got.distance_squared, ref.distance_squared) << name << " arity " << bvh->arity() << " " << to_string(t);
+          ASSERT_EQ(got.distance_squared, ref.distance_squared)
+              << name << " arity " << bvh->arity() << " " << to_string(t);
         }
       FullStackPolicy<2> fs;
       TrailPolicy<2, 0> tr;
@@ -454,7 +467,8 @@ void expect_same_knn(const PointBvh& bvh, const PointBvh& ref, const std::vector
   ASSERT_EQ(bvh.size(), ref.size()) << what;
   EXPECT_EQ(bvh.leaf_points(), ref.leaf_points()) << what;
   for (std::size_t i = 0; i < qs.size(); ++i)
-    for (std::size_t k : {1u, 8u, 40u}) ASSERT_EQ(bvh.knn(qs[i], k), ref.knn(qs[i], k)) << what << " query " << i << " k " << k;
+    for (std::size_t k : {1u, 8u, 40u})
+      ASSERT_EQ(bvh.knn(qs[i], k), ref.knn(qs[i], k)) << what << " query " << i << " k " << k;
 }
 
 // Queries at each of `pts` find that point, at distance 0, as their nearest.
@@ -476,7 +490,8 @@ std::vector<Ray> api_rays(const TriangleMesh& m, std::size_t n, std::uint64_t se
   for (const auto& v : m.vertices) b.extend(v);
   std::vector<Ray> rays;
   for (std::size_t i = 0; i < n; ++i) {
-    const Vec3 o(rng.uniform(b.min.x(), b.max.x()), rng.uniform(b.min.y(), b.max.y()), rng.uniform(b.min.z(), b.max.z()));
+    const Vec3 o(rng.uniform(b.min.x(), b.max.x()), rng.uniform(b.min.y(), b.max.y()),
+                 rng.uniform(b.min.z(), b.max.z()));
     Vec3 d(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1));
     if (d.isZero()) d.x() = 1;
     // Every third ray is short, so that some rays miss and some are not occluded.
@@ -537,9 +552,7 @@ TEST(Api, EigenShapesAndTheThreeByThreeCase) {
 
   // Not symmetric: its rows and its columns are different point sets.
   Eigen::MatrixXf m3(3, 3);
-  m3 << 0, 1, 2,
-        10, 20, 30,
-        -5, 7, 100;
+  m3 << 0, 1, 2, 10, 20, 30, -5, 7, 100;
   std::vector<Vec3> rows, cols;
   for (Eigen::Index i = 0; i < 3; ++i) {
     rows.emplace_back(m3.row(i).transpose());
@@ -644,7 +657,8 @@ TEST(Api, KnnAndRadiusIntoCallerMemoryEqualTheConvenienceForms) {
           const std::size_t n = bvh.knn(qs[i], k, out, ko);
           ASSERT_EQ(n, k) << what;
           const auto expected = brute_force_knn(pts, qs[i], k);
-          ASSERT_TRUE(std::equal(out.begin(), out.begin() + static_cast<std::ptrdiff_t>(n), expected.begin(), expected.end()))
+          ASSERT_TRUE(
+              std::equal(out.begin(), out.begin() + static_cast<std::ptrdiff_t>(n), expected.begin(), expected.end()))
               << what << " query " << i << " k " << k;
           ASSERT_EQ(bvh.knn(qs[i], k, ko), expected) << what;
           for (std::size_t j = n; j < out.size(); ++j) ASSERT_EQ(out[j], garbage) << what << " wrote past n";
@@ -708,7 +722,8 @@ TEST(Api, KnnAndRadiusIntoCallerMemoryEqualTheConvenienceForms) {
           EXPECT_EQ(batch_stats.nodes_visited, single_stats.nodes_visited) << wt;
           EXPECT_EQ(batch_stats.box_tests, single_stats.box_tests) << wt;
           // A wrong output size throws, one too few or one too many.
-          EXPECT_THROW(bvh.knn_batch(qs, k, std::span<Neighbor>(table).first(table.size() - 1), kb), InvalidInput) << wt;
+          EXPECT_THROW(bvh.knn_batch(qs, k, std::span<Neighbor>(table).first(table.size() - 1), kb), InvalidInput)
+              << wt;
           std::vector<Neighbor> longer(table.size() + 1);
           EXPECT_THROW(bvh.knn_batch(qs, k, longer, kb), InvalidInput) << wt;
         }
@@ -722,7 +737,8 @@ TEST(Api, KnnAndRadiusIntoCallerMemoryEqualTheConvenienceForms) {
             const auto expected = brute_force_knn(few, qs[i], k);
             ASSERT_EQ(expected.size(), few.size());
             for (std::size_t j = 0; j < k; ++j)
-              ASSERT_EQ(table[i * k + j], j < expected.size() ? expected[j] : missing_tiny) << wt << " query " << i << " rank " << j;
+              ASSERT_EQ(table[i * k + j], j < expected.size() ? expected[j] : missing_tiny)
+                  << wt << " query " << i << " rank " << j;
             ASSERT_TRUE(std::equal(lists[i].begin(), lists[i].end(), expected.begin(), expected.end())) << wt;
           }
         }
@@ -739,7 +755,8 @@ TEST(Api, KnnAndRadiusIntoCallerMemoryEqualTheConvenienceForms) {
             const auto expected = brute_force_knn(pts, qs[i], k, r * r);
             (expected.size() < k ? short_rows : full_rows) += 1;
             for (std::size_t j = 0; j < k; ++j)
-              ASSERT_EQ(table[i * k + j], j < expected.size() ? expected[j] : missing) << wt << " query " << i << " rank " << j;
+              ASSERT_EQ(table[i * k + j], j < expected.size() ? expected[j] : missing)
+                  << wt << " query " << i << " rank " << j;
             ASSERT_TRUE(std::equal(lists[i].begin(), lists[i].end(), expected.begin(), expected.end())) << wt;
           }
           EXPECT_GT(short_rows, 0u) << "the radius should leave some rows short";
@@ -757,7 +774,8 @@ TEST(Api, KnnAndRadiusIntoCallerMemoryEqualTheConvenienceForms) {
           ASSERT_EQ(fresh.neighbors, lists.neighbors) << wt;
           for (std::size_t i = 0; i < qs.size(); ++i) {
             const auto expected = brute_force_knn(pts, qs[i], pts.size(), r * r);
-            ASSERT_TRUE(std::equal(lists[i].begin(), lists[i].end(), expected.begin(), expected.end())) << wt << " query " << i;
+            ASSERT_TRUE(std::equal(lists[i].begin(), lists[i].end(), expected.begin(), expected.end()))
+                << wt << " query " << i;
           }
           RadiusOptions capped = rb;
           capped.max_count = 4;
@@ -871,12 +889,16 @@ TEST(Api, MeshBatchesIntoSpansEqualTheConvenienceForms) {
         EXPECT_THROW(bvh.intersect_batch(rays, hit_long, ro), InvalidInput) << wt;
         EXPECT_THROW(bvh.intersect_batch(rays, std::span<Hit>(hit_out).first(rays.size() - 1), ro), InvalidInput) << wt;
         EXPECT_THROW(bvh.occluded_batch(rays, occ_long, ro), InvalidInput) << wt;
-        EXPECT_THROW(bvh.occluded_batch(rays, std::span<std::uint8_t>(occ_out).first(rays.size() - 1), ro), InvalidInput) << wt;
+        EXPECT_THROW(bvh.occluded_batch(rays, std::span<std::uint8_t>(occ_out).first(rays.size() - 1), ro),
+                     InvalidInput)
+            << wt;
         ClosestPointOptions co;
         co.threads = threads;
         co.traversal = t;
         EXPECT_THROW(bvh.closest_point_batch(qs, cp_long, co), InvalidInput) << wt;
-        EXPECT_THROW(bvh.closest_point_batch(qs, std::span<ClosestPoint>(cp_out).first(qs.size() - 1), co), InvalidInput) << wt;
+        EXPECT_THROW(bvh.closest_point_batch(qs, std::span<ClosestPoint>(cp_out).first(qs.size() - 1), co),
+                     InvalidInput)
+            << wt;
       }
     }
   }

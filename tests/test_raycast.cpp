@@ -21,8 +21,7 @@ Box mesh_box(const TriangleMesh& m) {
 }
 
 Vec3 random_in(Rng& rng, const Box& b) {
-  return {rng.uniform(b.min.x(), b.max.x()), rng.uniform(b.min.y(), b.max.y()),
-          rng.uniform(b.min.z(), b.max.z())};
+  return {rng.uniform(b.min.x(), b.max.x()), rng.uniform(b.min.y(), b.max.y()), rng.uniform(b.min.z(), b.max.z())};
 }
 
 Vec3 random_dir(Rng& rng) {
@@ -86,8 +85,7 @@ std::vector<NamedScene> scenes() {
 
 template <class Policy>
 void check_policy_on(const NamedScene& sc, const MeshBvh& bvh, const std::vector<Ray>& rays,
-                     const std::vector<Hit>& expected, const std::vector<bool>& expected_any,
-                     const char* label) {
+                     const std::vector<Hit>& expected, const std::vector<bool>& expected_any, const char* label) {
   std::uint64_t visits = 0;
   for (std::size_t i = 0; i < rays.size(); ++i) {
     Policy p;
@@ -249,9 +247,9 @@ TEST(RayCast, IntervalIsHonoured) {
       if (!applies(t, arity)) continue;
       const RayOptions ro{.traversal = t};
       const std::string what = "arity " + std::to_string(arity) + " " + to_string(t);
-      EXPECT_TRUE(bvh.intersect(Ray(o, d, 0.0f, 2.0f), ro)) << what;   // tmax inclusive
+      EXPECT_TRUE(bvh.intersect(Ray(o, d, 0.0f, 2.0f), ro)) << what;  // tmax inclusive
       EXPECT_FALSE(bvh.intersect(Ray(o, d, 0.0f, 1.99f), ro)) << what;
-      EXPECT_TRUE(bvh.intersect(Ray(o, d, 2.0f, 5.0f), ro)) << what;   // tmin inclusive
+      EXPECT_TRUE(bvh.intersect(Ray(o, d, 2.0f, 5.0f), ro)) << what;  // tmin inclusive
       EXPECT_FALSE(bvh.intersect(Ray(o, d, 2.01f, 5.0f), ro)) << what;
       EXPECT_FALSE(bvh.intersect(Ray(o, -d), ro)) << what;
       EXPECT_TRUE(bvh.occluded(Ray(o, d, 0.0f, 3.0f), ro)) << what;

@@ -48,7 +48,8 @@ void check_lanes(std::uint64_t seed) {
     alignas(32) float a[N], b[N];
     ray_box_entries<N>(r, n.lo, n.hi, a);
     ray_box_entries_portable<N>(r, n.lo, n.hi, b);
-    for (int s = 0; s < N; ++s) ASSERT_TRUE(same_bits(a[s], b[s])) << "ray lane " << s << ": " << a[s] << " vs " << b[s];
+    for (int s = 0; s < N; ++s)
+      ASSERT_TRUE(same_bits(a[s], b[s])) << "ray lane " << s << ": " << a[s] << " vs " << b[s];
     point_box_distances<N>(o, n.lo, n.hi, a);
     point_box_distances_portable<N>(o, n.lo, n.hi, b);
     for (int s = 0; s < N; ++s) ASSERT_TRUE(same_bits(a[s], b[s])) << "point lane " << s;
@@ -174,7 +175,8 @@ std::vector<Ray> some_rays(const TriangleMesh& m, std::uint64_t seed, int n) {
   for (const auto& v : m.vertices) b.extend(v);
   std::vector<Ray> rays;
   for (int i = 0; i < n; ++i) {
-    const Vec3 o(rng.uniform(b.min.x(), b.max.x()), rng.uniform(b.min.y(), b.max.y()), rng.uniform(b.min.z(), b.max.z()));
+    const Vec3 o(rng.uniform(b.min.x(), b.max.x()), rng.uniform(b.min.y(), b.max.y()),
+                 rng.uniform(b.min.z(), b.max.z()));
     Vec3 d(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1));
     if (i % 5 == 0) d = Vec3::Zero(), d[static_cast<int>(rng.below(3))] = 1.0f;
     if (d.isZero()) d.x() = 1;
@@ -240,7 +242,8 @@ TEST(Wide, MatrixOnMeshes) {
   const auto rays = some_rays(m, 4, 300);
   Rng rng(5);
   std::vector<Vec3> qs;
-  for (int i = 0; i < 100; ++i) qs.emplace_back(rng.uniform(-1.1f, 1.1f), rng.uniform(-1.1f, 1.1f), rng.uniform(-1.1f, 1.1f));
+  for (int i = 0; i < 100; ++i)
+    qs.emplace_back(rng.uniform(-1.1f, 1.1f), rng.uniform(-1.1f, 1.1f), rng.uniform(-1.1f, 1.1f));
   mesh_matrix<2>(m, rays, qs);
   mesh_matrix<4>(m, rays, qs);
   mesh_matrix<8>(m, rays, qs);

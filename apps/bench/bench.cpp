@@ -110,7 +110,8 @@ std::vector<Vec3> near_surface_queries(const TriangleMesh& m, std::size_t n, std
     float u = rng.uniform(), v = rng.uniform();
     if (u + v > 1) u = 1 - u, v = 1 - v;
     const Vec3 p = (1 - u - v) * m.vertices[f[0]] + u * m.vertices[f[1]] + v * m.vertices[f[2]];
-    q.push_back(p + spread * rng.uniform() * Vec3(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1)).normalized());
+    q.push_back(p +
+                spread * rng.uniform() * Vec3(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1)).normalized());
   }
   return q;
 }

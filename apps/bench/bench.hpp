@@ -16,7 +16,7 @@ struct Options {
   bool quick = false;
   int threads = 0;
   int repeats = 3;
-  int width = 1024, height = 1024;           ///< primary rays of the overvisit table
+  int width = 1024, height = 1024;            ///< primary rays of the overvisit table
   int speed_width = 512, speed_height = 512;  ///< primary rays of the speed table
   std::size_t secondary_stride = 4;           ///< secondary rays from every 4th primary hit
   std::size_t points = 1000000, queries = 100000;

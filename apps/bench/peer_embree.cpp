@@ -34,7 +34,8 @@ struct EmbreeScene {
       auto* ix = static_cast<unsigned*>(rtcSetNewGeometryBuffer(g, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3,
                                                                 3 * sizeof(unsigned), m.triangles.size()));
       for (std::size_t i = 0; i < m.triangles.size(); ++i)
-        for (int a = 0; a < 3; ++a) ix[3 * i + static_cast<std::size_t>(a)] = m.triangles[i][static_cast<std::size_t>(a)];
+        for (int a = 0; a < 3; ++a)
+          ix[3 * i + static_cast<std::size_t>(a)] = m.triangles[i][static_cast<std::size_t>(a)];
       rtcCommitGeometry(g);
       rtcAttachGeometry(scene, g);
       rtcReleaseGeometry(g);
@@ -52,9 +53,9 @@ struct Closest {
 bool closest_callback(RTCPointQueryFunctionArguments* args) {
   auto* c = static_cast<Closest*>(args->userPtr);
   const auto& f = c->mesh->triangles[args->primID];
-  const TrianglePoint p = closest_point_on_triangle(c->q, c->mesh->vertices[f[0]].cast<double>(),
-                                                    c->mesh->vertices[f[1]].cast<double>(),
-                                                    c->mesh->vertices[f[2]].cast<double>());
+  const TrianglePoint p =
+      closest_point_on_triangle(c->q, c->mesh->vertices[f[0]].cast<double>(), c->mesh->vertices[f[1]].cast<double>(),
+                                c->mesh->vertices[f[2]].cast<double>());
   if (p.distance_squared < c->best) {
     c->best = p.distance_squared;
     args->query->radius = static_cast<float>(std::sqrt(p.distance_squared)) * (1.0f + 1e-6f);

@@ -30,7 +30,8 @@ std::unique_ptr<PointPeer> make_flann() {
     flann::Matrix<float> query(const_cast<float*>(q.data()), 1, 3);
     flann::Matrix<std::size_t> mi(idx.data(), 1, k);
     flann::Matrix<float> md(d2.data(), 1, k);
-    const int found = s->index->knnSearch(query, mi, md, k, flann::SearchParams(flann::FLANN_CHECKS_UNLIMITED, 0.0f, true));
+    const int found =
+        s->index->knnSearch(query, mi, md, k, flann::SearchParams(flann::FLANN_CHECKS_UNLIMITED, 0.0f, true));
     d2.resize(static_cast<std::size_t>(std::max(found, 0)));
   };
   p->radius = [s](const Vec3& q, float r, std::vector<float>& d2) {

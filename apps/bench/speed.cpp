@@ -111,9 +111,12 @@ void speed_rows(Table& t, const std::string& data, const std::string& query, con
 bool close_d2(double a, double b) { return std::abs(a - b) <= 1e-5 * std::max(std::abs(b), 1e-12) + 1e-12; }
 
 Table ray_speed(const Options& o, const std::vector<MeshScene>& scenes, bool& mismatch) {
-  Table t{"Ray casting speed (closest hit, any hit) against Embree", "rays_speed",
+  Table t{"Ray casting speed (closest hit, any hit) against Embree",
+          "rays_speed",
           {"scene", "query", "library", "1 thread", "all threads", "build ms", "best trailbvh / peer (1 thread)",
-           "best trailbvh / peer (all)"}, {}, ""};
+           "best trailbvh / peer (all)"},
+          {},
+          ""};
   auto peers = ray_peers();
   for (const auto& s : scenes) {
     const auto rays = primary_rays(s, o.speed_width, o.speed_height);
@@ -133,8 +136,10 @@ Table ray_speed(const Options& o, const std::vector<MeshScene>& scenes, bool& mi
       Speeds h{c.name(), 0, 0, build}, a{c.name(), 0, 0, -1};
       const RayOptions ro{.traversal = c.traversal};
       for (int threads : {1, o.threads}) {
-        (threads == 1 ? h.one : h.all) = throughput(o, rays.size(), threads, [&](std::size_t i) { (void)bvh->intersect(rays[i], ro); });
-        (threads == 1 ? a.one : a.all) = throughput(o, secondary.size(), threads, [&](std::size_t i) { (void)bvh->occluded(secondary[i], ro); });
+        (threads == 1 ? h.one : h.all) =
+            throughput(o, rays.size(), threads, [&](std::size_t i) { (void)bvh->intersect(rays[i], ro); });
+        (threads == 1 ? a.one : a.all) =
+            throughput(o, secondary.size(), threads, [&](std::size_t i) { (void)bvh->occluded(secondary[i], ro); });
       }
       hit_ours.push_back(h);
       any_ours.push_back(a);
@@ -165,7 +170,8 @@ Table ray_speed(const Options& o, const std::vector<MeshScene>& scenes, bool& mi
           float tt;
           p->intersect(rays[i], prim, tt);
         });
-        (threads == 1 ? a.one : a.all) = throughput(o, secondary.size(), threads, [&](std::size_t i) { (void)p->occluded(secondary[i]); });
+        (threads == 1 ? a.one : a.all) =
+            throughput(o, secondary.size(), threads, [&](std::size_t i) { (void)p->occluded(secondary[i]); });
       }
       hit_peers.push_back(h);
       any_peers.push_back(a);
@@ -173,16 +179,21 @@ Table ray_speed(const Options& o, const std::vector<MeshScene>& scenes, bool& mi
     speed_rows(t, s.name, "closest hit (primary)", hit_ours, hit_peers, "Mrays/s", 1e6);
     speed_rows(t, s.name, "any hit (secondary)", any_ours, any_peers, "Mrays/s", 1e6);
   }
-  t.note = fmt::format("{}x{} primary rays and one diffuse secondary ray per hit (any hit). Build times: "
-                       "trailbvh's binned SAH (and collapse) on all threads; Embree HIGH quality, robust, its own "
-                       "threads. Ratios above 1: trailbvh faster.", o.speed_width, o.speed_height);
+  t.note = fmt::format(
+      "{}x{} primary rays and one diffuse secondary ray per hit (any hit). Build times: "
+      "trailbvh's binned SAH (and collapse) on all threads; Embree HIGH quality, robust, its own "
+      "threads. Ratios above 1: trailbvh faster.",
+      o.speed_width, o.speed_height);
   return t;
 }
 
 Table closest_speed(const Options& o, const std::vector<MeshScene>& scenes, bool& mismatch) {
-  Table t{"Closest point speed", "closest_speed",
+  Table t{"Closest point speed",
+          "closest_speed",
           {"scene", "query", "library", "1 thread", "all threads", "build ms", "best trailbvh / peer (1 thread)",
-           "best trailbvh / peer (all)"}, {}, ""};
+           "best trailbvh / peer (all)"},
+          {},
+          ""};
   auto peers = closest_point_peers();
   const std::size_t nq = o.quick ? 20000 : 100000;
   for (const auto& s : scenes) {
@@ -201,7 +212,8 @@ Table closest_speed(const Options& o, const std::vector<MeshScene>& scenes, bool
         for (const auto& q : qs) reference.push_back(bvh->closest_point(q, co).distance_squared);
       Speeds sp{c.name(), 0, 0, build};
       for (int threads : {1, o.threads})
-        (threads == 1 ? sp.one : sp.all) = throughput(o, qs.size(), threads, [&](std::size_t i) { (void)bvh->closest_point(qs[i], co); });
+        (threads == 1 ? sp.one : sp.all) =
+            throughput(o, qs.size(), threads, [&](std::size_t i) { (void)bvh->closest_point(qs[i], co); });
       ours.push_back(sp);
     }
     std::vector<Speeds> theirs;
@@ -212,7 +224,8 @@ Table closest_speed(const Options& o, const std::vector<MeshScene>& scenes, bool
       for (std::size_t i = 0; i < qs.size(); ++i) {
         const double d2 = p->distance_squared(qs[i]);
         if (!close_d2(d2, reference[i]) && bad++ < 5)
-          std::cerr << fmt::format("MISMATCH {} closest point {}: trailbvh {} / {} {}\n", s.name, i, reference[i], p->name, d2);
+          std::cerr << fmt::format("MISMATCH {} closest point {}: trailbvh {} / {} {}\n", s.name, i, reference[i],
+                                   p->name, d2);
       }
       if (bad) {
         std::cerr << fmt::format("MISMATCH {}: {} closest points differ from {}\n", s.name, bad, p->name);
@@ -220,20 +233,26 @@ Table closest_speed(const Options& o, const std::vector<MeshScene>& scenes, bool
       }
       Speeds sp{p->name, 0, 0, build};
       for (int threads : {1, o.threads})
-        (threads == 1 ? sp.one : sp.all) = throughput(o, qs.size(), threads, [&](std::size_t i) { (void)p->distance_squared(qs[i]); });
+        (threads == 1 ? sp.one : sp.all) =
+            throughput(o, qs.size(), threads, [&](std::size_t i) { (void)p->distance_squared(qs[i]); });
       theirs.push_back(sp);
     }
     speed_rows(t, s.name, "closest point", ours, theirs, "Mq/s", 1e6);
   }
-  t.note = fmt::format("{} queries near the surface per scene. Every library computes the point on a triangle "
-                       "with trailbvh's double-precision routine, so the comparison is of the traversal.", nq);
+  t.note = fmt::format(
+      "{} queries near the surface per scene. Every library computes the point on a triangle "
+      "with trailbvh's double-precision routine, so the comparison is of the traversal.",
+      nq);
   return t;
 }
 
 Table point_speed(const Options& o, const std::vector<PointSet>& sets, bool& mismatch) {
-  Table t{"kNN and radius search speed", "points_speed",
+  Table t{"kNN and radius search speed",
+          "points_speed",
           {"data", "query", "library", "1 thread", "all threads", "build ms", "best trailbvh / peer (1 thread)",
-           "best trailbvh / peer (all)"}, {}, ""};
+           "best trailbvh / peer (all)"},
+          {},
+          ""};
   auto peers = point_peers();
   for (const auto& set : sets) {
     std::vector<std::unique_ptr<PointBvh>> trees;
@@ -251,7 +270,8 @@ Table point_speed(const Options& o, const std::vector<PointSet>& sets, bool& mis
     const auto& qs = set.queries;
     // Radius giving about 30 neighbours: the median 30th-neighbour distance.
     std::vector<float> d30;
-    for (std::size_t i = 0; i < std::min<std::size_t>(qs.size(), 1000); ++i) d30.push_back(tree_of(2).knn(qs[i], 30).back().distance());
+    for (std::size_t i = 0; i < std::min<std::size_t>(qs.size(), 1000); ++i)
+      d30.push_back(tree_of(2).knn(qs[i], 30).back().distance());
     std::nth_element(d30.begin(), d30.begin() + static_cast<std::ptrdiff_t>(d30.size() / 2), d30.end());
     const float r = d30[d30.size() / 2];
     struct Query {
@@ -291,11 +311,15 @@ Table point_speed(const Options& o, const std::vector<PointSet>& sets, bool& mis
         std::vector<float> d2;
         for (std::size_t i = 0; i < qs.size(); i += 7) {
           const auto mine = q.k ? tree_of(2).knn(qs[i], q.k) : tree_of(2).radius(qs[i], r);
-          if (q.k) p->knn(qs[i], q.k, d2); else p->radius(qs[i], r, d2);
+          if (q.k)
+            p->knn(qs[i], q.k, d2);
+          else
+            p->radius(qs[i], r, d2);
           bool same = d2.size() == mine.size();
           for (std::size_t j = 0; same && j < d2.size(); ++j) same = close_d2(d2[j], mine[j].distance_squared);
           if (!same && bad++ < 5)
-            std::cerr << fmt::format("MISMATCH {} {} query {}: {} neighbours / {} {}\n", set.name, q.name, i, mine.size(), p->name, d2.size());
+            std::cerr << fmt::format("MISMATCH {} {} query {}: {} neighbours / {} {}\n", set.name, q.name, i,
+                                     mine.size(), p->name, d2.size());
         }
         if (bad) {
           std::cerr << fmt::format("MISMATCH {} {}: {} queries differ from {}\n", set.name, q.name, bad, p->name);
@@ -305,15 +329,19 @@ Table point_speed(const Options& o, const std::vector<PointSet>& sets, bool& mis
         for (int threads : {1, o.threads})
           (threads == 1 ? sp.one : sp.all) = throughput(o, qs.size(), threads, [&](std::size_t i) {
             thread_local std::vector<float> out;
-            if (q.k) p->knn(qs[i], q.k, out); else p->radius(qs[i], r, out);
+            if (q.k)
+              p->knn(qs[i], q.k, out);
+            else
+              p->radius(qs[i], r, out);
           });
         theirs.push_back(sp);
       }
       speed_rows(t, set.name, q.name, ours, theirs, "Mq/s", 1e6);
     }
   }
-  t.note = "Queries as in the overvisit table. Answers of every peer are compared with trailbvh's on every 7th "
-           "query (squared distances, relative 1e-5).";
+  t.note =
+      "Queries as in the overvisit table. Answers of every peer are compared with trailbvh's on every 7th "
+      "query (squared distances, relative 1e-5).";
   return t;
 }
 

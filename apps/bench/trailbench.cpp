@@ -48,16 +48,17 @@ struct Counted {
 void add_row(Table& table, std::vector<std::string> head, tb::Traversal t, int arity, const tb::TraversalStats& s,
              const tb::TraversalStats& full) {
   const double q = static_cast<double>(std::max<std::uint64_t>(s.queries, 1));
-  head.insert(head.end(), {std::to_string(arity), tb::to_string(t),
-                           fmt_num(static_cast<double>(s.nodes_visited) / q, 2),
-                           fmt_num(static_cast<double>(s.nodes_visited) / static_cast<double>(std::max<std::uint64_t>(full.nodes_visited, 1))),
-                           fmt_num(static_cast<double>(s.box_tests) / q, 2), fmt_num(static_cast<double>(s.prim_tests) / q, 2),
-                           fmt_num(static_cast<double>(s.restarts) / q), std::to_string(tb::traversal_state_bytes(t, arity))});
+  head.insert(head.end(),
+              {std::to_string(arity), tb::to_string(t), fmt_num(static_cast<double>(s.nodes_visited) / q, 2),
+               fmt_num(static_cast<double>(s.nodes_visited) /
+                       static_cast<double>(std::max<std::uint64_t>(full.nodes_visited, 1))),
+               fmt_num(static_cast<double>(s.box_tests) / q, 2), fmt_num(static_cast<double>(s.prim_tests) / q, 2),
+               fmt_num(static_cast<double>(s.restarts) / q), std::to_string(tb::traversal_state_bytes(t, arity))});
   table.add(std::move(head));
 }
 
-const std::vector<std::string> kCountHeader = {"arity", "traversal", "nodes/query", "overvisit", "box tests/query",
-                                               "prim tests/query", "restarts/query", "state bytes"};
+const std::vector<std::string> kCountHeader = {"arity",           "traversal",        "nodes/query",    "overvisit",
+                                               "box tests/query", "prim tests/query", "restarts/query", "state bytes"};
 
 std::vector<std::string> with(std::vector<std::string> a, const std::vector<std::string>& b) {
   a.insert(a.end(), b.begin(), b.end());
@@ -66,8 +67,8 @@ std::vector<std::string> with(std::vector<std::string> a, const std::vector<std:
 
 // ---- 1: rays --------------------------------------------------------------------------------
 Table ray_overvisit(const Options& o, const std::vector<MeshScene>& scenes) {
-  Table t{"Overvisit of ray casting (the paper's table)", "rays_overvisit",
-          with({"scene", "rays"}, kCountHeader), {}, ""};
+  Table t{
+      "Overvisit of ray casting (the paper's table)", "rays_overvisit", with({"scene", "rays"}, kCountHeader), {}, ""};
   for (const auto& s : scenes) {
     const auto primary = primary_rays(s, o.width, o.height);
     for (int arity : {2, 4, 8}) {
@@ -92,10 +93,11 @@ Table ray_overvisit(const Options& o, const std::vector<MeshScene>& scenes) {
       }
     }
   }
-  t.note = fmt::format("{}x{} primary rays per scene (pinhole, 60 degrees vertical; cameras in "
-                       "apps/bench/bench.cpp); one diffuse (cosine) secondary ray from every {}th primary hit. "
-                       "Overvisit = nodes visited / nodes visited by the full stack, same rays. Counts are exact.",
-                       o.width, o.height, o.secondary_stride);
+  t.note = fmt::format(
+      "{}x{} primary rays per scene (pinhole, 60 degrees vertical; cameras in "
+      "apps/bench/bench.cpp); one diffuse (cosine) secondary ray from every {}th primary hit. "
+      "Overvisit = nodes visited / nodes visited by the full stack, same rays. Counts are exact.",
+      o.width, o.height, o.secondary_stride);
   return t;
 }
 
@@ -120,15 +122,19 @@ std::vector<PointSet> point_sets(const Options& o) {
     PointSet s{"isprs_csite1_scan", std::move(pts), {}};
     tb::Rng rng(3);
     for (std::size_t i = 0; i < nq; ++i)
-      s.queries.push_back(s.points[rng.below(s.points.size())] + tb::Vec3(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1)));
+      s.queries.push_back(s.points[rng.below(s.points.size())] +
+                          tb::Vec3(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1)));
     sets.push_back(std::move(s));
   }
   return sets;
 }
 
 Table point_overvisit(const Options& o, const std::vector<MeshScene>& scenes, const std::vector<PointSet>& sets) {
-  Table t{"Overvisit of point queries (closest point, kNN)", "points_overvisit",
-          with({"data", "query"}, kCountHeader), {}, ""};
+  Table t{"Overvisit of point queries (closest point, kNN)",
+          "points_overvisit",
+          with({"data", "query"}, kCountHeader),
+          {},
+          ""};
   const std::size_t nq = o.quick ? 2000 : 20000;
   for (const auto& s : scenes) {
     const auto qs = near_surface_queries(s.mesh, nq, 7);
@@ -157,7 +163,8 @@ Table point_overvisit(const Options& o, const std::vector<MeshScene>& scenes, co
     }
   }
   for (const auto& set : sets) {
-    const std::vector<tb::Vec3> qs(set.queries.begin(), set.queries.begin() + static_cast<std::ptrdiff_t>(std::min(nq, set.queries.size())));
+    const std::vector<tb::Vec3> qs(set.queries.begin(),
+                                   set.queries.begin() + static_cast<std::ptrdiff_t>(std::min(nq, set.queries.size())));
     for (int arity : {2, 4, 8}) {
       tb::BuildOptions b = tb::PointBvh::default_build_options();
       b.arity = arity;
@@ -186,12 +193,13 @@ Table point_overvisit(const Options& o, const std::vector<MeshScene>& scenes, co
       }
     }
   }
-  t.note = fmt::format("{} queries per row: closest point to points near the surface (within 1 % of the box "
-                       "diagonal); kNN from uniform points in the unit cube (scan: near scan points). Point "
-                       "trees: filled leaves of up to {} points; meshes: leaves of up to {} triangles. State "
-                       "bytes: what a query keeps for traversal (the full stack's reserved array, or trail "
-                       "registers plus the short stack).", nq, tb::PointBvh::default_build_options().max_leaf_size,
-                       tb::BuildOptions{}.max_leaf_size);
+  t.note = fmt::format(
+      "{} queries per row: closest point to points near the surface (within 1 % of the box "
+      "diagonal); kNN from uniform points in the unit cube (scan: near scan points). Point "
+      "trees: filled leaves of up to {} points; meshes: leaves of up to {} triangles. State "
+      "bytes: what a query keeps for traversal (the full stack's reserved array, or trail "
+      "registers plus the short stack).",
+      nq, tb::PointBvh::default_build_options().max_leaf_size, tb::BuildOptions{}.max_leaf_size);
   return t;
 }
 
@@ -213,7 +221,8 @@ std::string machine() {
 
 // Overvisit against short-stack size (0 = stackless trail), one line per data set and query kind,
 // arity 2; drawn with gnuplot when it is installed.
-void plot_overvisit(const Table& t, const std::filesystem::path& dir, const std::string& stem, const std::string& title) {
+void plot_overvisit(const Table& t, const std::filesystem::path& dir, const std::string& stem,
+                    const std::string& title) {
   std::map<std::string, std::map<int, double>> lines;
   for (const auto& r : t.rows) {
     if (r[2] != "2") continue;
@@ -227,7 +236,8 @@ void plot_overvisit(const Table& t, const std::filesystem::path& dir, const std:
   for (const auto& [name, pts] : lines) {
     for (const auto& [x, y] : pts) dat << x << " " << y << "\n";
     dat << "\n\n";
-    plot += fmt::format("{}'{}.dat' index {} with linespoints title '{}'", plot.empty() ? "" : ", ", stem, block++, name);
+    plot +=
+        fmt::format("{}'{}.dat' index {} with linespoints title '{}'", plot.empty() ? "" : ", ", stem, block++, name);
   }
   dat.close();
   std::ofstream gp(dir / (stem + ".gp"));
@@ -300,7 +310,8 @@ int main(int argc, char** argv) {
     std::vector<Table> tables;
     if (sections.find("rays") != std::string::npos) tables.push_back(ray_overvisit(o, scenes));
     std::vector<PointSet> sets;
-    if (sections.find("points") != std::string::npos || sections.find("speed") != std::string::npos) sets = point_sets(o);
+    if (sections.find("points") != std::string::npos || sections.find("speed") != std::string::npos)
+      sets = point_sets(o);
     if (sections.find("points") != std::string::npos) tables.push_back(point_overvisit(o, scenes, sets));
     bool mismatch = false;
     if (sections.find("speed") != std::string::npos) {

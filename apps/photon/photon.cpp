@@ -105,7 +105,8 @@ void Options::validate() const {
   if (light_samples < 0) throw InvalidInput("light samples must be >= 0");
   if (max_bounces < 1) throw InvalidInput("max bounces must be >= 1");
   if (threads < 0) throw InvalidInput("threads must be >= 0 (0: all cores)");
-  if (arity != 2 && arity != 4 && arity != 8) throw InvalidInput("arity must be 2, 4 or 8 (got " + std::to_string(arity) + ")");
+  if (arity != 2 && arity != 4 && arity != 8)
+    throw InvalidInput("arity must be 2, 4 or 8 (got " + std::to_string(arity) + ")");
   if (!applies(traversal, arity)) throw InvalidInput("traversal trail2 (the 2-bit trail) applies to arity 2 only");
   if (!(exposure > 0.0f) || !std::isfinite(exposure)) throw InvalidInput("exposure must be a positive number");
 }
@@ -119,10 +120,10 @@ double QueryReport::restarts_per_query() const {
 
 Scene cornell_box() {
   Scene s;
-  s.materials = {{Vec3(0.73f, 0.73f, 0.73f), Vec3::Zero()},   // white
-                 {Vec3(0.63f, 0.065f, 0.05f), Vec3::Zero()},  // red
-                 {Vec3(0.14f, 0.45f, 0.091f), Vec3::Zero()},  // green
-                 {Vec3::Zero(), Vec3::Zero()}};               // light (emission set below)
+  s.materials = {{Vec3(0.73f, 0.73f, 0.73f), Vec3::Zero()},      // white
+                 {Vec3(0.63f, 0.065f, 0.05f), Vec3::Zero()},     // red
+                 {Vec3(0.14f, 0.45f, 0.091f), Vec3::Zero()},     // green
+                 {Vec3::Zero(), Vec3::Zero()}};                  // light (emission set below)
   add_quad(s, Vec3(0, 0, 1), Vec3(1, 0, 0), Vec3(0, 0, -1), 0);  // floor
   add_quad(s, Vec3(0, 1, 0), Vec3(1, 0, 0), Vec3(0, 0, 1), 0);   // ceiling
   add_quad(s, Vec3(0, 0, 0), Vec3(1, 0, 0), Vec3(0, 1, 0), 0);   // back wall
@@ -189,8 +190,9 @@ std::vector<Photon> trace_photons(const Scene& scene, const MeshBvh& bvh, const 
       const bool sample = i % kSampleEvery == 0;
       for (int bounce = 0; bounce < o.max_bounces; ++bounce) {
         const Ray ray(pos, dir);
-        const Hit h = counted(qr, sample, o.traversal,
-                              [&](Traversal t, TraversalStats* s) { return bvh.intersect(ray, {.traversal = t, .stats = s}); });
+        const Hit h = counted(qr, sample, o.traversal, [&](Traversal t, TraversalStats* s) {
+          return bvh.intersect(ray, {.traversal = t, .stats = s});
+        });
         if (!h) break;
         const Material& m = scene.materials[scene.material[static_cast<std::size_t>(h.prim)]];
         if (m.emission.squaredNorm() > 0.0f) break;  // absorbed by the light
@@ -298,8 +300,9 @@ Image render(const Scene& scene, const Options& o, Report& report, const Progres
       const int px = static_cast<int>(p % static_cast<std::size_t>(o.width));
       const int py = static_cast<int>(p / static_cast<std::size_t>(o.width));
       const Ray ray = camera.ray(px, py);
-      const Hit h = counted(w.closest, sample, o.traversal,
-                            [&](Traversal tr, TraversalStats* s) { return bvh.intersect(ray, {.traversal = tr, .stats = s}); });
+      const Hit h = counted(w.closest, sample, o.traversal, [&](Traversal tr, TraversalStats* s) {
+        return bvh.intersect(ray, {.traversal = tr, .stats = s});
+      });
       Vec3 color = Vec3::Zero();
       if (h) {
         const Material& m = scene.materials[scene.material[static_cast<std::size_t>(h.prim)]];
@@ -311,8 +314,9 @@ Image render(const Scene& scene, const Options& o, Report& report, const Progres
           Rng rng = stream_rng(o.seed, 2, p);
           Vec3 direct = Vec3::Zero();
           for (int s = 0; s < o.light_samples; ++s) {
-            const Vec3 y = scene.area ? Vec3(scene.light_corner + rng.uniform() * scene.light_u + rng.uniform() * scene.light_v)
-                                      : scene.light_position;
+            const Vec3 y =
+                scene.area ? Vec3(scene.light_corner + rng.uniform() * scene.light_u + rng.uniform() * scene.light_v)
+                           : scene.light_position;
             const Vec3 to = y - x;
             const float d2 = to.squaredNorm(), d = std::sqrt(d2);
             if (!(d > eps)) continue;
@@ -320,8 +324,9 @@ Image render(const Scene& scene, const Options& o, Report& report, const Progres
             const float cx = n.dot(l), cy = scene.area ? -light_n.dot(l) : 1.0f;
             if (cx <= 0.0f || cy <= 0.0f) continue;
             const Ray shadow(x + eps * n, l, 0.0f, d - 2.0f * eps);
-            const bool blocked = counted(w.any, sample && s == 0, o.traversal,
-                                         [&](Traversal tr, TraversalStats* st) { return bvh.occluded(shadow, {.traversal = tr, .stats = st}); });
+            const bool blocked = counted(w.any, sample && s == 0, o.traversal, [&](Traversal tr, TraversalStats* st) {
+              return bvh.occluded(shadow, {.traversal = tr, .stats = st});
+            });
             if (blocked) continue;
             direct += scene.area ? Vec3(light_le * (light_area * cx * cy / d2)) : Vec3(intensity * (cx / d2));
           }

@@ -15,7 +15,7 @@ namespace trailbvh::photon {
 
 struct Material {
   Vec3 albedo = Vec3::Constant(0.7f);  ///< diffuse reflectance per channel, in [0, 1)
-  Vec3 emission = Vec3::Zero();         ///< radiance emitted (the area light)
+  Vec3 emission = Vec3::Zero();        ///< radiance emitted (the area light)
 };
 
 /// A scene: triangles with a material each, one light, one camera.
@@ -47,11 +47,11 @@ struct Options {
   int light_samples = 16;  ///< shadow rays per pixel
   int max_bounces = 16;    ///< photon path length cap (Russian roulette ends most paths earlier)
   Traversal traversal = kDefaultTraversal;
-  int arity = 4;           ///< children per node of both trees: 2, 4 or 8 (4: the fastest for kNN, near it for rays)
+  int arity = 4;  ///< children per node of both trees: 2, 4 or 8 (4: the fastest for kNN, near it for rays)
   int threads = 0;
   std::uint64_t seed = 1;
   float exposure = 1.0f;
-  void validate() const;   ///< throws InvalidInput naming the bad option
+  void validate() const;  ///< throws InvalidInput naming the bad option
 };
 
 /// A stored photon: where it landed, the direction it came from (travel direction) and its flux.
@@ -69,8 +69,7 @@ struct QueryReport {
 };
 
 struct Report {
-  double build_seconds = 0, trace_seconds = 0, photon_build_seconds = 0, render_seconds = 0,
-         total_seconds = 0;
+  double build_seconds = 0, trace_seconds = 0, photon_build_seconds = 0, render_seconds = 0, total_seconds = 0;
   std::size_t photons_stored = 0;
   QueryReport closest_hit, any_hit, knn;
   std::size_t state_bytes = 0;  ///< traversal state of one query under the chosen policy
@@ -90,13 +89,12 @@ std::vector<Photon> trace_photons(const Scene& scene, const MeshBvh& bvh, const 
 
 /// Irradiance at x (normal n, facing the side photons must arrive from) from the k nearest
 /// photons, with the normalised Epanechnikov kernel (2 / pi) (1 - d^2 / r^2) / r^2.
-Vec3 estimate_irradiance(const PointBvh& map, const std::vector<Photon>& photons, const Vec3& x,
-                         const Vec3& n, std::size_t k, Traversal traversal, TraversalStats* stats = nullptr);
+Vec3 estimate_irradiance(const PointBvh& map, const std::vector<Photon>& photons, const Vec3& x, const Vec3& n,
+                         std::size_t k, Traversal traversal, TraversalStats* stats = nullptr);
 /// The same with the neighbours found into `scratch` (at least min(k, map.size()) entries):
 /// allocates nothing.
-Vec3 estimate_irradiance(const PointBvh& map, const std::vector<Photon>& photons, const Vec3& x,
-                         const Vec3& n, std::size_t k, Traversal traversal, TraversalStats* stats,
-                         std::span<Neighbor> scratch);
+Vec3 estimate_irradiance(const PointBvh& map, const std::vector<Photon>& photons, const Vec3& x, const Vec3& n,
+                         std::size_t k, Traversal traversal, TraversalStats* stats, std::span<Neighbor> scratch);
 
 /// The whole job: build, trace, estimate, render.
 Image render(const Scene& scene, const Options& o, Report& report, const ProgressFn& progress = {});

@@ -107,8 +107,8 @@ class MeshBvh : public IndexTrees {
     return v.found();
   }
   template <class Tree, class Policy, class Observer>
-  ClosestPoint closest_point_on(const Tree& tree, const Vec3& q, const ClosestPointOptions& options,
-                                Policy& policy, Observer& obs) const {
+  ClosestPoint closest_point_on(const Tree& tree, const Vec3& q, const ClosestPointOptions& options, Policy& policy,
+                                Observer& obs) const {
     ClosestPointVisitor v(q, options.max_distance * options.max_distance, tris_.data(), bvh().prim_index.data());
     traverse(tree, v, policy, obs);
     return v.result();

@@ -47,7 +47,7 @@ struct KnnOptions {
 
 /// Radius search (PointBvh::radius, PointBvh::radius_batch). The radius itself is an argument.
 struct RadiusOptions {
-  std::size_t max_count = 0;  ///< 0: every point within r; else only the nearest max_count
+  std::size_t max_count = 0;                ///< 0: every point within r; else only the nearest max_count
   Traversal traversal = kDefaultTraversal;  ///< how the tree is walked; every choice gives the same answer
   TraversalStats* stats = nullptr;          ///< added to when given (batch calls: summed over queries)
   int threads = 0;                          ///< batch calls: worker threads, 0 = every core

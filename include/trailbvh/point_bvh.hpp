@@ -105,8 +105,8 @@ class PointBvh : public IndexTrees {
   /// knn() with your own policy and observer, on the tree of the policy's arity (InvalidInput
   /// when that tree was not built); options.max_radius and options.candidates apply.
   template <class Policy, TraversalObserver Observer>
-  std::size_t knn(const Vec3& q, std::size_t k, std::span<Neighbor> out, const KnnOptions& options,
-                  Policy& policy, Observer& obs) const {
+  std::size_t knn(const Vec3& q, std::size_t k, std::span<Neighbor> out, const KnnOptions& options, Policy& policy,
+                  Observer& obs) const {
     check_knn(q, k, out.size(), options);
     return knn_on(tree_for<Policy::kArity>(), q, k, out, options, policy, obs);
   }
@@ -127,12 +127,12 @@ class PointBvh : public IndexTrees {
 
   // kNN into out (min(k, size()) entries at least), without checks; returns the count found.
   template <class Tree, class Policy, class Observer>
-  std::size_t knn_on(const Tree& tree, const Vec3& q, std::size_t k, std::span<Neighbor> out,
-                     const KnnOptions& o, Policy& policy, Observer& obs) const {
+  std::size_t knn_on(const Tree& tree, const Vec3& q, std::size_t k, std::span<Neighbor> out, const KnnOptions& o,
+                     Policy& policy, Observer& obs) const {
     k = std::min(k, points_.size());
     if (k == 0) return 0;
-    const bool heap = o.candidates == Candidates::heap ||
-                      (o.candidates == Candidates::automatic && k > kSortedCandidatesMaxK);
+    const bool heap =
+        o.candidates == Candidates::heap || (o.candidates == Candidates::automatic && k > kSortedCandidatesMaxK);
     const float max_d2 = o.max_radius * o.max_radius;
     if (heap) {
       KnnVisitor<HeapCandidates> v(q, out, k, max_d2, points_.data(), bvh().prim_index.data());

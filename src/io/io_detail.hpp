@@ -34,14 +34,13 @@ class SoupImporter final : public OpenMesh::IO::BaseImporter {
     }
     for (const auto& h : v) {
       if (!h.is_valid() || static_cast<std::size_t>(h.idx()) >= mesh.vertices.size()) {
-        note("face " + std::to_string(face) + " refers to vertex " + std::to_string(h.idx()) +
-             " of " + std::to_string(mesh.vertices.size()));
+        note("face " + std::to_string(face) + " refers to vertex " + std::to_string(h.idx()) + " of " +
+             std::to_string(mesh.vertices.size()));
         return FaceHandle(static_cast<int>(face));
       }
     }
     for (std::size_t k = 1; k + 1 < v.size(); ++k)
-      mesh.triangles.push_back({static_cast<std::uint32_t>(v[0].idx()),
-                                static_cast<std::uint32_t>(v[k].idx()),
+      mesh.triangles.push_back({static_cast<std::uint32_t>(v[0].idx()), static_cast<std::uint32_t>(v[k].idx()),
                                 static_cast<std::uint32_t>(v[k + 1].idx())});
     return FaceHandle(static_cast<int>(face));
   }

@@ -66,8 +66,8 @@ std::string check_ascii_length(const std::filesystem::path& path, const std::str
   }
   while (std::getline(in, line)) data += !blank_or_comment(line);
   if (data < declared)
-    return "the header declares " + std::to_string(declared) + " data lines, the file has " +
-           std::to_string(data) + " (truncated?)";
+    return "the header declares " + std::to_string(declared) + " data lines, the file has " + std::to_string(data) +
+           " (truncated?)";
   return {};
 }
 
@@ -111,7 +111,7 @@ TriangleMesh load_mesh(const std::filesystem::path& path, const LoadOptions& loa
                   "' (expected .obj, .ply, .off or .stl)");
   }
   detail::SoupImporter importer = detail::read_with_openmesh(path);
-  const std::size_t declared = ext == ".obj" ? count_obj_faces(path)
+  const std::size_t declared = ext == ".obj"                      ? count_obj_faces(path)
                                : (ext == ".ply" || ext == ".off") ? importer.declared_faces
                                                                   : importer.faces;
   if (declared > importer.faces && !load_options.allow_dropped_faces) {

@@ -56,8 +56,7 @@ std::string check_pcd(const std::filesystem::path& path) {
   }
   if (!have_fields || !have_size || !have_type || !have_points || data.empty())
     return "not a PCD header (needs FIELDS, SIZE, TYPE, POINTS and DATA)";
-  if (sizes.size() != fields || (!counts.empty() && counts.size() != fields))
-    return "FIELDS, SIZE and COUNT disagree";
+  if (sizes.size() != fields || (!counts.empty() && counts.size() != fields)) return "FIELDS, SIZE and COUNT disagree";
   for (std::size_t i = 0; i < fields; ++i) point_bytes += sizes[i] * (counts.empty() ? 1 : counts[i]);
   const auto header_end = static_cast<std::size_t>(in.tellg());
   const auto file_size = static_cast<std::size_t>(std::filesystem::file_size(path));
@@ -65,7 +64,8 @@ std::string check_pcd(const std::filesystem::path& path) {
   if (data == "ascii") {
     std::size_t lines = 0;
     while (std::getline(in, line)) lines += line.find_first_not_of(" \t\r") != std::string::npos;
-    if (lines < points) return "POINTS says " + std::to_string(points) + ", the file has " + std::to_string(lines) + " data lines";
+    if (lines < points)
+      return "POINTS says " + std::to_string(points) + ", the file has " + std::to_string(lines) + " data lines";
   } else if (data == "binary") {
     if (rest < points * point_bytes) return "binary data shorter than POINTS x point size (truncated?)";
   } else if (data == "binary_compressed") {

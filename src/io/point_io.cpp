@@ -36,8 +36,8 @@ std::vector<Vec3> load_xyz(const std::filesystem::path& path) {
         v[k] = std::stof(cell[k], &used);
         if (used != cell[k].size()) throw std::invalid_argument(cell[k]);
       } catch (const std::exception&) {
-        throw IoError("point file '" + path.string() + "', line " + std::to_string(lineno) +
-                      ": not a number '" + cell[k] + "'");
+        throw IoError("point file '" + path.string() + "', line " + std::to_string(lineno) + ": not a number '" +
+                      cell[k] + "'");
       }
     }
     pts.emplace_back(v[0], v[1], v[2]);
@@ -67,8 +67,8 @@ std::vector<Vec3> load_points(const std::filesystem::path& path, const PointLoad
     for (std::size_t i = 0; i < pts.size(); ++i)
       if (!pts[i].allFinite()) {
         std::ostringstream s;
-        s << "point file '" << path.string() << "': point " << i << " is not finite (" << pts[i].x()
-          << ", " << pts[i].y() << ", " << pts[i].z() << ")";
+        s << "point file '" << path.string() << "': point " << i << " is not finite (" << pts[i].x() << ", "
+          << pts[i].y() << ", " << pts[i].z() << ")";
         throw InvalidInput(s.str());
       }
   }

@@ -8,10 +8,10 @@
 namespace trailbvh {
 
 struct BuildOptions {
-  int bins = 16;             ///< SAH bins per axis, 2 to 64 (16 to 32 is customary)
-  int max_leaf_size = 4;     ///< leaves hold at most this many primitives, unless the depth bound forces more
+  int bins = 16;                   ///< SAH bins per axis, 2 to 64 (16 to 32 is customary)
+  int max_leaf_size = 4;           ///< leaves hold at most this many primitives, unless the depth bound forces more
   int max_depth = kMaxTrailDepth;  ///< deepest level a leaf may sit at; at most kMaxTrailDepth
-  int threads = 0;           ///< 0: all hardware threads; 1: build on the calling thread
+  int threads = 0;                 ///< 0: all hardware threads; 1: build on the calling thread
   float traversal_cost = 1.0f;     ///< SAH cost of a node visit, relative to one primitive test
   /// Branching factor of the tree queries use: 2, or 4 / 8 (collapsed from the binary tree;
   /// used by MeshBvh and PointBvh, ignored by build_bvh itself).
@@ -29,7 +29,6 @@ struct BuildOptions {
 /// The result does not depend on the thread count.
 ///
 /// Throws InvalidInput for mismatched spans, non-finite bounds or centroids, or bad options.
-Bvh build_bvh(std::span<const Box> bounds, std::span<const Vec3> centroids,
-              const BuildOptions& options = {});
+Bvh build_bvh(std::span<const Box> bounds, std::span<const Vec3> centroids, const BuildOptions& options = {});
 
 }  // namespace trailbvh

@@ -30,7 +30,7 @@ class Bvh {
   static constexpr int arity = 2;
   using NodeId = std::uint32_t;
 
-  std::vector<BvhNode> nodes;            ///< nodes[0] is the root (absent for an empty tree)
+  std::vector<BvhNode> nodes;             ///< nodes[0] is the root (absent for an empty tree)
   std::vector<std::uint32_t> prim_index;  ///< leaf order -> the caller's primitive index
   int depth = 0;                          ///< depth of the deepest leaf (root alone: 0)
 

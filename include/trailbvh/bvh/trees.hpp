@@ -34,7 +34,10 @@ class Trees {
       if (arity_ != N)
         throw InvalidInput("this index has no " + std::to_string(N) + "-wide tree (built with arity " +
                            std::to_string(arity_) + ")");
-      if constexpr (N == 4) return wide4_; else return wide8_;
+      if constexpr (N == 4)
+        return wide4_;
+      else
+        return wide8_;
     }
   }
   /// f(tree) for the tree of the built arity.

@@ -25,8 +25,7 @@ struct Ray {
   float tmin = 0.0f;
   float tmax = std::numeric_limits<float>::infinity();
 
-  Ray(const Vec3& o, const Vec3& d, float t0 = 0.0f,
-      float t1 = std::numeric_limits<float>::infinity())
+  Ray(const Vec3& o, const Vec3& d, float t0 = 0.0f, float t1 = std::numeric_limits<float>::infinity())
       : origin(o), direction(d), tmin(t0), tmax(t1) {
     validate();
   }
@@ -34,14 +33,13 @@ struct Ray {
   void validate() const {
     auto fail = [&](const char* what) {
       std::ostringstream s;
-      s << "invalid ray: " << what << " (origin " << origin.transpose() << ", direction "
-        << direction.transpose() << ", tmin " << tmin << ", tmax " << tmax << ")";
+      s << "invalid ray: " << what << " (origin " << origin.transpose() << ", direction " << direction.transpose()
+        << ", tmin " << tmin << ", tmax " << tmax << ")";
       throw InvalidInput(s.str());
     };
     if (!origin.allFinite()) fail("origin is not finite");
     if (!direction.allFinite()) fail("direction is not finite");
-    if (direction.x() == 0.0f && direction.y() == 0.0f && direction.z() == 0.0f)
-      fail("zero-length direction");
+    if (direction.x() == 0.0f && direction.y() == 0.0f && direction.z() == 0.0f) fail("zero-length direction");
     if (!std::isfinite(tmin) || tmin < 0.0f) fail("tmin must be finite and >= 0");
     if (std::isnan(tmax) || tmax < tmin) fail("tmax must be >= tmin");
   }
@@ -58,8 +56,7 @@ struct RayData {
   int kx, ky, kz;
   float sx, sy, sz;
 
-  explicit RayData(const Ray& r)
-      : origin(r.origin), direction(r.direction), tmin(r.tmin), tmax(r.tmax) {
+  explicit RayData(const Ray& r) : origin(r.origin), direction(r.direction), tmin(r.tmin), tmax(r.tmax) {
     for (int i = 0; i < 3; ++i) inv_direction[i] = 1.0f / direction[i];  // +-inf for a zero component
     const Vec3 a = direction.cwiseAbs();
     kz = a.x() >= a.y() ? (a.x() >= a.z() ? 0 : 2) : (a.y() >= a.z() ? 1 : 2);

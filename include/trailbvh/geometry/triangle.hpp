@@ -20,8 +20,8 @@ struct TriangleHit {
 };
 
 /// The hit of ray r on triangle (v0, v1, v2) with t in [r.tmin, tmax], if any.
-inline std::optional<TriangleHit> intersect_triangle(const RayData& r, const Vec3& v0,
-                                                     const Vec3& v1, const Vec3& v2, float tmax) {
+inline std::optional<TriangleHit> intersect_triangle(const RayData& r, const Vec3& v0, const Vec3& v1, const Vec3& v2,
+                                                     float tmax) {
   const Vec3 a = v0 - r.origin, b = v1 - r.origin, c = v2 - r.origin;
   const float ax = a[r.kx] - r.sx * a[r.kz], ay = a[r.ky] - r.sy * a[r.kz];
   const float bx = b[r.kx] - r.sx * b[r.kz], by = b[r.ky] - r.sy * b[r.kz];
@@ -35,8 +35,7 @@ inline std::optional<TriangleHit> intersect_triangle(const RayData& r, const Vec
     e1 = static_cast<float>(double(ax) * double(cy) - double(ay) * double(cx));
     e2 = static_cast<float>(double(bx) * double(ay) - double(by) * double(ax));
   }
-  if ((e0 < 0.0f || e1 < 0.0f || e2 < 0.0f) && (e0 > 0.0f || e1 > 0.0f || e2 > 0.0f))
-    return std::nullopt;
+  if ((e0 < 0.0f || e1 < 0.0f || e2 < 0.0f) && (e0 > 0.0f || e1 > 0.0f || e2 > 0.0f)) return std::nullopt;
   const float det = e0 + e1 + e2;
   if (det == 0.0f) return std::nullopt;
   const float az = r.sz * a[r.kz], bz = r.sz * b[r.kz], cz = r.sz * c[r.kz];

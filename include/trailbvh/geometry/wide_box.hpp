@@ -35,15 +35,13 @@ inline constexpr const char* simd_name() {
 }
 
 template <int N>
-inline void ray_box_entries_portable(const RayData& r, const float (&lo)[3][N], const float (&hi)[3][N],
-                                     float* out) {
+inline void ray_box_entries_portable(const RayData& r, const float (&lo)[3][N], const float (&hi)[3][N], float* out) {
   for (int i = 0; i < N; ++i)
     out[i] = ray_box_entry(r, Vec3(lo[0][i], lo[1][i], lo[2][i]), Vec3(hi[0][i], hi[1][i], hi[2][i]));
 }
 
 template <int N>
-inline void point_box_distances_portable(const Vec3& q, const float (&lo)[3][N], const float (&hi)[3][N],
-                                         float* out) {
+inline void point_box_distances_portable(const Vec3& q, const float (&lo)[3][N], const float (&hi)[3][N], float* out) {
   for (int i = 0; i < N; ++i)
     out[i] = point_box_distance_squared(q, Vec3(lo[0][i], lo[1][i], lo[2][i]), Vec3(hi[0][i], hi[1][i], hi[2][i]));
 }
@@ -108,8 +106,8 @@ inline void ray8(const RayData& r, const float (&lo)[3][8], const float (&hi)[3]
     t0 = select(_mm256_cmp_ps(near, t0, _CMP_GT_OQ), near, t0);
     t1 = select(_mm256_cmp_ps(far, t1, _CMP_LT_OQ), far, t1);
   }
-  _mm256_storeu_ps(out, select(_mm256_cmp_ps(t0, t1, _CMP_LE_OQ), t0,
-                               _mm256_set1_ps(std::numeric_limits<float>::quiet_NaN())));
+  _mm256_storeu_ps(
+      out, select(_mm256_cmp_ps(t0, t1, _CMP_LE_OQ), t0, _mm256_set1_ps(std::numeric_limits<float>::quiet_NaN())));
 }
 
 inline void point8(const Vec3& q, const float (&lo)[3][8], const float (&hi)[3][8], float* out) {

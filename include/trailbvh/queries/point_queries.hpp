@@ -27,8 +27,7 @@ struct Neighbor {
 
 /// The order of every result list: distance, then index.
 inline bool nearer(const Neighbor& a, const Neighbor& b) {
-  return a.distance_squared < b.distance_squared ||
-         (a.distance_squared == b.distance_squared && a.index < b.index);
+  return a.distance_squared < b.distance_squared || (a.distance_squared == b.distance_squared && a.index < b.index);
 }
 
 /// The k best candidates so far, kept sorted (insertion) in caller memory: the fastest for small
@@ -109,9 +108,14 @@ template <class Candidates>
 class KnnVisitor : public PointKeys {
  public:
   /// `out` holds at least k entries.
-  KnnVisitor(const Vec3& q, std::span<Neighbor> out, std::size_t k, float max_distance_squared,
-             const Vec3* points, const std::uint32_t* ids)
-      : PointKeys(q), points_(points), ids_(ids), c_(out, k), limit_(max_distance_squared), bound_(widen_bound(max_distance_squared)) {}
+  KnnVisitor(const Vec3& q, std::span<Neighbor> out, std::size_t k, float max_distance_squared, const Vec3* points,
+             const std::uint32_t* ids)
+      : PointKeys(q),
+        points_(points),
+        ids_(ids),
+        c_(out, k),
+        limit_(max_distance_squared),
+        bound_(widen_bound(max_distance_squared)) {}
 
   [[nodiscard]] float bound() const { return bound_; }
   [[nodiscard]] bool done() const { return false; }
@@ -143,10 +147,8 @@ class KnnVisitor : public PointKeys {
 /// reused: no allocation once it is large enough). The bound never changes.
 class RadiusVisitor : public PointKeys {
  public:
-  RadiusVisitor(const Vec3& q, float r2, std::vector<Neighbor>& out, const Vec3* points,
-                const std::uint32_t* ids)
-      : PointKeys(q), r2_(r2), bound_(widen_bound(r2)), points_(points), ids_(ids), out_(out),
-        first_(out.size()) {}
+  RadiusVisitor(const Vec3& q, float r2, std::vector<Neighbor>& out, const Vec3* points, const std::uint32_t* ids)
+      : PointKeys(q), r2_(r2), bound_(widen_bound(r2)), points_(points), ids_(ids), out_(out), first_(out.size()) {}
   [[nodiscard]] float bound() const { return bound_; }
   [[nodiscard]] bool done() const { return false; }
   std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {
@@ -187,8 +189,7 @@ struct ClosestPoint {
 /// by rounding (the trail's guarantee). Equal distances keep the lowest primitive index.
 class ClosestPointVisitor : public PointKeys {
  public:
-  ClosestPointVisitor(const Vec3& q, double max_distance_squared, const LeafTriangle* tris,
-                      const std::uint32_t* prims)
+  ClosestPointVisitor(const Vec3& q, double max_distance_squared, const LeafTriangle* tris, const std::uint32_t* prims)
       : PointKeys(q), qd_(q.cast<double>()), tris_(tris), prims_(prims) {
     best_.distance_squared = max_distance_squared;
     bound_ = widen_bound(max_distance_squared);
@@ -198,13 +199,13 @@ class ClosestPointVisitor : public PointKeys {
   std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {
     for (std::uint32_t i = first; i < first + count; ++i) {
       const LeafTriangle& t = tris_[i];
-      const TrianglePoint c = closest_point_on_triangle(qd_, t.v0.cast<double>(), t.v1.cast<double>(),
-                                                        t.v2.cast<double>());
+      const TrianglePoint c =
+          closest_point_on_triangle(qd_, t.v0.cast<double>(), t.v1.cast<double>(), t.v2.cast<double>());
       const auto prim = static_cast<std::int32_t>(prims_[i]);
       if (c.distance_squared < best_.distance_squared ||
           (c.distance_squared == best_.distance_squared && (best_.prim < 0 || prim < best_.prim))) {
-        best_ = ClosestPoint{prim, c.point.cast<float>(), static_cast<float>(c.u),
-                             static_cast<float>(c.v), c.distance_squared};
+        best_ = ClosestPoint{prim, c.point.cast<float>(), static_cast<float>(c.u), static_cast<float>(c.v),
+                             c.distance_squared};
         bound_ = widen_bound(c.distance_squared);
       }
     }

@@ -24,12 +24,12 @@ TriangleMesh random_triangles(std::size_t n, std::uint64_t seed, float size = 0.
 
 /// Kinds of procedural point sets, for tests and benchmarks.
 enum class PointDistribution {
-  uniform,        ///< uniform in the unit cube
-  clustered,      ///< Gaussian blobs (n / 100 of them, sigma 0.005) at uniform centres
-  planar,         ///< uniform in the square z = 0.5
-  collinear,      ///< uniform on a diagonal segment of the cube
-  duplicates,     ///< n / 20 distinct uniform points, each repeated about 20 times
-  far_from_origin ///< uniform in a unit cube offset by 1e6 along every axis
+  uniform,         ///< uniform in the unit cube
+  clustered,       ///< Gaussian blobs (n / 100 of them, sigma 0.005) at uniform centres
+  planar,          ///< uniform in the square z = 0.5
+  collinear,       ///< uniform on a diagonal segment of the cube
+  duplicates,      ///< n / 20 distinct uniform points, each repeated about 20 times
+  far_from_origin  ///< uniform in a unit cube offset by 1e6 along every axis
 };
 const char* to_string(PointDistribution d);
 std::vector<Vec3> points(PointDistribution d, std::size_t n, std::uint64_t seed);

@@ -23,18 +23,17 @@ inline bool culled(float key, float bound) { return !(key <= bound); }
 /// ever makes culling more conservative: what a leaf accepts is still decided against the exact
 /// best. Every built-in visitor's bound() is made with it; use it in your own visitors.
 inline float widen_bound(double best) {
-  if (!(best < static_cast<double>(std::numeric_limits<float>::max())))
-    return std::numeric_limits<float>::infinity();
+  if (!(best < static_cast<double>(std::numeric_limits<float>::max()))) return std::numeric_limits<float>::infinity();
   return static_cast<float>(best) * (1.0f + 8.0f * gamma_bound(3));
 }
 
 /// The sorted, non-culled children of an inner node: ascending key, ties by child slot.
 template <class NodeId, int Arity>
 struct Children {
-  int count = 0;        ///< survivors
-  NodeId id[Arity];     ///< their node ids, nearest first
-  float key[Arity];     ///< their keys
-  int slot[Arity];      ///< the child's slot in its node (what the 2-bit trail records)
+  int count = 0;     ///< survivors
+  NodeId id[Arity];  ///< their node ids, nearest first
+  float key[Arity];  ///< their keys
+  int slot[Arity];   ///< the child's slot in its node (what the 2-bit trail records)
 };
 
 /// A tree the engine walks: a root with a box, inner nodes with up to `arity` children (each with
@@ -82,15 +81,17 @@ concept TraversalVisitor = requires(V& v, const V& cv, const Vec3& p, std::uint3
 /// survivors in slot order instead of sorting them; the order is still fixed per node, which is
 /// all the trail needs.
 template <class V>
-concept UnorderedVisitor = TraversalVisitor<V> && requires { requires V::kUnordered; };
+concept UnorderedVisitor = TraversalVisitor<V> && requires {
+  requires V::kUnordered;
+};
 
 /// Optional visitor hook: `keys<N>(lo, hi, out)` computes the keys of all N children of a wide
 /// node at once from its structure-of-arrays boxes (SIMD), equal to key() lane by lane.
 template <class V, int N>
 concept WideKeysVisitor = TraversalVisitor<V> &&
     requires(const V& v, const float (&lo)[3][N], const float (&hi)[3][N], float* out) {
-      v.template keys<N>(lo, hi, out);
-    };
+  v.template keys<N>(lo, hi, out);
+};
 
 /// What the engine reports to: see stats.hpp (NoStats, Stats).
 template <class O>
@@ -112,14 +113,13 @@ concept TraversalObserver = requires(O& o, std::uint32_t n, std::uint64_t c, boo
 ///    the traversal is over.
 ///  - kArity: the branching factor it is written for.
 template <class P, class NodeId, int Arity, class O>
-concept TraversalPolicy =
-    requires(P& p, NodeId& n, const Children<NodeId, Arity>& ch, float bound, O& obs) {
-      { P::kNone } -> std::convertible_to<NodeId>;
-      requires P::kArity == Arity;
-      p.begin(n);
-      { p.descend(ch, obs) } -> std::same_as<NodeId>;
-      { p.finish(n, bound, obs) } -> std::same_as<bool>;
-    };
+concept TraversalPolicy = requires(P& p, NodeId& n, const Children<NodeId, Arity>& ch, float bound, O& obs) {
+  { P::kNone } -> std::convertible_to<NodeId>;
+  requires P::kArity == Arity;
+  p.begin(n);
+  { p.descend(ch, obs) } -> std::same_as<NodeId>;
+  { p.finish(n, bound, obs) } -> std::same_as<bool>;
+};
 
 /// Optional policy hook: a policy that knows the way down on a restart without testing boxes (the
 /// 2-bit trail) has steer(), called first at each entered inner node: the child slot to enter, or

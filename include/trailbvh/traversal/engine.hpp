@@ -71,7 +71,7 @@ inline Children<typename Tree::NodeId, Tree::arity> sorted_children(const Tree& 
 /// the culling and what leaves do. A SteeringPolicy (the 2-bit trail) is asked first at each inner
 /// node whether it knows the child without testing boxes.
 template <TraversalTree Tree, TraversalVisitor V, class Policy, TraversalObserver O = NoStats>
-  requires TraversalPolicy<Policy, typename Tree::NodeId, Tree::arity, O>
+requires TraversalPolicy<Policy, typename Tree::NodeId, Tree::arity, O>
 void traverse(const Tree& tree, V& vis, Policy& policy, O& obs) {
   if (tree.empty()) return;
   const Box rb = tree.root_box();

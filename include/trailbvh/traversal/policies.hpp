@@ -82,8 +82,7 @@ class FullStackPolicy {
 /// level, the slot (0 or 1) of the child the path went through. On a restart the levels above the
 /// pop level follow it without testing any box — the child we are inside is never culled — and
 /// only the pop level and below are tested as usual.
-template <int Arity, int StackSize, class NodeId = std::uint32_t, bool FixShrunkBound = true,
-          bool TwoBit = false>
+template <int Arity, int StackSize, class NodeId = std::uint32_t, bool FixShrunkBound = true, bool TwoBit = false>
 class TrailPolicy {
   static_assert(!TwoBit || (Arity == 2 && StackSize == 0), "the 2-bit trail is for stackless binary traversal");
 
@@ -94,8 +93,7 @@ class TrailPolicy {
   static constexpr int kArity = Arity;
   static constexpr int kStackSize = StackSize;
   static constexpr std::size_t state_bytes() {
-    return (TwoBit ? 4 : 3) * sizeof(Word) + StackSize * sizeof(Entry) +
-           (StackSize ? sizeof(std::uint32_t) : 0);
+    return (TwoBit ? 4 : 3) * sizeof(Word) + StackSize * sizeof(Entry) + (StackSize ? sizeof(std::uint32_t) : 0);
   }
 
   void begin(NodeId root) {
@@ -109,9 +107,7 @@ class TrailPolicy {
 
   /// 2-bit trail only (SteeringPolicy): on the restart path (above the pop level) the recorded
   /// slot; else -1.
-  int steer()
-    requires TwoBit
-  {
+  int steer() requires TwoBit {
     const Word cl = Code::child_level(level_);
     if (cl > pop_) {
       level_ = cl;
@@ -209,7 +205,8 @@ class TrailPolicy {
   NodeId root_{};
   Word trail_ = 0, path_ = 0, level_ = 0, pop_ = 0;
   struct Empty {};
-  [[no_unique_address]] std::conditional_t<(StackSize > 0), std::array<Entry, (StackSize > 0 ? StackSize : 1)>, Empty> short_{};
+  [[no_unique_address]] std::conditional_t<(StackSize > 0), std::array<Entry, (StackSize > 0 ? StackSize : 1)>, Empty>
+      short_{};
   std::uint32_t size_ = 0;
 };
 

@@ -17,9 +17,8 @@ enum class Traversal { stack, short1, short2, short3, short4, short5, short6, sh
 
 /// Every traversal.
 inline constexpr std::array<Traversal, 11> kAllTraversals = {
-    Traversal::stack,  Traversal::short1, Traversal::short2, Traversal::short3,
-    Traversal::short4, Traversal::short5, Traversal::short6, Traversal::short7,
-    Traversal::short8, Traversal::trail,  Traversal::trail2};
+    Traversal::stack,  Traversal::short1, Traversal::short2, Traversal::short3, Traversal::short4, Traversal::short5,
+    Traversal::short6, Traversal::short7, Traversal::short8, Traversal::trail,  Traversal::trail2};
 
 /// The traversal every query uses unless its options say otherwise: the full stack, the fastest
 /// policy in every speed table of docs/RESULTS.md (one thread, 1M points and four scenes). Every
@@ -41,8 +40,7 @@ inline std::string to_string(Traversal t) {
 inline Traversal parse_traversal(std::string_view s) {
   for (Traversal t : kAllTraversals)
     if (s == to_string(t)) return t;
-  throw InvalidInput("unknown traversal '" + std::string(s) +
-                     "' (expected stack, short1 ... short8, trail or trail2)");
+  throw InvalidInput("unknown traversal '" + std::string(s) + "' (expected stack, short1 ... short8, trail or trail2)");
 }
 
 /// Calls f(policy) with a policy object of the chosen kind (an lvalue, default-initialised: its
@@ -62,16 +60,26 @@ decltype(auto) with_policy(Traversal t, F&& f) {
         throw InvalidInput("traversal 'trail2' (the 2-bit trail) applies to binary trees only, not arity " +
                            std::to_string(Arity));
       }
-    case Traversal::stack: return run.template operator()<FullStackPolicy<Arity>>();
-    case Traversal::short1: return run.template operator()<TrailPolicy<Arity, 1>>();
-    case Traversal::short2: return run.template operator()<TrailPolicy<Arity, 2>>();
-    case Traversal::short3: return run.template operator()<TrailPolicy<Arity, 3>>();
-    case Traversal::short4: return run.template operator()<TrailPolicy<Arity, 4>>();
-    case Traversal::short5: return run.template operator()<TrailPolicy<Arity, 5>>();
-    case Traversal::short6: return run.template operator()<TrailPolicy<Arity, 6>>();
-    case Traversal::short7: return run.template operator()<TrailPolicy<Arity, 7>>();
-    case Traversal::short8: return run.template operator()<TrailPolicy<Arity, 8>>();
-    case Traversal::trail: break;
+    case Traversal::stack:
+      return run.template operator()<FullStackPolicy<Arity>>();
+    case Traversal::short1:
+      return run.template operator()<TrailPolicy<Arity, 1>>();
+    case Traversal::short2:
+      return run.template operator()<TrailPolicy<Arity, 2>>();
+    case Traversal::short3:
+      return run.template operator()<TrailPolicy<Arity, 3>>();
+    case Traversal::short4:
+      return run.template operator()<TrailPolicy<Arity, 4>>();
+    case Traversal::short5:
+      return run.template operator()<TrailPolicy<Arity, 5>>();
+    case Traversal::short6:
+      return run.template operator()<TrailPolicy<Arity, 6>>();
+    case Traversal::short7:
+      return run.template operator()<TrailPolicy<Arity, 7>>();
+    case Traversal::short8:
+      return run.template operator()<TrailPolicy<Arity, 8>>();
+    case Traversal::trail:
+      break;
   }
   return run.template operator()<TrailPolicy<Arity, 0>>();
 }

@@ -8,14 +8,14 @@ namespace trailbvh {
 
 struct TraversalStats {
   std::uint64_t queries = 0;
-  std::uint64_t nodes_visited = 0;   ///< nodes entered: inner nodes whose children were tested, and leaves
-  std::uint64_t box_tests = 0;       ///< boxes tested (each child of an entered inner node, and the root)
+  std::uint64_t nodes_visited = 0;  ///< nodes entered: inner nodes whose children were tested, and leaves
+  std::uint64_t box_tests = 0;      ///< boxes tested (each child of an entered inner node, and the root)
   std::uint64_t leaves_visited = 0;
-  std::uint64_t prim_tests = 0;      ///< primitives tested in visited leaves
-  std::uint64_t restarts = 0;        ///< restarts from the root
+  std::uint64_t prim_tests = 0;  ///< primitives tested in visited leaves
+  std::uint64_t restarts = 0;    ///< restarts from the root
   std::uint64_t stack_pushes = 0;
   std::uint64_t stack_pops = 0;
-  std::uint64_t max_stack_depth = 0; ///< deepest the stack was (a maximum, not a sum, when added up)
+  std::uint64_t max_stack_depth = 0;  ///< deepest the stack was (a maximum, not a sum, when added up)
 
   TraversalStats& operator+=(const TraversalStats& o) {
     queries += o.queries;

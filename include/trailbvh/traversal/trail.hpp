@@ -65,7 +65,9 @@ struct TrailCode {
 
 /// Trail bits per level for a tree with `Arity` children per node.
 template <int Arity>
-inline constexpr int kTrailBits = Arity <= 2 ? 1 : Arity <= 4 ? 2 : 3;
+inline constexpr int kTrailBits = Arity <= 2   ? 1
+                                  : Arity <= 4 ? 2
+                                               : 3;
 
 // The builders bound every tree by bvh/depth.hpp; the trail holds exactly that many levels.
 static_assert(TrailCode<kTrailBits<2>>::kLevels == max_inner_levels(2));
