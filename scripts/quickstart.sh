@@ -16,7 +16,7 @@ jobs=${JOBS:-2}
 
 packages=(build-essential cmake ninja-build pkg-config libeigen3-dev libopenmesh-dev libcli11-dev
           libfmt-dev libpng-dev libgtest-dev libboost-dev libpcl-dev libflann-dev liblz4-dev
-          libcgal-dev libembree-dev libnanoflann-dev gnuplot-nox clang-format)
+          libcgal-dev libembree-dev libnanoflann-dev gnuplot-nox clang-format doxygen)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -31,6 +31,17 @@ else()
   message(WARNING "trailbvh: clang-format not found, the formatting test is not built")
 endif()
 
+# The API reference: Doxygen over the public headers, where every public symbol is documented and
+# a warning fails (docs/Doxyfile; doxygen is one of the Quick start's packages).
+find_program(TRAILBVH_DOXYGEN doxygen)
+if(TRAILBVH_DOXYGEN)
+  add_test(NAME api_reference_has_no_warnings
+    COMMAND ${CMAKE_COMMAND} -E env TRAILBVH_API_OUT=${PROJECT_BINARY_DIR}/api ${TRAILBVH_DOXYGEN} docs/Doxyfile
+    WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+else()
+  message(WARNING "trailbvh: doxygen not found, the API reference test is not built")
+endif()
+
 # The layers follow the folders: no header includes one of a layer above it.
 add_test(NAME header_layers_follow_the_folders
   COMMAND ${CMAKE_COMMAND} -DINCLUDE_DIR=${PROJECT_SOURCE_DIR}/include/trailbvh

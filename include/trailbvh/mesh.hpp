@@ -16,10 +16,12 @@ namespace trailbvh {
 /// primitives by this index. Degenerate (zero-area) triangles are allowed: they are kept (so the
 /// indices stay the caller's) but no ray ever hits them.
 struct TriangleMesh {
-  std::vector<Vec3> vertices;
-  std::vector<std::array<std::uint32_t, 3>> triangles;
+  std::vector<Vec3> vertices;                           ///< vertex positions
+  std::vector<std::array<std::uint32_t, 3>> triangles;  ///< per triangle, its three indices into `vertices`
 
+  /// Number of triangles.
   [[nodiscard]] std::size_t size() const { return triangles.size(); }
+  /// Whether there are no triangles.
   [[nodiscard]] bool empty() const { return triangles.empty(); }
 
   /// Throws InvalidInput naming the first non-finite vertex (used or not), or the first triangle

@@ -36,6 +36,7 @@ class MeshBvh : public IndexTrees {
   }
 
   MeshBvh() = default;
+  /// Builds the BVH over mesh, validating it first; throws InvalidInput for a bad mesh or bad options.
   explicit MeshBvh(const TriangleMesh& mesh, const BuildOptions& options = default_build_options());
 
   /// Number of triangles.

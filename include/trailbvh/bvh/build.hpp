@@ -7,6 +7,7 @@
 
 namespace trailbvh {
 
+/// Options of build_bvh, and of the index builds of MeshBvh and PointBvh.
 struct BuildOptions {
   int bins = 16;                   ///< SAH bins per axis, 2 to 64 (16 to 32 is customary)
   int max_leaf_size = 4;           ///< leaves hold at most this many primitives, unless the depth bound forces more

@@ -14,21 +14,25 @@
 
 namespace trailbvh {
 
+/// One 32-byte node of the binary BVH: its box, and either its two children or its leaf's primitives.
 struct BvhNode {
-  Vec3 lo;
+  Vec3 lo;              ///< lower corner of the node's box
   std::uint32_t index;  ///< inner: first child; leaf: first entry of prim_index
-  Vec3 hi;
+  Vec3 hi;              ///< upper corner of the node's box
   std::uint32_t count;  ///< 0 for an inner node, else the number of primitives in the leaf
 
+  /// Whether this node is a leaf (count != 0).
   [[nodiscard]] bool is_leaf() const { return count != 0; }
+  /// The node's box [lo, hi].
   [[nodiscard]] Box box() const { return {lo, hi}; }
 };
 static_assert(sizeof(BvhNode) == 32);
 
+/// The binary BVH: a flat array of nodes in depth-first order, and the leaf order of the primitives.
 class Bvh {
  public:
-  static constexpr int arity = 2;
-  using NodeId = std::uint32_t;
+  static constexpr int arity = 2;  ///< branching factor: always 2
+  using NodeId = std::uint32_t;    ///< a node's index in `nodes`
 
   std::vector<BvhNode> nodes;             ///< nodes[0] is the root (absent for an empty tree)
   std::vector<std::uint32_t> prim_index;  ///< leaf order -> the caller's primitive index
@@ -36,9 +40,14 @@ class Bvh {
 
   /// @name The tree contract the traversal engine walks (trailbvh::TraversalTree)
   /// @{
+
+  /// Whether the tree has no nodes (it was built over no primitives).
   [[nodiscard]] bool empty() const { return nodes.empty(); }
+  /// The root's id: always 0.
   [[nodiscard]] NodeId root() const { return 0; }
+  /// The root's box; the tree must not be empty.
   [[nodiscard]] Box root_box() const { return nodes[0].box(); }
+  /// Whether node n is a leaf.
   [[nodiscard]] bool is_leaf(NodeId n) const { return nodes[n].is_leaf(); }
   /// A leaf's primitives: leaf positions [first, first + count).
   [[nodiscard]] std::pair<std::uint32_t, std::uint32_t> leaf_range(NodeId n) const {
@@ -46,10 +55,14 @@ class Bvh {
   }
   /// Children of an inner node: always two, adjacent in `nodes`.
   [[nodiscard]] static constexpr int child_count(NodeId) { return 2; }
+  /// The id of inner node n's child in slot 0 or 1.
   [[nodiscard]] NodeId child(NodeId n, int slot) const { return nodes[n].index + static_cast<std::uint32_t>(slot); }
+  /// The box of inner node n's child in slot 0 or 1.
   [[nodiscard]] Box child_box(NodeId n, int slot) const { return nodes[child(n, slot)].box(); }
   /// @}
+  /// Node n.
   [[nodiscard]] const BvhNode& node(NodeId n) const { return nodes[n]; }
+  /// Number of leaves, counted over all nodes.
   [[nodiscard]] std::size_t leaf_count() const {
     std::size_t c = 0;
     for (const auto& n : nodes) c += n.is_leaf();

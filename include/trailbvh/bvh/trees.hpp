@@ -10,9 +10,13 @@
 
 namespace trailbvh {
 
+/// The trees of one index: the binary SAH tree, and the 4- or 8-wide tree collapsed from it when
+/// BuildOptions::arity asks for one. Both share one primitive order.
 class Trees {
  public:
   Trees() = default;
+  /// Builds the binary tree (build_bvh) and, for arity 4 or 8, the wide tree collapsed from it.
+  /// Throws InvalidInput for an arity other than 2, 4 or 8, and whatever build_bvh throws.
   Trees(std::span<const Box> bounds, std::span<const Vec3> centroids, const BuildOptions& o) : arity_(o.arity) {
     if (o.arity != 2 && o.arity != 4 && o.arity != 8)
       throw InvalidInput("arity must be 2, 4 or 8 (got " + std::to_string(o.arity) + ")");
@@ -23,6 +27,7 @@ class Trees {
 
   /// The arity queries use unless a policy type says otherwise.
   [[nodiscard]] int arity() const { return arity_; }
+  /// The binary SAH tree, built for every arity.
   [[nodiscard]] const Bvh& binary() const { return binary_; }
   /// The tree of arity N: the binary one always, a wide one when it was built.
   template <int N>

@@ -15,54 +15,74 @@
 
 namespace trailbvh {
 
+/// An inner node of an N-wide BVH: its children's boxes structure-of-arrays and a child reference
+/// per slot.
 template <int N>
 struct alignas(32) WideNode {
   static_assert(N == 4 || N == 8);
-  float lo[3][N];
-  float hi[3][N];
-  std::uint32_t child[N];
-  std::uint32_t count;  ///< slots in use: 2 .. N; the rest hold empty boxes
+  float lo[3][N];          ///< lower corners of the children's boxes, lo[axis][slot] (+inf in unused slots)
+  float hi[3][N];          ///< upper corners of the children's boxes, hi[axis][slot] (-inf in unused slots)
+  std::uint32_t child[N];  ///< child reference per slot (a WideBvh::NodeId; 0 in unused slots)
+  std::uint32_t count;     ///< slots in use: 2 .. N; the rest hold empty boxes
 };
 
+/// A leaf of a wide BVH: leaf positions [first, first + count), in the binary tree's primitive order.
 struct WideLeaf {
+  /// @var first
+  /// First leaf position of the range.
+
+  /// @var count
+  /// Number of primitives in the leaf.
   std::uint32_t first, count;
 };
 
+/// An N-wide BVH (N = 4 or 8), collapsed from the binary SAH tree by collapse().
 template <int N>
 class WideBvh {
  public:
-  static constexpr int arity = N;
+  static constexpr int arity = N;  ///< branching factor N
+  /// A child reference: an index into `nodes`, or with kLeafBit set an index into `leaves`.
   using NodeId = std::uint32_t;
-  static constexpr NodeId kLeafBit = 0x80000000u;
+  static constexpr NodeId kLeafBit = 0x80000000u;  ///< the bit of a reference that marks a leaf
   /// Deepest inner level the N-ary trail register can hold (31 for N = 4, 21 for N = 8); leaves
   /// may sit one level deeper.
   static constexpr int kMaxDepth = max_inner_levels(N);
 
-  std::vector<WideNode<N>> nodes;
-  std::vector<WideLeaf> leaves;
-  Box bounds;  ///< the root's box
-  NodeId root_ref = 0;
-  int depth = 0;  ///< depth of the deepest leaf (root alone: 0)
+  std::vector<WideNode<N>> nodes;  ///< the inner nodes
+  std::vector<WideLeaf> leaves;    ///< the leaves, referenced with kLeafBit set
+  Box bounds;                      ///< the root's box
+  NodeId root_ref = 0;             ///< reference to the root: an inner node, or a leaf when the tree is a single leaf
+  int depth = 0;                   ///< depth of the deepest leaf (root alone: 0)
 
   /// @name The tree contract the traversal engine walks (trailbvh::TraversalTree)
   /// @{
+
+  /// Whether the tree has neither nodes nor leaves.
   [[nodiscard]] bool empty() const { return nodes.empty() && leaves.empty(); }
+  /// The root's reference (root_ref).
   [[nodiscard]] NodeId root() const { return root_ref; }
+  /// The root's box (bounds).
   [[nodiscard]] Box root_box() const { return bounds; }
+  /// Whether reference id names a leaf (kLeafBit set).
   [[nodiscard]] static bool is_leaf(NodeId id) { return (id & kLeafBit) != 0; }
   /// A leaf's primitives: leaf positions [first, first + count).
   [[nodiscard]] std::pair<std::uint32_t, std::uint32_t> leaf_range(NodeId id) const {
     const WideLeaf& l = leaf(id);
     return {l.first, l.count};
   }
+  /// Number of children of inner node id: 2 to N.
   [[nodiscard]] int child_count(NodeId id) const { return static_cast<int>(nodes[id].count); }
+  /// The reference in slot `slot` of inner node id.
   [[nodiscard]] NodeId child(NodeId id, int slot) const { return nodes[id].child[slot]; }
+  /// The box in slot `slot` of inner node id.
   [[nodiscard]] Box child_box(NodeId id, int slot) const {
     const WideNode<N>& n = nodes[id];
     return {Vec3(n.lo[0][slot], n.lo[1][slot], n.lo[2][slot]), Vec3(n.hi[0][slot], n.hi[1][slot], n.hi[2][slot])};
   }
   /// @}
+  /// The leaf that reference id (kLeafBit set) names.
   [[nodiscard]] const WideLeaf& leaf(NodeId id) const { return leaves[id & ~kLeafBit]; }
+  /// Inner node id.
   [[nodiscard]] const WideNode<N>& node(NodeId id) const { return nodes[id]; }
 };
 

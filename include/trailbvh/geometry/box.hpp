@@ -11,22 +11,28 @@ using Vec3 = Eigen::Vector3f;
 /// An axis-aligned box. Default-constructed it is empty (min = +inf, max = -inf), so extending it
 /// by anything gives that thing's bounds.
 struct Box {
-  Vec3 min = Vec3::Constant(std::numeric_limits<float>::infinity());
-  Vec3 max = Vec3::Constant(-std::numeric_limits<float>::infinity());
+  Vec3 min = Vec3::Constant(std::numeric_limits<float>::infinity());   ///< lower corner
+  Vec3 max = Vec3::Constant(-std::numeric_limits<float>::infinity());  ///< upper corner
 
   Box() = default;
+  /// The box [lo, hi], as given (lo > hi on some axis makes it empty).
   Box(const Vec3& lo, const Vec3& hi) : min(lo), max(hi) {}
 
+  /// Grows the box to contain point p.
   void extend(const Vec3& p) {
     min = min.cwiseMin(p);
     max = max.cwiseMax(p);
   }
+  /// Grows the box to contain box b (an empty b changes nothing).
   void extend(const Box& b) {
     min = min.cwiseMin(b.min);
     max = max.cwiseMax(b.max);
   }
+  /// Whether min > max on some axis.
   [[nodiscard]] bool empty() const { return (min.array() > max.array()).any(); }
+  /// max - min per axis (meaningless for an empty box).
   [[nodiscard]] Vec3 extent() const { return max - min; }
+  /// The midpoint (min + max) / 2.
   [[nodiscard]] Vec3 center() const { return 0.5f * (min + max); }
   /// Half the surface area: what the SAH compares. 0 for an empty box.
   [[nodiscard]] float half_area() const {
@@ -34,6 +40,7 @@ struct Box {
     const Vec3 e = extent();
     return e.x() * e.y() + e.y() * e.z() + e.z() * e.x();
   }
+  /// The axis of largest extent (0 = x, 1 = y, 2 = z); ties go to the lower axis.
   [[nodiscard]] int largest_axis() const {
     const Vec3 e = extent();
     return e.x() >= e.y() ? (e.x() >= e.z() ? 0 : 2) : (e.y() >= e.z() ? 1 : 2);

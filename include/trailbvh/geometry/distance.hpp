@@ -31,11 +31,18 @@ inline float point_box_distance_squared(const Vec3& q, const Vec3& lo, const Vec
 /// The closest point of a triangle to a query point, computed in double (single precision gets
 /// long thin triangles wrong). u and v are the weights of the second and third vertex.
 struct TrianglePoint {
-  Eigen::Vector3d point;
+  Eigen::Vector3d point;  ///< the closest point
+  /// @var u
+  /// Barycentric weight of the second vertex.
+
+  /// @var v
+  /// Barycentric weight of the third vertex.
   double u, v;
-  double distance_squared;
+  double distance_squared;  ///< squared distance from the query point to `point`
 };
 
+/// The closest point of segment [a, b] to p, in double; u is its parameter along a -> b (0 to 1) and v is 0.
+/// A zero-length segment gives a.
 inline TrianglePoint closest_point_on_segment(const Eigen::Vector3d& p, const Eigen::Vector3d& a,
                                               const Eigen::Vector3d& b) {
   const Eigen::Vector3d ab = b - a;

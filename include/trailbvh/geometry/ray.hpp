@@ -20,16 +20,19 @@ constexpr float gamma_bound(int n) {
 /// measured in units of it. Constructing a ray checks it: finite origin, finite non-zero direction,
 /// 0 <= tmin <= tmax (tmax may be +infinity). A bad ray throws InvalidInput.
 struct Ray {
-  Vec3 origin;
-  Vec3 direction;
-  float tmin = 0.0f;
-  float tmax = std::numeric_limits<float>::infinity();
+  Vec3 origin;                                          ///< the point at t = 0
+  Vec3 direction;                                       ///< need not be normalised; t is in units of it
+  float tmin = 0.0f;                                    ///< start of the t interval (inclusive, finite, >= 0)
+  float tmax = std::numeric_limits<float>::infinity();  ///< end of the t interval (inclusive; may be +infinity)
 
+  /// The ray o + t * d for t in [t0, t1]; throws InvalidInput when it is bad (see validate).
   Ray(const Vec3& o, const Vec3& d, float t0 = 0.0f, float t1 = std::numeric_limits<float>::infinity())
       : origin(o), direction(d), tmin(t0), tmax(t1) {
     validate();
   }
 
+  /// Throws InvalidInput, describing the ray, when origin or direction is not finite, direction is
+  /// zero, tmin is not finite or negative, or tmax is NaN or less than tmin.
   void validate() const {
     auto fail = [&](const char* what) {
       std::ostringstream s;
@@ -48,14 +51,31 @@ struct Ray {
 /// What a traversal precomputes once per ray: reciprocal direction for the slab test, and the
 /// permutation and shear of the watertight triangle test (Woop, Benthin and Wald 2013).
 struct RayData {
-  Vec3 origin;
-  Vec3 direction;
-  Vec3 inv_direction;
-  float tmin;
-  float tmax;
+  Vec3 origin;         ///< the ray's origin
+  Vec3 direction;      ///< the ray's direction
+  Vec3 inv_direction;  ///< 1 / direction per axis (+-inf for a zero component)
+  float tmin;          ///< the ray's tmin
+  float tmax;          ///< the ray's tmax
+  /// @var kx
+  /// First axis of the projected triangle test (swapped with ky when direction[kz] < 0).
+
+  /// @var ky
+  /// Second axis of the projected triangle test.
+
+  /// @var kz
+  /// The axis of largest |direction| component, along which the triangle test projects.
   int kx, ky, kz;
+  /// @var sx
+  /// Shear along kx: direction[kx] / direction[kz].
+
+  /// @var sy
+  /// Shear along ky: direction[ky] / direction[kz].
+
+  /// @var sz
+  /// Scale along kz: 1 / direction[kz].
   float sx, sy, sz;
 
+  /// Precomputes from ray r.
   explicit RayData(const Ray& r) : origin(r.origin), direction(r.direction), tmin(r.tmin), tmax(r.tmax) {
     for (int i = 0; i < 3; ++i) inv_direction[i] = 1.0f / direction[i];  // +-inf for a zero component
     const Vec3 a = direction.cwiseAbs();

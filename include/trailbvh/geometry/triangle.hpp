@@ -16,6 +16,14 @@ namespace trailbvh {
 /// Where a ray meets a triangle: t along the ray, and barycentrics u (weight of v1) and v
 /// (weight of v2): the point is (1 - u - v) v0 + u v1 + v v2.
 struct TriangleHit {
+  /// @var t
+  /// Where along the ray, in units of its direction.
+
+  /// @var u
+  /// Barycentric weight of v1.
+
+  /// @var v
+  /// Barycentric weight of v2.
   float t, u, v;
 };
 

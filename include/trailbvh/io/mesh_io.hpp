@@ -6,6 +6,7 @@
 
 namespace trailbvh::io {
 
+/// Options of load_mesh.
 struct LoadOptions {
   /// OpenMesh's readers silently skip a face whose vertex list repeats an index ("f 6 6 7"),
   /// which shifts the index of every later face. By default load_mesh detects that (OBJ, OFF and

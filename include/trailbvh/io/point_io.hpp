@@ -7,6 +7,7 @@
 
 namespace trailbvh::io {
 
+/// Options of load_points.
 struct PointLoadOptions {
   /// Organized PCD clouds mark invalid pixels with NaN. By default such a point is an error
   /// (InvalidInput naming its index); set this to drop non-finite points instead, which

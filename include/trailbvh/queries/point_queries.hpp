@@ -1,8 +1,8 @@
 #pragma once
 /// @file
 /// Point-query visitors: k nearest neighbours, radius search, closest point on triangles.
-// A point query is a ball whose radius only shrinks, as a ray's tmax does; children are ordered by
-// squared distance to the query point, ties by child index.
+/// A point query is a ball whose radius only shrinks, as a ray's tmax does; children are ordered by
+/// squared distance to the query point, ties by child index.
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -19,9 +19,11 @@ namespace trailbvh {
 
 /// One neighbour: the point's index in the caller's point set and its squared distance.
 struct Neighbor {
-  std::uint32_t index;
-  float distance_squared;
+  std::uint32_t index;     ///< the point's index in the caller's point set
+  float distance_squared;  ///< squared distance to the query point
+  /// Euclidean distance to the query point.
   [[nodiscard]] float distance() const { return std::sqrt(distance_squared); }
+  /// Equal index and squared distance.
   friend bool operator==(const Neighbor&, const Neighbor&) = default;
 };
 
@@ -34,9 +36,13 @@ inline bool nearer(const Neighbor& a, const Neighbor& b) {
 /// k. `out` holds at least k entries; the first size() of them are the candidates, sorted.
 class SortedCandidates {
  public:
+  /// No candidates yet; keeps up to `k` of them in `out`.
   SortedCandidates(std::span<Neighbor> out, std::size_t k) : c_(out.data()), k_(k) {}
+  /// Whether k candidates are in.
   [[nodiscard]] bool full() const { return n_ == k_; }
+  /// The squared distance of the farthest candidate (at least one must be in).
   [[nodiscard]] float worst() const { return c_[n_ - 1].distance_squared; }
+  /// Adds `nb` if there is room or it is nearer() than the worst candidate, which it then replaces.
   void offer(const Neighbor& nb) {
     if (full()) {
       if (!nearer(nb, c_[n_ - 1])) return;
@@ -61,9 +67,13 @@ class SortedCandidates {
 /// The k best candidates so far in a max-heap in caller memory: for large k.
 class HeapCandidates {
  public:
+  /// No candidates yet; keeps up to `k` of them in `out`.
   HeapCandidates(std::span<Neighbor> out, std::size_t k) : c_(out.data()), k_(k) {}
+  /// Whether k candidates are in.
   [[nodiscard]] bool full() const { return n_ == k_; }
+  /// The squared distance of the farthest candidate (at least one must be in).
   [[nodiscard]] float worst() const { return c_[0].distance_squared; }
+  /// Adds `nb` if there is room or it is nearer() than the worst candidate, which it then replaces.
   void offer(const Neighbor& nb) {
     if (full()) {
       if (!nearer(nb, c_[0])) return;
@@ -90,15 +100,18 @@ class HeapCandidates {
 /// (one box, or all the boxes of a wide node at once).
 class PointKeys {
  public:
+  /// Keys for the query point `q`.
   explicit PointKeys(const Vec3& q) : q_(q) {}
+  /// The squared distance from the query point to the box [lo, hi] (0 inside it).
   [[nodiscard]] float key(const Vec3& lo, const Vec3& hi) const { return point_box_distance_squared(q_, lo, hi); }
+  /// The squared distances to the N structure-of-arrays boxes of a wide node, written to `out`.
   template <int N>
   void keys(const float (&lo)[3][N], const float (&hi)[3][N], float* out) const {
     point_box_distances<N>(q_, lo, hi, out);
   }
 
  protected:
-  Vec3 q_;
+  Vec3 q_;  ///< the query point
 };
 
 /// k nearest neighbours within max_distance_squared (inclusive), written to caller memory.
@@ -117,8 +130,11 @@ class KnnVisitor : public PointKeys {
         limit_(max_distance_squared),
         bound_(widen_bound(max_distance_squared)) {}
 
+  /// The culling bound: widen_bound() of the current squared-distance limit.
   [[nodiscard]] float bound() const { return bound_; }
+  /// Always false: the search needs the whole traversal.
   [[nodiscard]] bool done() const { return false; }
+  /// Offers the points at leaf positions [first, first + count) within the limit; returns count.
   std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {
     for (std::uint32_t i = first; i < first + count; ++i) {
       const float d2 = distance_squared(points_[i], q_);
@@ -147,10 +163,15 @@ class KnnVisitor : public PointKeys {
 /// reused: no allocation once it is large enough). The bound never changes.
 class RadiusVisitor : public PointKeys {
  public:
+  /// A search for the points within squared distance r2 of `q` among `points` in leaf order, whose
+  /// caller indices are `ids`; results are appended to `out`.
   RadiusVisitor(const Vec3& q, float r2, std::vector<Neighbor>& out, const Vec3* points, const std::uint32_t* ids)
       : PointKeys(q), r2_(r2), bound_(widen_bound(r2)), points_(points), ids_(ids), out_(out), first_(out.size()) {}
+  /// The culling bound: widen_bound(r2).
   [[nodiscard]] float bound() const { return bound_; }
+  /// Always false: the search needs the whole traversal.
   [[nodiscard]] bool done() const { return false; }
+  /// Appends the points at leaf positions [first, first + count) within r2 (inclusive); returns count.
   std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {
     for (std::uint32_t i = first; i < first + count; ++i) {
       const float d2 = distance_squared(points_[i], q_);
@@ -176,11 +197,14 @@ class RadiusVisitor : public PointKeys {
 /// The closest point of a mesh to a query point: prim = -1 when nothing is within the maximum
 /// distance. Barycentrics as for Hit: point = (1 - u - v) v0 + u v1 + v v2.
 struct ClosestPoint {
-  std::int32_t prim = -1;
-  Vec3 point = Vec3::Zero();
-  float u = 0.0f, v = 0.0f;
-  double distance_squared = std::numeric_limits<double>::infinity();
+  std::int32_t prim = -1;     ///< the closest triangle's primitive index, -1 when none is found
+  Vec3 point = Vec3::Zero();  ///< the closest point on it
+  float u = 0.0f,             ///< barycentric weight of v1
+      v = 0.0f;               ///< barycentric weight of v2
+  double distance_squared = std::numeric_limits<double>::infinity();  ///< squared distance to the query point
+  /// Euclidean distance to the query point.
   [[nodiscard]] double distance() const { return std::sqrt(distance_squared); }
+  /// True when a closest point was found.
   explicit operator bool() const { return prim >= 0; }
 };
 
@@ -189,13 +213,18 @@ struct ClosestPoint {
 /// by rounding (the trail's guarantee). Equal distances keep the lowest primitive index.
 class ClosestPointVisitor : public PointKeys {
  public:
+  /// A query for `q` within max_distance_squared over triangles `tris` in leaf order, whose
+  /// primitive indices are `prims`.
   ClosestPointVisitor(const Vec3& q, double max_distance_squared, const LeafTriangle* tris, const std::uint32_t* prims)
       : PointKeys(q), qd_(q.cast<double>()), tris_(tris), prims_(prims) {
     best_.distance_squared = max_distance_squared;
     bound_ = widen_bound(max_distance_squared);
   }
+  /// The culling bound: widen_bound() of the best squared distance so far (of the maximum before).
   [[nodiscard]] float bound() const { return bound_; }
+  /// Always false: the search needs the whole traversal.
   [[nodiscard]] bool done() const { return false; }
+  /// Finds the closest points on the triangles at leaf positions [first, first + count); returns count.
   std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {
     for (std::uint32_t i = first; i < first + count; ++i) {
       const LeafTriangle& t = tris_[i];
@@ -211,6 +240,7 @@ class ClosestPointVisitor : public PointKeys {
     }
     return count;
   }
+  /// The closest point found (prim = -1 when none is within the maximum distance).
   [[nodiscard]] const ClosestPoint& result() const { return best_; }
 
  private:

@@ -1,5 +1,6 @@
 #pragma once
-// Ray visitors: closest hit and any hit (occlusion) on triangles stored in leaf order.
+/// @file
+/// Ray visitors: closest hit and any hit (occlusion) on triangles stored in leaf order.
 #include <cstdint>
 #include <limits>
 
@@ -12,14 +13,18 @@ namespace trailbvh {
 
 /// A triangle as the traversal reads it: the three vertices, in leaf order.
 struct LeafTriangle {
-  Vec3 v0, v1, v2;
+  Vec3 v0,  ///< first vertex
+      v1,   ///< second vertex
+      v2;   ///< third vertex
 };
 
 /// The closest hit of a ray: prim = -1 for a miss.
 struct Hit {
-  std::int32_t prim = -1;
-  float t = std::numeric_limits<float>::infinity();
-  float u = 0.0f, v = 0.0f;  ///< barycentrics: point = (1 - u - v) v0 + u v1 + v v2
+  std::int32_t prim = -1;                            ///< the primitive hit, -1 for a miss
+  float t = std::numeric_limits<float>::infinity();  ///< ray parameter of the hit point
+  float u = 0.0f,                                    ///< barycentric weight of v1: point = (1 - u - v) v0 + u v1 + v v2
+      v = 0.0f;                                      ///< barycentric weight of v2
+  /// True for a hit.
   explicit operator bool() const { return prim >= 0; }
 };
 
@@ -27,15 +32,18 @@ struct Hit {
 /// boxes of a wide node at once), which does not depend on the current tmax.
 class RayKeys {
  public:
+  /// Keys for `ray`.
   explicit RayKeys(const RayData& ray) : ray_(ray) {}
+  /// The ray's entry distance into the box [lo, hi] (ray_box_entry()); NaN when it misses.
   [[nodiscard]] float key(const Vec3& lo, const Vec3& hi) const { return ray_box_entry(ray_, lo, hi); }
+  /// The entry distances into the N structure-of-arrays boxes of a wide node, written to `out`.
   template <int N>
   void keys(const float (&lo)[3][N], const float (&hi)[3][N], float* out) const {
     ray_box_entries<N>(ray_, lo, hi, out);
   }
 
  protected:
-  RayData ray_;
+  RayData ray_;  ///< the query ray
 };
 
 /// Closest hit: the hit of smallest t in [tmin, tmax]; equal t keeps the lowest primitive index.
@@ -44,14 +52,18 @@ class RayKeys {
 /// disappears on a restart).
 class ClosestHitVisitor : public RayKeys {
  public:
+  /// A query for `ray` over triangles `tris` in leaf order, whose primitive indices are `prims`.
   ClosestHitVisitor(const RayData& ray, const LeafTriangle* tris, const std::uint32_t* prims)
       : RayKeys(ray), tris_(tris), prims_(prims), bound_(widen_bound(ray.tmax)) {
     hit_.t = ray.tmax;
   }
 
+  /// The culling bound: widen_bound() of the closest hit's t so far (of tmax before any hit).
   [[nodiscard]] float bound() const { return bound_; }
+  /// Always false: the closest hit needs the whole traversal.
   [[nodiscard]] bool done() const { return false; }
 
+  /// Intersects the triangles at leaf positions [first, first + count); returns count.
   std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {
     for (std::uint32_t i = first; i < first + count; ++i) {
       const LeafTriangle& tri = tris_[i];
@@ -66,6 +78,7 @@ class ClosestHitVisitor : public RayKeys {
     return count;
   }
 
+  /// The closest hit found (prim = -1 for a miss).
   [[nodiscard]] const Hit& hit() const { return hit_; }
 
  private:
@@ -80,12 +93,17 @@ class AnyHitVisitor : public RayKeys {
  public:
   /// Any hit ends the query, so children are searched in slot order, unsorted.
   static constexpr bool kUnordered = true;
+  /// A query for `ray` over triangles `tris` in leaf order.
   AnyHitVisitor(const RayData& ray, const LeafTriangle* tris)
       : RayKeys(ray), tris_(tris), bound_(widen_bound(ray.tmax)) {}
 
+  /// The culling bound: widen_bound() of the ray's tmax; it never changes.
   [[nodiscard]] float bound() const { return bound_; }
+  /// True once a hit is found: it ends the traversal.
   [[nodiscard]] bool done() const { return found_; }
 
+  /// Intersects the triangles at leaf positions [first, first + count) up to the first hit;
+  /// returns the number tested.
   std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {
     for (std::uint32_t i = first; i < first + count; ++i) {
       const LeafTriangle& tri = tris_[i];
@@ -97,6 +115,7 @@ class AnyHitVisitor : public RayKeys {
     return count;
   }
 
+  /// Whether a hit was found.
   [[nodiscard]] bool found() const { return found_; }
 
  private:

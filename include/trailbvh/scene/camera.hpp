@@ -7,6 +7,7 @@
 
 namespace trailbvh::scene {
 
+/// A pinhole camera, giving the ray through the centre of each pixel of an image.
 class PinholeCamera {
  public:
   /// Looking from eye at target, y up (z up when looking straight up or down), with the given

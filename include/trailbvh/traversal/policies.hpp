@@ -1,6 +1,7 @@
 #pragma once
-// Traversal policies: the full stack (the baseline), and the restart trail with a short stack of
-// StackSize entries (StackSize = 0: stackless, exactly Laine's algorithm).
+/// @file
+/// Traversal policies: the full stack (the baseline), and the restart trail with a short stack of
+/// StackSize entries (StackSize = 0: stackless, exactly Laine's algorithm).
 #include <array>
 #include <bit>
 #include <cstdint>
@@ -17,8 +18,8 @@ namespace trailbvh {
 template <int Arity, class NodeId = std::uint32_t>
 class FullStackPolicy {
  public:
-  static constexpr NodeId kNone = std::numeric_limits<NodeId>::max();
-  static constexpr int kArity = Arity;
+  static constexpr NodeId kNone = std::numeric_limits<NodeId>::max();  ///< "no node": descend() found none
+  static constexpr int kArity = Arity;                                 ///< the branching factor it is written for
   /// Entries: (Arity - 1) a level, over the deepest tree the builders make.
   static constexpr int kCapacity = (Arity - 1) * max_inner_levels(Arity) + 1;
   /// Bytes of traversal state a query keeps (the stack at its deepest is what matters; this is
@@ -28,6 +29,7 @@ class FullStackPolicy {
   /// Starts a query.
   void begin(NodeId) { size_ = 0; }
 
+  /// Enters the nearest survivor and pushes the others, farthest first; kNone when there are none.
   template <class O>
   NodeId descend(const Children<NodeId, Arity>& ch, O& obs) {
     if (ch.count == 0) return kNone;
@@ -38,6 +40,8 @@ class FullStackPolicy {
     return ch.id[0];
   }
 
+  /// Pops pending children until one is not culled by `bound` and sets `node` to it; false when the
+  /// stack runs empty (traversal over).
   template <class O>
   bool finish(NodeId& node, float bound, O& obs) {
     while (size_ > 0) {
@@ -87,15 +91,17 @@ class TrailPolicy {
   static_assert(!TwoBit || (Arity == 2 && StackSize == 0), "the 2-bit trail is for stackless binary traversal");
 
  public:
-  using Code = TrailCode<kTrailBits<Arity>>;
-  using Word = typename Code::Word;
-  static constexpr NodeId kNone = std::numeric_limits<NodeId>::max();
-  static constexpr int kArity = Arity;
-  static constexpr int kStackSize = StackSize;
+  using Code = TrailCode<kTrailBits<Arity>>;                           ///< the trail arithmetic for this arity
+  using Word = typename Code::Word;                                    ///< the trail register type
+  static constexpr NodeId kNone = std::numeric_limits<NodeId>::max();  ///< "no node": descend() found none
+  static constexpr int kArity = Arity;                                 ///< the branching factor it is written for
+  static constexpr int kStackSize = StackSize;                         ///< short-stack entries (0: stackless)
+  /// Bytes of traversal state a query keeps: the registers, the short stack and its size.
   static constexpr std::size_t state_bytes() {
     return (TwoBit ? 4 : 3) * sizeof(Word) + StackSize * sizeof(Entry) + (StackSize ? sizeof(std::uint32_t) : 0);
   }
 
+  /// Starts a query at `root`: an empty trail and stack.
   void begin(NodeId root) {
     root_ = root;
     trail_ = 0;
@@ -116,6 +122,8 @@ class TrailPolicy {
     return -1;
   }
 
+  /// Picks the survivor the trail says to enter (see above) and pushes those after it onto the short
+  /// stack; kNone when the node is finished.
   template <class O>
   NodeId descend(const Children<NodeId, Arity>& ch, O& obs) {
     const Word cl = Code::child_level(level_);
@@ -142,6 +150,8 @@ class TrailPolicy {
     return ch.id[pick];
   }
 
+  /// Advances the trail and sets `node` to the next sibling from the stack, or to the root on a
+  /// restart; false when the carry reached the sentinel (traversal over).
   template <class O>
   bool finish(NodeId& node, float bound, O& obs) {
     Word lvl = level_;
@@ -176,6 +186,7 @@ class TrailPolicy {
     }
   }
 
+  /// The current trail register.
   Word trail() const { return trail_; }
 
  private:
@@ -210,9 +221,12 @@ class TrailPolicy {
   std::uint32_t size_ = 0;
 };
 
+/// The stackless restart trail: Laine's algorithm.
 template <int Arity>
 using StacklessTrail = TrailPolicy<Arity, 0>;
+/// The stackless binary trail with two bits per level (restarts follow the recorded path).
 using TwoBitTrail = TrailPolicy<2, 0, std::uint32_t, true, true>;
+/// The restart trail with a short stack of N entries.
 template <int Arity, int N>
 using ShortStackTrail = TrailPolicy<Arity, N>;
 
