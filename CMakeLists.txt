@@ -17,6 +17,7 @@ option(TRAILBVH_BUILD_APPS "Build the command-line tools" ON)
 option(TRAILBVH_WERROR "Treat warnings in trailbvh's own code as errors" ON)
 option(TRAILBVH_NATIVE "Compile for the build machine's CPU (-march=native)" OFF)
 set(TRAILBVH_SANITIZE "" CACHE STRING "Sanitizers for the build, e.g. address,undefined")
+option(TRAILBVH_FUZZ "libFuzzer targets for the file readers (clang; builds the readers and nothing else)" OFF)
 # The wide-node test (geometry/wide_box.hpp): AUTO uses what the compiler targets (SSE on every
 # x86-64, AVX too with TRAILBVH_NATIVE on a CPU that has it); AVX2 adds -mavx2; PORTABLE forces
 # the plain loops.
@@ -50,6 +51,12 @@ target_compile_options(trailbvh_warnings INTERFACE -Wall -Wextra -Wpedantic
                        $<$<BOOL:${TRAILBVH_WERROR}>:-Werror>)
 if(TRAILBVH_NATIVE)
   add_compile_options(-march=native)
+endif()
+if(TRAILBVH_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "TRAILBVH_FUZZ needs clang (e.g. -DCMAKE_CXX_COMPILER=clang++-14)")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link)
 endif()
 if(TRAILBVH_SANITIZE)
   add_compile_options(-fsanitize=${TRAILBVH_SANITIZE} -fno-omit-frame-pointer -fno-sanitize-recover=all)
@@ -94,7 +101,7 @@ endif()
 # ---- optional: mesh and point input through OpenMesh (and PCL for PCD) ---------------------
 # A shared library, so that OpenMesh and PCL stay private: users of trailbvh::io need neither.
 if(TRAILBVH_WITH_OPENMESH)
-  add_library(trailbvh_io SHARED src/io/mesh_io.cpp src/io/point_io.cpp
+  add_library(trailbvh_io SHARED src/io/mesh_io.cpp src/io/obj_off.cpp src/io/ply.cpp src/io/point_io.cpp
               $<IF:$<BOOL:${TRAILBVH_WITH_PCL}>,src/io/pcd_io.cpp,src/io/no_pcd.cpp>)
   add_library(trailbvh::io ALIAS trailbvh_io)
   target_link_libraries(trailbvh_io PUBLIC trailbvh PRIVATE OpenMeshCore $<BUILD_INTERFACE:trailbvh_warnings>)
@@ -114,6 +121,9 @@ endif()
 if(TRAILBVH_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+endif()
+if(TRAILBVH_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()
 
 # ---- install and package --------------------------------------------------------------------

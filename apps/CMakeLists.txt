@@ -1,5 +1,5 @@
-# Command-line tools. They need CLI11, fmt and libpng (and OpenMesh for mesh files).
-if(NOT (CLI11_FOUND AND fmt_FOUND AND PNG_FOUND AND TARGET trailbvh_io))
+#Command - line tools.They need CLI11, fmt and libpng(and OpenMesh for mesh files).
+if (NOT(CLI11_FOUND AND fmt_FOUND AND PNG_FOUND AND TARGET trailbvh_io))
   message(STATUS "trailbvh: apps off (need CLI11, fmt, libpng and OpenMesh)")
   return()
 endif()
@@ -8,13 +8,16 @@ add_library(trailbvh_appkit STATIC appkit.cpp)
 target_link_libraries(trailbvh_appkit PUBLIC trailbvh trailbvh_io fmt::fmt PNG::PNG
                       PRIVATE trailbvh_warnings)
 target_include_directories(trailbvh_appkit PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+if(TRAILBVH_FUZZ)
+  return()  # the fuzz build needs the readers (and the CLI's CSV reader), not the programs
+endif()
 
 add_executable(trailbvh_cli trailbvh.cpp)
 set_target_properties(trailbvh_cli PROPERTIES OUTPUT_NAME trailbvh)
 target_link_libraries(trailbvh_cli PRIVATE trailbvh_appkit CLI11::CLI11 trailbvh_warnings)
 install(TARGETS trailbvh_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 
-# Photon density estimation: a library (tested) and the demo app.
+#Photon density estimation : a library(tested) and the demo app.
 add_library(trailbvh_photon STATIC photon/photon.cpp)
 target_link_libraries(trailbvh_photon PUBLIC trailbvh PRIVATE trailbvh_warnings)
 target_include_directories(trailbvh_photon PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
@@ -22,7 +25,7 @@ add_executable(photon_demo photon_demo.cpp)
 target_link_libraries(photon_demo PRIVATE trailbvh_photon trailbvh_appkit CLI11::CLI11 trailbvh_warnings)
 install(TARGETS photon_demo RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 
-# trailbench: overvisit tables and speed against the peers found on this machine.
+#trailbench : overvisit tables and speed against the peers found on this machine.
 add_executable(trailbench bench/trailbench.cpp bench/bench.cpp bench/speed.cpp)
 target_link_libraries(trailbench PRIVATE trailbvh trailbvh_io fmt::fmt CLI11::CLI11 trailbvh_warnings)
 find_package(embree 3 CONFIG QUIET)
@@ -47,7 +50,7 @@ if(TRAILBVH_FLANN_FOUND)
 endif()
 find_package(CGAL CONFIG QUIET)
 if(CGAL_FOUND)
-  # Its own library: CGAL::CGAL adds -frounding-math, which must stay out of the hot code.
+#Its own library : CGAL::CGAL adds - frounding - math, which must stay out of the hot code.
   add_library(trailbench_cgal STATIC bench/peer_cgal.cpp)
   target_link_libraries(trailbench_cgal PRIVATE trailbvh CGAL::CGAL)
   target_include_directories(trailbench_cgal PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/bench)

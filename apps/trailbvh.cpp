@@ -55,8 +55,18 @@ void add_common(CLI::App* cmd, Common& c) {
       ->capture_default_str();
   cmd->add_option("--arity", c.arity, "children per node: 2, 4 or 8 (default: 8 for meshes, 4 for points)")
       ->check(CLI::IsMember({2, 4, 8}));
-  cmd->add_option("--threads", c.threads, "worker threads (0: all cores)")->capture_default_str();
+  cmd->add_option("--threads", c.threads, "worker threads (0: all cores)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   cmd->add_option("--stats-json", c.stats_json, "write traversal counters summed over all queries");
+}
+
+// The library accepts an empty mesh (every ray misses); a command given a file without a single
+// triangle is almost surely given the wrong file, so it says so.
+tb::TriangleMesh load_nonempty_mesh(const std::string& path) {
+  tb::TriangleMesh mesh = tb::io::load_mesh(path);
+  if (mesh.empty()) throw tb::IoError("mesh file '" + path + "' holds no triangles");
+  return mesh;
 }
 
 void write_stats(const Common& c, const tb::TraversalStats& stats, double build_s, double query_s) {
@@ -67,7 +77,7 @@ int run_raycast(const std::string& mesh_path, const std::string& rays_path, cons
   const tb::BuildOptions bo = c.build_options(tb::MeshBvh::default_build_options());
   tb::TraversalStats stats;
   const auto o = c.run_options<tb::RayOptions>(bo, stats);
-  const tb::TriangleMesh mesh = tb::io::load_mesh(mesh_path);
+  const tb::TriangleMesh mesh = load_nonempty_mesh(mesh_path);
   const auto rays = tb::app::read_rays_csv(rays_path);
   tb::app::Timer build_timer;
   const tb::MeshBvh bvh(mesh, bo);
@@ -115,6 +125,7 @@ int run_point_query(const PointArgs& a, const Common& c, const char* what, std::
   const auto ko = c.run_options<tb::KnnOptions>(bo, stats, knn_options);
   const auto ro = c.run_options<tb::RadiusOptions>(bo, stats, radius_options);
   const auto points = tb::app::read_points(a.points, a.drop_non_finite);
+  if (points.empty()) throw tb::IoError("point file '" + a.points + "' holds no points");
   const auto queries = tb::app::read_points(a.queries, a.drop_non_finite);
   tb::app::Timer build_timer;
   const tb::PointBvh bvh(points, bo);
@@ -144,7 +155,7 @@ int run_closest(const std::string& mesh_path, const PointArgs& a, double max_dis
   tb::TraversalStats stats;
   tb::ClosestPointOptions o = c.run_options<tb::ClosestPointOptions>(bo, stats);
   o.max_distance = max_distance;
-  const tb::TriangleMesh mesh = tb::io::load_mesh(mesh_path);
+  const tb::TriangleMesh mesh = load_nonempty_mesh(mesh_path);
   const auto queries = tb::app::read_points(a.queries, a.drop_non_finite);
   tb::app::Timer build_timer;
   const tb::MeshBvh bvh(mesh, bo);

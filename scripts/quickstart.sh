@@ -3,7 +3,10 @@
 #   scripts/quickstart.sh demo   installs what is missing, builds, runs the photon density demo
 #   scripts/quickstart.sh test   installs what is missing, builds, runs the whole test suite,
 #                                then again under AddressSanitizer and UndefinedBehaviorSanitizer,
-#                                then the benchmark's --quick smoke run
+#                                then every fuzz target for 30 s, then the benchmark's --quick smoke run
+#   scripts/quickstart.sh fuzz [seconds]  builds the libFuzzer targets of every file reader (clang,
+#                                AddressSanitizer, UndefinedBehaviorSanitizer) in build-fuzz/ and
+#                                runs each for the given time (default 600 s); a finding fails
 #   scripts/quickstart.sh bench  the full benchmark as docs/RESULTS.md was made: a build for this
 #                                CPU (-march=native, as the peers' figures in PEERS.md), report
 #                                into build-bench/report (about 20 minutes on 2 cores)
@@ -16,7 +19,8 @@ jobs=${JOBS:-2}
 
 packages=(build-essential cmake ninja-build pkg-config libeigen3-dev libopenmesh-dev libcli11-dev
           libfmt-dev libpng-dev libgtest-dev libboost-dev libpcl-dev libflann-dev liblz4-dev
-          libcgal-dev libembree-dev libnanoflann-dev gnuplot-nox clang-format doxygen)
+          libcgal-dev libembree-dev libnanoflann-dev gnuplot-nox clang-format doxygen
+          clang-14 libfuzzer-14-dev libclang-rt-14-dev python3)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
@@ -46,6 +50,31 @@ data_dir() {
   echo "$d"
 }
 
+# The fuzz targets (tests/fuzz): built with clang and the sanitizers, the readers only.
+fuzz_build() {
+  build build-fuzz -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER=clang++-14 -DTRAILBVH_FUZZ=ON \
+        -DTRAILBVH_SANITIZE=address,undefined -DTRAILBVH_WERROR=OFF -DTRAILBVH_BUILD_TESTS=OFF
+}
+# fuzz_run SECONDS: each target from a fresh seed corpus plus what earlier runs kept in
+# build-fuzz/corpus; a crash, hang (10 s), leak or allocation over 1 GB is a finding and fails.
+fuzz_run() {
+  local secs=$1 failed=0 exe t
+  python3 tests/fuzz/make_corpus.py build-fuzz/seed
+  for exe in build-fuzz/tests/fuzz/fuzz_*; do
+    t=${exe##*/fuzz_}
+    mkdir -p "build-fuzz/corpus/$t" "build-fuzz/findings/$t"
+    if "$exe" -max_total_time="$secs" -rss_limit_mb=2048 -malloc_limit_mb=1024 -timeout=10 -print_final_stats=1 \
+         -artifact_prefix="build-fuzz/findings/$t/" "build-fuzz/corpus/$t" "build-fuzz/seed/$t" > "build-fuzz/$t.log" 2>&1; then
+      echo "== fuzz $t: $(grep -o 'stat::number_of_executed_units: [0-9]*' "build-fuzz/$t.log" | grep -o '[0-9]*$') runs in $secs s, nothing found"
+    else
+      echo "== fuzz $t: FINDING (build-fuzz/$t.log, input in build-fuzz/findings/$t/)"
+      tail -40 "build-fuzz/$t.log"
+      failed=1
+    fi
+  done
+  return $failed
+}
+
 case "$mode" in
   demo)
     build build -DCMAKE_BUILD_TYPE=Release
@@ -58,14 +87,20 @@ case "$mode" in
     (cd build-sanitize && ctest -j "$jobs" --output-on-failure)
     # The benchmark as a smoke test: small, on the shared scenes when they are there; it fails
     # when a peer's answers differ from trailbvh's.
+    fuzz_build
+    fuzz_run 30
     ./build/apps/trailbench --quick --data "$(data_dir)" --out build/bench-quick
+    ;;
+  fuzz)
+    fuzz_build
+    fuzz_run "${2:-600}"
     ;;
   bench)
     build build-bench -DCMAKE_BUILD_TYPE=Release -DTRAILBVH_NATIVE=ON -DTRAILBVH_BUILD_TESTS=OFF
     ./build-bench/apps/trailbench --data "$(data_dir)" --out build-bench/report
     ;;
   *)
-    echo "usage: $0 demo|test|bench" >&2
+    echo "usage: $0 demo|test|fuzz [seconds]|bench" >&2
     exit 2
     ;;
 esac

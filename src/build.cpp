@@ -265,6 +265,12 @@ void flatten(const TmpNode* t, std::uint32_t slot, std::vector<BvhNode>& out) {
 
 }  // namespace
 
+void check_primitive_count(std::size_t count, const char* what) {
+  if (count > kMaxPrimitives)
+    throw InvalidInput("too many " + std::string(what) + ": " + std::to_string(count) + ", at most 2^31 - 1 (" +
+                       std::to_string(kMaxPrimitives) + ") in one index (32-bit indices)");
+}
+
 Bvh build_bvh(std::span<const Box> bounds, std::span<const Vec3> centroids, const BuildOptions& options) {
   if (bounds.size() != centroids.size())
     throw InvalidInput("build_bvh: " + std::to_string(bounds.size()) + " bounds but " +
@@ -276,8 +282,7 @@ Bvh build_bvh(std::span<const Box> bounds, std::span<const Vec3> centroids, cons
   if (options.max_depth < 0 || options.max_depth > kMaxTrailDepth)
     throw InvalidInput("build_bvh: max_depth must be in [0, " + std::to_string(kMaxTrailDepth) + "], got " +
                        std::to_string(options.max_depth));
-  if (bounds.size() >= std::numeric_limits<std::uint32_t>::max() / 2)
-    throw InvalidInput("build_bvh: too many primitives (" + std::to_string(bounds.size()) + ")");
+  check_primitive_count(bounds.size(), "primitives");
   for (std::size_t i = 0; i < bounds.size(); ++i) {
     if (!bounds[i].min.allFinite() || !bounds[i].max.allFinite() || !centroids[i].allFinite() || bounds[i].empty()) {
       std::ostringstream s;

@@ -28,6 +28,7 @@ void TriangleMesh::validate() const {
 }
 
 MeshBvh::MeshBvh(const TriangleMesh& mesh, const BuildOptions& options) {
+  check_primitive_count(mesh.size(), "triangles");
   mesh.validate();
   std::vector<Box> bounds(mesh.size());
   std::vector<Vec3> centroids(mesh.size());

@@ -29,9 +29,8 @@ struct Span {
 }  // namespace
 
 PointBvh::PointBvh(std::span<const Vec3> points, const BuildOptions& options) {
+  check_primitive_count(points.size(), "points");
   detail::check_query_points(points, "point");
-  if (points.size() >= std::numeric_limits<std::uint32_t>::max())
-    throw InvalidInput("a point index holds at most 2^32 - 2 points (got " + std::to_string(points.size()) + ")");
   std::vector<Box> bounds(points.size());
   for (std::size_t i = 0; i < points.size(); ++i) bounds[i] = Box(points[i], points[i]);
   trees_ = Trees(bounds, points, options);

@@ -50,6 +50,8 @@ add_test(NAME header_layers_follow_the_folders
 if(TARGET trailbvh_io)
   add_executable(trailbvh_io_tests test_io.cpp)
   target_link_libraries(trailbvh_io_tests PRIVATE trailbvh_io GTest::gtest_main trailbvh_warnings)
+  target_compile_definitions(trailbvh_io_tests PRIVATE
+    TRAILBVH_FUZZ_REGRESSIONS="${CMAKE_CURRENT_SOURCE_DIR}/data/fuzz_regressions")
   gtest_discover_tests(trailbvh_io_tests DISCOVERY_TIMEOUT 60)
 endif()
 

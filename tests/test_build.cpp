@@ -1,6 +1,8 @@
 // The builder: valid trees, the depth bound on degenerate inputs, determinism, errors.
 #include <gtest/gtest.h>
 
+#include <limits>
+
 #include <cmath>
 #include <functional>
 
@@ -208,4 +210,21 @@ TEST(Build, MeshRejectsNonFiniteVertexNamingIt) {
   TriangleMesh bad_index = scene::box(Vec3(0, 0, 0), Vec3(1, 1, 1));
   bad_index.triangles[3][1] = 8;
   EXPECT_THROW(MeshBvh{bad_index}, InvalidInput);
+}
+
+TEST(Build, PrimitiveCountsPastThe32BitIndicesAreRejectedByName) {
+  // The check itself, without allocating 2^31 primitives: every index and build_bvh call it first.
+  EXPECT_NO_THROW(check_primitive_count(kMaxPrimitives, "points"));
+  for (std::size_t n : {kMaxPrimitives + 1, std::size_t{1} << 32, std::size_t{5} << 32}) {
+    try {
+      check_primitive_count(n, "triangles");
+      FAIL() << n << " accepted";
+    } catch (const InvalidInput& e) {
+      const std::string m = e.what();
+      EXPECT_NE(m.find("triangles"), std::string::npos) << m;
+      EXPECT_NE(m.find(std::to_string(n)), std::string::npos) << m;
+      EXPECT_NE(m.find("2^31 - 1"), std::string::npos) << m;
+    }
+  }
+  EXPECT_EQ(kMaxPrimitives, static_cast<std::size_t>(std::numeric_limits<std::int32_t>::max()));
 }

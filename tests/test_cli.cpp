@@ -289,3 +289,32 @@ TEST(Cli, ArityAndTrail2) {
   EXPECT_NE(slurp(dir() / "log.txt").find("--arity 2 only"), std::string::npos) << slurp(dir() / "log.txt");
   EXPECT_NE(run("closest --mesh " + mesh + " --queries " + qs + " --arity 3 --out /dev/null"), 0);
 }
+
+TEST(Cli, EmptyInputsAndNegativeThreadsAreErrors) {
+  // The library accepts empty meshes and point sets; a command given one names the file.
+  const fs::path empty_mesh = dir() / "empty.obj", empty_pts = dir() / "empty.xyz", qs = dir() / "q1.xyz",
+                 rays = dir() / "r1.csv", mesh = dir() / "one.obj";
+  std::ofstream(empty_mesh) << "# nothing\nv 0 0 0\n";
+  std::ofstream(empty_pts) << "# no points\n";
+  std::ofstream(qs) << "0 0 0\n";
+  std::ofstream(rays) << "ox,oy,oz,dx,dy,dz\n0,0,1,0,0,-1\n";
+  std::ofstream(mesh) << "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
+  const std::pair<std::string, std::string> cases[] = {
+      {"raycast --mesh " + empty_mesh.string() + " --rays " + rays.string() + " --out /dev/null", empty_mesh.string()},
+      {"closest --mesh " + empty_mesh.string() + " --queries " + qs.string() + " --out /dev/null", empty_mesh.string()},
+      {"knn --points " + empty_pts.string() + " --queries " + qs.string() + " -k 1 --out /dev/null",
+       empty_pts.string()},
+      {"radius --points " + empty_pts.string() + " --queries " + qs.string() + " -r 1 --out /dev/null",
+       empty_pts.string()},
+  };
+  for (const auto& [args, file] : cases) {
+    EXPECT_NE(run(args), 0) << args;
+    const std::string log = slurp(dir() / "log.txt");
+    EXPECT_NE(log.find(file), std::string::npos) << log;
+    EXPECT_NE(log.find("holds no"), std::string::npos) << log;
+  }
+  EXPECT_EQ(run("raycast --mesh " + mesh.string() + " --rays " + rays.string() + " --out /dev/null"), 0)
+      << slurp(dir() / "log.txt");
+  EXPECT_NE(run("raycast --mesh " + mesh.string() + " --rays " + rays.string() + " --threads -1 --out /dev/null"), 0);
+  EXPECT_NE(slurp(dir() / "log.txt").find("--threads"), std::string::npos) << slurp(dir() / "log.txt");
+}

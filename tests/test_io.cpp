@@ -1,6 +1,7 @@
 // Mesh input: every face of the file, in file order, for OBJ, PLY, OFF and STL; clear errors.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 
@@ -77,21 +78,14 @@ TEST(MeshIo, StlReadsTriangles) {
 }
 
 TEST(MeshIo, FacesRepeatingAVertexAreNotDroppedSilently) {
-  // OpenMesh's OBJ reader drops "f 1 1 2"; the OFF and PLY readers pass it on, and it is kept.
-  const std::string obj = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 1 2\nf 1 2 3\n";
-  const fs::path p = write_file("repeat.obj", obj);
-  try {
-    io::load_mesh(p);
-    FAIL() << "the dropped face went unnoticed";
-  } catch (const IoError& e) {
-    EXPECT_NE(std::string(e.what()).find("1 of 2 faces"), std::string::npos) << e.what();
-    EXPECT_NE(std::string(e.what()).find(p.string()), std::string::npos) << e.what();
-  }
-  io::LoadOptions allow;
-  allow.allow_dropped_faces = true;
-  const TriangleMesh m = io::load_mesh(p, allow);
-  ASSERT_EQ(m.triangles.size(), 1u);
-  EXPECT_EQ(m.triangles[0], (std::array<std::uint32_t, 3>{0, 1, 2}));
+  // A face repeating a vertex ("f 1 1 2") is kept, as a zero-area triangle, so later faces keep
+  // their indices (OpenMesh's OBJ reader, used before, dropped it).
+  const std::string obj = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 1 2\nf 1 2 3\nf -3 -2 -1\n";
+  const TriangleMesh m = io::load_mesh(write_file("repeat.obj", obj));
+  ASSERT_EQ(m.triangles.size(), 3u);
+  EXPECT_EQ(m.triangles[0], (std::array<std::uint32_t, 3>{0, 0, 1}));
+  EXPECT_EQ(m.triangles[1], (std::array<std::uint32_t, 3>{0, 1, 2}));
+  EXPECT_EQ(m.triangles[2], (std::array<std::uint32_t, 3>{0, 1, 2}));  // relative indices
 
   const std::string off = "OFF\n3 2 0\n0 0 0\n1 0 0\n0 1 0\n3 0 0 1\n3 0 1 2\n";
   const std::string ply =
@@ -202,4 +196,174 @@ TEST(PointIo, PcdAsciiAndBinary) {
       EXPECT_NE(std::string(e.what()).find(p.string()), std::string::npos) << e.what();
     }
   }
+}
+
+// ---- hostile and broken files: each fails with IoError naming the file, quickly and without
+// allocating what a header claims (regression cases of the fuzzing, issue 14) ---------------------
+
+namespace {
+
+std::string le32(std::uint32_t v) {
+  std::string s(4, '\0');
+  for (int i = 0; i < 4; ++i) s[static_cast<std::size_t>(i)] = static_cast<char>((v >> (8 * i)) & 0xff);
+  return s;
+}
+
+void expect_io_error(const std::string& name, const std::string& text, bool points) {
+  const fs::path p = write_file(name, text);
+  try {
+    if (points) {
+      (void)io::load_points(p);
+    } else {
+      (void)io::load_mesh(p);
+    }
+    FAIL() << name << " was accepted";
+  } catch (const IoError& e) {
+    EXPECT_NE(std::string(e.what()).find(p.string()), std::string::npos) << name << ": " << e.what();
+  }
+}
+
+const char* kPlyHead =
+    "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n";
+
+}  // namespace
+
+TEST(MeshIo, MalformedPlyHeadersFailCleanly) {
+  const std::string body =
+      "element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n";
+  const std::string good = std::string(kPlyHead) + body;
+  ASSERT_EQ(io::load_mesh(write_file("good.ply", good)).triangles.size(), 1u);
+  // What crashed OpenMesh's PLY reader: a corrupted or cut `element` keyword, a bad format line.
+  expect_io_error("eleeent.ply", "ply\nformat ascii 1.0\neleeent vertex 3\nproperty float x\nend_header\n0\n", false);
+  expect_io_error("elemen.ply", "ply\nformat ascii 1.0\nelemen", false);
+  expect_io_error("format.ply", "ply\nformat ascii 1.-7\nelement vertex 0\nend_header\n", false);
+  expect_io_error("no_end.ply", std::string(kPlyHead), false);
+  expect_io_error("not_ply.ply", "plx\n", false);
+  expect_io_error("no_xyz.ply", "ply\nformat ascii 1.0\nelement vertex 1\nproperty float q\nend_header\n1\n", false);
+  expect_io_error("bad_type.ply", "ply\nformat ascii 1.0\nelement vertex 1\nproperty flot x\nend_header\n1\n", false);
+  expect_io_error("bad_count.ply", "ply\nformat ascii 1.0\nelement vertex -3\nend_header\n", false);
+  expect_io_error("float_index.ply",
+                  std::string(kPlyHead) +
+                      "element face 1\nproperty list uchar float vertex_indices\nend_header\n"
+                      "0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n",
+                  false);
+  expect_io_error("index_range.ply",
+                  std::string(kPlyHead) +
+                      "element face 1\nproperty list uchar int vertex_indices\n"
+                      "end_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 3\n",
+                  false);
+  expect_io_error("two_corners.ply",
+                  std::string(kPlyHead) +
+                      "element face 1\nproperty list uchar int vertex_indices\n"
+                      "end_header\n0 0 0\n1 0 0\n0 1 0\n2 0 1\n",
+                  false);
+  expect_io_error("truncated.ply", good.substr(0, good.size() - 4), false);
+  expect_io_error("not_a_number.ply", std::string(kPlyHead) + "end_header\n0 0 0\n1 x 0\n0 1 0\n", true);
+}
+
+TEST(MeshIo, HeadersClaimingMoreThanTheFileHoldsFailBeforeAllocating) {
+  // Binary PLY announcing 2^32 - 1 vertices in a few bytes (OpenMesh reserved 51 GB).
+  expect_io_error("huge.ply",
+                  "ply\nformat binary_little_endian 1.0\nelement vertex 4294967295\nproperty float x\n"
+                  "property float y\nproperty float z\nend_header\n" +
+                      std::string(24, '\0'),
+                  false);
+  expect_io_error("huge_points.ply",
+                  "ply\nformat binary_big_endian 1.0\nelement vertex 1000000000\nproperty float x\n"
+                  "property float y\nproperty float z\nend_header\n" +
+                      std::string(12, '\0'),
+                  true);
+  // A binary face list claiming 2^31 entries.
+  std::string list =
+      "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+      "property float z\nelement face 1\nproperty list uint int vertex_indices\nend_header\n";
+  list += std::string(36, '\0') + le32(0x80000000u) + std::string(12, '\0');
+  expect_io_error("huge_list.ply", list, false);
+  // OFF face lines claiming 2^31 corners, or 10^7 (which built 3 * 10^7 triangles from 90 bytes).
+  expect_io_error("huge_face.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n2147483648 0 1 2\n", false);
+  expect_io_error("many_corners.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n9999999 0 3 2\n", false);
+  // Binary STL announcing 2^31 triangles in 100 bytes (read as success before).
+  std::string stl(80, ' ');
+  stl += le32(0x80000000u) + std::string(16, '\0');
+  expect_io_error("huge.stl", stl, false);
+  expect_io_error("short.stl", std::string(40, '\0'), false);
+}
+
+TEST(PointIo, PcdHeadersClaimingMoreThanTheFileHoldsFail) {
+  ASSERT_TRUE(io::has_pcd());
+  const std::string head = "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\n";
+  // COUNT 4294967295: PCL's ASCII reader allocated 64 GB.
+  expect_io_error("huge_count.pcd", head + "COUNT 4294967295 1 1\nWIDTH 1\nHEIGHT 1\nPOINTS 1\nDATA ascii\n0 0 0\n",
+                  true);
+  expect_io_error("huge_points.pcd",
+                  head + "COUNT 1 1 1\nWIDTH 1000000000\nHEIGHT 1\nPOINTS 1000000000\nDATA ascii\n0 0 0\n", true);
+  expect_io_error("bad_size.pcd",
+                  "VERSION 0.7\nFIELDS x y z\nSIZE 3 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 1\nHEIGHT 1\n"
+                  "POINTS 1\nDATA ascii\n0 0 0\n",
+                  true);
+  expect_io_error("wh_mismatch.pcd", head + "COUNT 1 1 1\nWIDTH 2\nHEIGHT 1\nPOINTS 1\nDATA ascii\n0 0 0\n", true);
+  std::string comp = head + "COUNT 1 1 1\nWIDTH 1000\nHEIGHT 1\nPOINTS 1000\nDATA binary_compressed\n";
+  comp += le32(4) + le32(12000) + std::string(4, '\0');  // 4 bytes claiming to expand to 12,000
+  expect_io_error("lzf_bomb.pcd", comp, true);
+}
+
+TEST(MeshIo, BinaryPlyInBothByteOrdersEqualsAscii) {
+  // Vertices as doubles with an extra colour byte, faces as a uchar-counted list of uints, and an
+  // element we do not use: read in both byte orders, they equal the ASCII file.
+  const std::string ascii =
+      "ply\nformat ascii 1.0\ncomment made by hand\nelement vertex 4\nproperty double x\nproperty double y\n"
+      "property double z\nproperty uchar red\nelement face 2\nproperty list uchar uint vertex_indices\n"
+      "element edge 1\nproperty int a\nproperty int b\nend_header\n"
+      "0 0 0 255\n1 0 0 0\n1 1 0 7\n0 1 0.5 9\n3 0 1 2\n4 0 2 3 1\n0 1\n";
+  const TriangleMesh want = io::load_mesh(write_file("ref.ply", ascii));
+  ASSERT_EQ(want.triangles.size(), 3u);
+  ASSERT_EQ(want.vertices[3], Vec3(0, 1, 0.5f));
+  for (bool big : {false, true}) {
+    auto put = [&](std::string& s, const void* p, std::size_t n) {
+      std::string b(static_cast<const char*>(p), n);
+      if (big) std::reverse(b.begin(), b.end());
+      s += b;
+    };
+    std::string bin = std::string("ply\nformat ") + (big ? "binary_big_endian" : "binary_little_endian") +
+                      " 1.0\nelement vertex 4\nproperty double x\nproperty double y\nproperty double z\n"
+                      "property uchar red\nelement face 2\nproperty list uchar uint vertex_indices\n"
+                      "element edge 1\nproperty int a\nproperty int b\nend_header\n";
+    const double xyz[4][3] = {{0, 0, 0}, {1, 0, 0}, {1, 1, 0}, {0, 1, 0.5}};
+    for (const auto& v : xyz) {
+      for (double c : v) put(bin, &c, 8);
+      bin += '\x07';
+    }
+    const std::vector<std::vector<std::uint32_t>> faces = {{0, 1, 2}, {0, 2, 3, 1}};
+    for (const auto& f : faces) {
+      bin += static_cast<char>(f.size());
+      for (std::uint32_t i : f) put(bin, &i, 4);
+    }
+    const std::int32_t edge[2] = {0, 1};
+    for (std::int32_t e : edge) put(bin, &e, 4);
+    const TriangleMesh got = io::load_mesh(write_file(big ? "be.ply" : "le.ply", bin));
+    EXPECT_EQ(got.vertices, want.vertices) << (big ? "big" : "little") << " endian";
+    EXPECT_EQ(got.triangles, want.triangles) << (big ? "big" : "little") << " endian";
+    EXPECT_EQ(io::load_points(write_file(big ? "bep.ply" : "lep.ply", bin)), want.vertices);
+  }
+}
+
+TEST(MeshIo, FuzzRegressionsFailCleanly) {
+  // Every input the fuzzers found (tests/data/fuzz_regressions): a result or a trailbvh::Error.
+  std::size_t files = 0;
+  for (const auto& entry : fs::directory_iterator(TRAILBVH_FUZZ_REGRESSIONS)) {
+    const fs::path p = entry.path();
+    const std::string ext = p.extension().string();
+    if (ext == ".md") continue;
+    ++files;
+    try {
+      if (ext == ".xyz" || ext == ".pcd") {
+        (void)io::load_points(p);
+      } else {
+        (void)io::load_mesh(p);
+      }
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find(p.string()), std::string::npos) << e.what();
+    }
+  }
+  EXPECT_GE(files, 2u);
 }

@@ -83,6 +83,7 @@ class SoupImporter final : public OpenMesh::IO::BaseImporter {
   void set_status(FaceHandle, const OpenMesh::Attributes::StatusInfo&) override {}
   void add_texture_information(int, std::string) override {}
   void reserve(unsigned int nv, unsigned int, unsigned int nf) override {
+    // The callers check the header's counts against the file's length before reading.
     mesh.vertices.reserve(nv);
     mesh.triangles.reserve(nf);
     declared_faces = nf;
@@ -97,6 +98,26 @@ class SoupImporter final : public OpenMesh::IO::BaseImporter {
     if (error.empty()) error = what;
   }
 };
+
+/// What read_ply finds: vertices, and (when asked) the faces' triangles, polygons as fans.
+struct PlyData {
+  std::vector<Vec3> vertices;
+  std::vector<std::array<std::uint32_t, 3>> triangles;
+  std::size_t faces = 0;           // faces read
+  std::size_t declared_faces = 0;  // the header's face count
+};
+
+/// Reads a PLY file (ASCII or binary, either byte order) with our own parser: a malformed header,
+/// a count larger than the file can hold, a bad index or a truncated body throws IoError naming
+/// the file. Faces are read only when `with_faces`.
+PlyData read_ply(const std::filesystem::path& path, bool with_faces);
+
+/// Reads an OBJ file's `v` and `f` lines with our own parser (every face kept, in file order,
+/// polygons as fans; negative indices count back). Throws IoError naming the file and line.
+TriangleMesh read_obj(const std::filesystem::path& path);
+
+/// Reads an ASCII OFF file with our own parser, every count bounded by the lines the file has.
+TriangleMesh read_off(const std::filesystem::path& path);
 
 /// The extension of p in lower case, with its dot ("" when none).
 std::string lower_extension(const std::filesystem::path& p);

@@ -4,7 +4,9 @@
 
 #include <OpenMesh/Core/IO/IOManager.hh>
 #include <OpenMesh/Core/IO/MeshIO.hh>
+#include <OpenMesh/Core/System/omstream.hh>
 #include <cctype>
+#include <cstring>
 #include <fstream>
 #include <sstream>
 
@@ -14,61 +16,23 @@
 namespace trailbvh::io {
 namespace {
 
-// Faces an OBJ file declares: lines whose first token is "f".
-std::size_t count_obj_faces(const std::filesystem::path& path) {
-  std::ifstream in(path);
-  std::string line;
-  std::size_t n = 0;
-  while (std::getline(in, line)) {
-    const auto at = line.find_first_not_of(" \t");
-    if (at != std::string::npos && line[at] == 'f' && at + 1 < line.size() &&
-        (line[at + 1] == ' ' || line[at + 1] == '\t'))
-      ++n;
-  }
-  return n;
-}
-// OpenMesh's ASCII OFF and PLY readers do not notice a file that ends early: they fill in what is
-// missing. Count the data lines against what the header declares.
-std::string check_ascii_length(const std::filesystem::path& path, const std::string& ext) {
-  std::ifstream in(path);
-  std::string line;
-  std::size_t declared = 0, data = 0;
-  auto blank_or_comment = [](const std::string& l) {
-    const auto at = l.find_first_not_of(" \t\r");
-    return at == std::string::npos || l[at] == '#';
-  };
-  if (ext == ".off") {
-    std::getline(in, line);  // "OFF" (possibly with the counts on the same line)
-    std::istringstream first(line.substr(line.find("OFF") == std::string::npos ? 0 : line.find("OFF") + 3));
-    std::size_t nv = 0, nf = 0;
-    if (!(first >> nv >> nf)) {
-      while (std::getline(in, line) && blank_or_comment(line)) {
-      }
-      std::istringstream counts(line);
-      if (!(counts >> nv >> nf)) return "no vertex and face counts";
-    }
-    declared = nv + nf;
-  } else {
-    bool ascii = false;
-    while (std::getline(in, line)) {
-      std::istringstream words(line);
-      std::string w, kind;
-      words >> w;
-      if (w == "format") ascii = (words >> kind, kind == "ascii");
-      if (w == "element") {
-        std::size_t n = 0;
-        words >> kind >> n;
-        declared += n;
-      }
-      if (w == "end_header") break;
-    }
-    if (!ascii) return {};
-  }
-  while (std::getline(in, line)) data += !blank_or_comment(line);
-  if (data < declared)
-    return "the header declares " + std::to_string(declared) + " data lines, the file has " + std::to_string(data) +
-           " (truncated?)";
-  return {};
+// A binary STL says how many triangles it holds in bytes 80..83; each takes 50 bytes. OpenMesh
+// reads whatever that count says. An ASCII STL starts with "solid" (some binary ones do too, so
+// the size decides first).
+std::string check_stl(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  char head[84] = {};
+  in.read(head, sizeof(head));
+  const auto got = static_cast<std::size_t>(in.gcount());
+  const auto size = static_cast<std::uint64_t>(std::filesystem::file_size(path));
+  std::uint32_t n = 0;
+  if (got == sizeof(head)) std::memcpy(&n, head + 80, 4);  // little-endian, as the format says
+  if (got == sizeof(head) && 84 + 50 * std::uint64_t{n} == size) return {};
+  if (got >= 5 && std::string(head, 5) == "solid") return {};
+  if (got < sizeof(head)) return "shorter than a binary STL header (84 bytes) and not ASCII";
+  return "a binary STL header announcing " + std::to_string(n) + " triangles (" +
+         std::to_string(84 + 50 * std::uint64_t{n}) + " bytes) in a file of " + std::to_string(size) +
+         " bytes (truncated?)";
 }
 
 }  // namespace
@@ -88,10 +52,14 @@ SoupImporter read_with_openmesh(const std::filesystem::path& path) {
     if (!probe) throw IoError("cannot open file '" + name + "'");
   }
   const std::string ext = lower_extension(path);
-  if (ext == ".off" || ext == ".ply") {
-    const std::string problem = check_ascii_length(path, ext);
-    if (!problem.empty()) throw IoError("file '" + name + "' is malformed: " + problem);
-  }
+  if (ext != ".stl") throw IoError("file '" + name + "': only STL files are read through OpenMesh");
+  const std::string problem = check_stl(path);
+  if (!problem.empty()) throw IoError("file '" + name + "' is malformed: " + problem);
+  // OpenMesh prints its own complaints ("Unexpected end of file") to stderr; we report every
+  // problem ourselves, in one IoError naming the file.
+  omerr().disable();
+  omlog().disable();
+  omout().disable();
   SoupImporter importer;
   OpenMesh::IO::Options options;
   if (!OpenMesh::IO::IOManager().read(name, importer, options))
@@ -102,7 +70,7 @@ SoupImporter read_with_openmesh(const std::filesystem::path& path) {
 
 }  // namespace detail
 
-TriangleMesh load_mesh(const std::filesystem::path& path, const LoadOptions& load_options) {
+TriangleMesh load_mesh(const std::filesystem::path& path, const LoadOptions& /*options*/) {
   const std::string name = path.string();
   const std::string ext = detail::lower_extension(path);
   if (ext != ".obj" && ext != ".ply" && ext != ".off" && ext != ".stl") {
@@ -110,22 +78,24 @@ TriangleMesh load_mesh(const std::filesystem::path& path, const LoadOptions& loa
     throw IoError("mesh file '" + name + "': unknown format '" + path.extension().string() +
                   "' (expected .obj, .ply, .off or .stl)");
   }
-  detail::SoupImporter importer = detail::read_with_openmesh(path);
-  const std::size_t declared = ext == ".obj"                      ? count_obj_faces(path)
-                               : (ext == ".ply" || ext == ".off") ? importer.declared_faces
-                                                                  : importer.faces;
-  if (declared > importer.faces && !load_options.allow_dropped_faces) {
-    throw IoError("mesh file '" + name + "': " + std::to_string(declared - importer.faces) + " of " +
-                  std::to_string(declared) +
-                  " faces repeat a vertex index and were dropped by the reader, which would shift "
-                  "the triangle indices (see LoadOptions::allow_dropped_faces)");
+  TriangleMesh mesh;
+  if (ext == ".ply") {
+    detail::PlyData ply = detail::read_ply(path, true);
+    mesh.vertices = std::move(ply.vertices);
+    mesh.triangles = std::move(ply.triangles);
+  } else if (ext == ".obj") {
+    mesh = detail::read_obj(path);
+  } else if (ext == ".off") {
+    mesh = detail::read_off(path);
+  } else {
+    mesh = std::move(detail::read_with_openmesh(path).mesh);
   }
   try {
-    importer.mesh.validate();
+    mesh.validate();
   } catch (const InvalidInput& e) {
     throw InvalidInput("mesh file '" + name + "': " + e.what());
   }
-  return std::move(importer.mesh);
+  return mesh;
 }
 
 }  // namespace trailbvh::io

@@ -53,7 +53,7 @@ std::vector<Vec3> load_points(const std::filesystem::path& path, const PointLoad
   if (ext == ".xyz" || ext == ".txt") {
     pts = load_xyz(path);
   } else if (ext == ".ply") {
-    pts = std::move(detail::read_with_openmesh(path).mesh.vertices);
+    pts = std::move(detail::read_ply(path, false).vertices);
   } else if (ext == ".pcd") {
     pts = detail::load_pcd(path);  // pcd_io.cpp, or no_pcd.cpp's refusal
   } else {

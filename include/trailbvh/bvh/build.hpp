@@ -1,5 +1,6 @@
 #pragma once
 // Binned SAH construction of the binary BVH.
+#include <cstddef>
 #include <cstdint>
 #include <span>
 
@@ -18,6 +19,15 @@ struct BuildOptions {
   /// used by MeshBvh and PointBvh, ignored by build_bvh itself).
   int arity = 2;
 };
+
+/// The most primitives (triangles or points) one tree indexes: 2^31 - 1. Leaf positions and node
+/// ids are 32-bit (a binary tree of n primitives has up to 2n - 1 nodes) and results name
+/// triangles by a signed 32-bit index.
+inline constexpr std::size_t kMaxPrimitives = 0x7fffffff;
+
+/// Throws InvalidInput naming the limit when `count` primitives (called `what`, e.g. "points")
+/// are more than kMaxPrimitives. Every index checks its input with it before allocating.
+void check_primitive_count(std::size_t count, const char* what);
 
 /// Builds a BVH over primitives given by their bounds and centroids (same length). For points pass
 /// each point as both a degenerate box and its centroid.
