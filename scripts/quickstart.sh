@@ -3,7 +3,8 @@
 #   scripts/quickstart.sh demo   installs what is missing, builds, runs the photon density demo
 #   scripts/quickstart.sh test   installs what is missing, builds, runs the whole test suite,
 #                                then again under AddressSanitizer and UndefinedBehaviorSanitizer,
-#                                then every fuzz target for 30 s, then the benchmark's --quick smoke run
+#                                then the multithreaded tests under ThreadSanitizer, every fuzz target
+#                                for 30 s, and the benchmark's --quick smoke run
 #   scripts/quickstart.sh fuzz [seconds]  builds the libFuzzer targets of every file reader (clang,
 #                                AddressSanitizer, UndefinedBehaviorSanitizer) in build-fuzz/ and
 #                                runs each for the given time (default 600 s); a finding fails
@@ -50,6 +51,9 @@ data_dir() {
   echo "$d"
 }
 
+# The tests ThreadSanitizer runs: everything that queries on several threads.
+tsan_tests='Concurrency|Batch|Thread|Api\.'
+
 # The fuzz targets (tests/fuzz): built with clang and the sanitizers, the readers only.
 fuzz_build() {
   build build-fuzz -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER=clang++-14 -DTRAILBVH_FUZZ=ON \
@@ -87,6 +91,12 @@ case "$mode" in
     (cd build-sanitize && ctest -j "$jobs" --output-on-failure)
     # The benchmark as a smoke test: small, on the shared scenes when they are there; it fails
     # when a peer's answers differ from trailbvh's.
+    # ThreadSanitizer over the core library's multithreaded tests: many threads on one shared
+    # index, and every batch on several workers (no file input: PCL's OpenNI dependency trips
+    # TSan in its static initialisation).
+    build build-tsan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DTRAILBVH_SANITIZE=thread -DTRAILBVH_BUILD_APPS=OFF \
+          -DTRAILBVH_WITH_OPENMESH=OFF
+    (cd build-tsan && ctest -j "$jobs" --output-on-failure -R "$tsan_tests")
     fuzz_build
     fuzz_run 30
     ./build/apps/trailbench --quick --data "$(data_dir)" --out build/bench-quick
