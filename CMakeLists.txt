@@ -43,7 +43,7 @@ set(_pcl_found OFF)
 if(TRAILBVH_PCL_INCLUDE_DIR AND TRAILBVH_PCL_IO_LIBRARY AND TRAILBVH_PCL_COMMON_LIBRARY AND Boost_FOUND)
   set(_pcl_found ON)
 endif()
-option(TRAILBVH_WITH_PCL "PCD point input through PCL" ${_pcl_found})
+option(TRAILBVH_WITH_PCL "PCL as a peer in trailbench (PCD files are read without it)" ${_pcl_found})
 
 # ---- warnings and sanitizers for our own targets -------------------------------------------------
 add_library(trailbvh_warnings INTERFACE)
@@ -98,17 +98,13 @@ elseif(TRAILBVH_SIMD STREQUAL "PORTABLE")
   string(APPEND _pc_cflags " -DTRAILBVH_PORTABLE")
 endif()
 
-# ---- optional: mesh and point input through OpenMesh (and PCL for PCD) ---------------------
-# A shared library, so that OpenMesh and PCL stay private: users of trailbvh::io need neither.
+# ---- optional: mesh and point input (OpenMesh for STL; OBJ, PLY, OFF, XYZ and PCD are read by
+# trailbvh's own readers). A shared library, so that OpenMesh stays private.
 if(TRAILBVH_WITH_OPENMESH)
-  add_library(trailbvh_io SHARED src/io/mesh_io.cpp src/io/obj_off.cpp src/io/ply.cpp src/io/point_io.cpp
-              $<IF:$<BOOL:${TRAILBVH_WITH_PCL}>,src/io/pcd_io.cpp,src/io/no_pcd.cpp>)
+  add_library(trailbvh_io SHARED src/io/mesh_io.cpp src/io/obj_off.cpp src/io/ply.cpp src/io/pcd.cpp
+              src/io/point_io.cpp)
   add_library(trailbvh::io ALIAS trailbvh_io)
   target_link_libraries(trailbvh_io PUBLIC trailbvh PRIVATE OpenMeshCore $<BUILD_INTERFACE:trailbvh_warnings>)
-  if(TRAILBVH_WITH_PCL)
-    target_include_directories(trailbvh_io SYSTEM PRIVATE ${TRAILBVH_PCL_INCLUDE_DIR} ${Boost_INCLUDE_DIRS})
-    target_link_libraries(trailbvh_io PRIVATE ${TRAILBVH_PCL_IO_LIBRARY} ${TRAILBVH_PCL_COMMON_LIBRARY})
-  endif()
   set_target_properties(trailbvh_io PROPERTIES EXPORT_NAME io VERSION ${PROJECT_VERSION}
                         SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR})
   list(APPEND _trailbvh_targets trailbvh_io)

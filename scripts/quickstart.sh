@@ -3,7 +3,8 @@
 #   scripts/quickstart.sh demo   installs what is missing, builds, runs the photon density demo
 #   scripts/quickstart.sh test   installs what is missing, builds, runs the whole test suite,
 #                                then again under AddressSanitizer and UndefinedBehaviorSanitizer,
-#                                then the multithreaded tests under ThreadSanitizer, every fuzz target
+#                                then the core tests built for this CPU (its SIMD lanes), the
+#                                multithreaded tests under ThreadSanitizer, every fuzz target
 #                                for 30 s, and the benchmark's --quick smoke run
 #   scripts/quickstart.sh fuzz [seconds]  builds the libFuzzer targets of every file reader (clang,
 #                                AddressSanitizer, UndefinedBehaviorSanitizer) in build-fuzz/ and
@@ -91,6 +92,11 @@ case "$mode" in
     (cd build-sanitize && ctest -j "$jobs" --output-on-failure)
     # The benchmark as a smoke test: small, on the shared scenes when they are there; it fails
     # when a peer's answers differ from trailbvh's.
+    # The core tests once more for this CPU (-march=native): the lanes it selects (AVX where the CPU
+    # has it) are what Wide.SimdLanesEqualTheScalarTest then compares with the scalar test.
+    build build-native -DCMAKE_BUILD_TYPE=Release -DTRAILBVH_NATIVE=ON -DTRAILBVH_BUILD_APPS=OFF \
+          -DTRAILBVH_WITH_OPENMESH=OFF
+    (cd build-native && ctest -j "$jobs" --output-on-failure)
     # ThreadSanitizer over the core library's multithreaded tests: many threads on one shared
     # index, and every batch on several workers (no file input: PCL's OpenNI dependency trips
     # TSan in its static initialisation).

@@ -168,7 +168,6 @@ TEST(PointIo, PlyVerticesOnly) {
 }
 
 TEST(PointIo, PcdAsciiAndBinary) {
-  ASSERT_TRUE(io::has_pcd()) << "this build has no PCL; install libpcl-dev";
   const std::string header =
       "# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 3\nHEIGHT 1\n"
       "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 3\n";
@@ -290,7 +289,6 @@ TEST(MeshIo, HeadersClaimingMoreThanTheFileHoldsFailBeforeAllocating) {
 }
 
 TEST(PointIo, PcdHeadersClaimingMoreThanTheFileHoldsFail) {
-  ASSERT_TRUE(io::has_pcd());
   const std::string head = "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\n";
   // COUNT 4294967295: PCL's ASCII reader allocated 64 GB.
   expect_io_error("huge_count.pcd", head + "COUNT 4294967295 1 1\nWIDTH 1\nHEIGHT 1\nPOINTS 1\nDATA ascii\n0 0 0\n",
@@ -366,4 +364,50 @@ TEST(MeshIo, FuzzRegressionsFailCleanly) {
     }
   }
   EXPECT_GE(files, 2u);
+}
+
+TEST(PointIo, PcdCompressedAndOtherFieldTypesEqualAscii) {
+  // binary_compressed (LZF, field by field), written with literal runs and a back reference, and
+  // x, y, z among other fields of other types and counts.
+  const std::string head =
+      "VERSION 0.7\nFIELDS intensity x y z\nSIZE 2 4 4 8\nTYPE U F F F\nCOUNT 1 1 1 1\nWIDTH 2\nHEIGHT 1\nPOINTS 2\n";
+  const auto ascii = io::load_points(write_file("mixed.pcd", head + "DATA ascii\n7 1 2 3\n9 -1 -2 -3.5\n"));
+  ASSERT_EQ(ascii.size(), 2u);
+  EXPECT_EQ(ascii[1], Vec3(-1, -2, -3.5f));
+  std::string raw;  // field by field: intensity x 2, x x 2, y x 2, z x 2
+  auto add = [&](const void* p, std::size_t n) { raw.append(static_cast<const char*>(p), n); };
+  const std::uint16_t in[2] = {7, 9};
+  const float x[2] = {1, -1}, y[2] = {2, -2};
+  const double z[2] = {3, -3.5};
+  add(in, 4);
+  add(x, 8);
+  add(y, 8);
+  add(z, 16);
+  ASSERT_EQ(raw.size(), 36u);
+  // LZF: a literal run of all 36 bytes is ctrl 35 > 31, so two runs: 32 bytes, then 4.
+  std::string lzf;
+  lzf += static_cast<char>(31);
+  lzf += raw.substr(0, 32);
+  lzf += static_cast<char>(3);
+  lzf += raw.substr(32);
+  std::string comp = head + "DATA binary_compressed\n" + le32(static_cast<std::uint32_t>(lzf.size())) + le32(36) + lzf;
+  EXPECT_EQ(io::load_points(write_file("mixed_comp.pcd", comp)), ascii);
+  // A back reference: 8 zero bytes as 1 literal and a copy of 7 from one back.
+  const std::string zhead =
+      "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 1\nHEIGHT 1\nPOINTS 1\n";
+  std::string z12;
+  z12 += static_cast<char>(0);
+  z12 += '\0';
+  z12 += static_cast<char>((7 - 2) << 5);  // length 7 (ctrl >> 5 = len - 2), offset high bits 0
+  z12 += static_cast<char>(0);             // back 1
+  z12 += static_cast<char>(3);             // then a literal of the last 4 zero bytes
+  z12 += std::string(4, '\0');
+  EXPECT_EQ(io::load_points(write_file("zeros.pcd", zhead + "DATA binary_compressed\n" +
+                                                        le32(static_cast<std::uint32_t>(z12.size())) + le32(12) + z12)),
+            std::vector<Vec3>{Vec3::Zero()});
+  // Corrupt LZF (a back reference before the start) fails cleanly.
+  std::string bad;
+  bad += static_cast<char>((7 - 2) << 5);
+  bad += static_cast<char>(5);
+  expect_io_error("bad_lzf.pcd", zhead + "DATA binary_compressed\n" + le32(2) + le32(12) + bad, true);
 }

@@ -23,15 +23,22 @@ using test_util::brute_force_knn;
 
 bool same_bits(float a, float b) { return (std::isnan(a) && std::isnan(b)) || std::memcmp(&a, &b, 4) == 0; }
 
+// Compares every lane implementation this build compiled (SSE four lanes at a time, AVX eight)
+// with the scalar ray_box_entry and point_box_distance_squared, bit for bit, on random boxes and
+// on adversarial ones: empty slots, zero-width boxes, origins on slab planes, rays along an axis
+// (zero direction components make 0 * inf = NaN slab distances). Returns the implementations it
+// compared.
 template <int N>
-void check_lanes(std::uint64_t seed) {
+std::string check_lanes(std::uint64_t seed) {
   Rng rng(seed);
-  for (int trial = 0; trial < 3000; ++trial) {
+  std::string compared;
+  for (int trial = 0; trial < 4000; ++trial) {
     WideNode<N> n{};
     for (int s = 0; s < N; ++s) {
       for (int a = 0; a < 3; ++a) {
         float lo = std::round(rng.uniform(-4, 4) * 4) / 4, hi = lo + std::round(rng.uniform(0, 3) * 4) / 4;
-        if (trial % 7 == 0 && s == N - 1) {  // an empty slot
+        if (trial % 5 == 1 && s % 2 == 0) hi = lo;  // zero-width along this axis
+        if (trial % 7 == 0 && s == N - 1) {         // an empty slot
           lo = std::numeric_limits<float>::infinity();
           hi = -lo;
         }
@@ -43,17 +50,56 @@ void check_lanes(std::uint64_t seed) {
     Vec3 o(std::round(rng.uniform(-5, 5) * 4) / 4, std::round(rng.uniform(-5, 5) * 4) / 4, rng.uniform(-5, 5));
     Vec3 d(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1));
     if (trial % 3 == 0) d[static_cast<int>(rng.below(3))] = 0.0f;
+    if (trial % 11 == 0) {  // along an axis
+      const int axis = static_cast<int>(rng.below(3));
+      d = Vec3::Zero();
+      d[axis] = rng.uniform() < 0.5f ? -1.0f : 1.0f;
+    }
     if (d.isZero()) d.x() = 1.0f;
     const RayData r(Ray(o, d, rng.uniform(0, 1)));
-    alignas(32) float a[N], b[N];
-    ray_box_entries<N>(r, n.lo, n.hi, a);
-    ray_box_entries_portable<N>(r, n.lo, n.hi, b);
-    for (int s = 0; s < N; ++s)
-      ASSERT_TRUE(same_bits(a[s], b[s])) << "ray lane " << s << ": " << a[s] << " vs " << b[s];
-    point_box_distances<N>(o, n.lo, n.hi, a);
-    point_box_distances_portable<N>(o, n.lo, n.hi, b);
-    for (int s = 0; s < N; ++s) ASSERT_TRUE(same_bits(a[s], b[s])) << "point lane " << s;
+    alignas(32) float ray_scalar[N], point_scalar[N], got[N];
+    for (int s = 0; s < N; ++s) {
+      const Vec3 lo(n.lo[0][s], n.lo[1][s], n.lo[2][s]), hi(n.hi[0][s], n.hi[1][s], n.hi[2][s]);
+      ray_scalar[s] = ray_box_entry(r, lo, hi);
+      point_scalar[s] = point_box_distance_squared(o, lo, hi);
+    }
+    auto expect_lanes = [&](const char* impl, const float* want, const char* what) {
+      for (int s = 0; s < N; ++s)
+        ASSERT_TRUE(same_bits(got[s], want[s]))
+            << impl << " " << what << " lane " << s << " of " << N << ": " << got[s] << " vs scalar " << want[s];
+    };
+    ray_box_entries_portable<N>(r, n.lo, n.hi, got);
+    expect_lanes("portable", ray_scalar, "ray");
+    point_box_distances_portable<N>(o, n.lo, n.hi, got);
+    expect_lanes("portable", point_scalar, "point");
+    compared = "portable";
+#if defined(TRAILBVH_USE_SSE)
+    for (int at = 0; at < N; at += 4) {
+      simd::ray4(r, n.lo[0] + at, n.lo[1] + at, n.lo[2] + at, n.hi[0] + at, n.hi[1] + at, n.hi[2] + at, got + at);
+    }
+    expect_lanes("sse", ray_scalar, "ray");
+    for (int at = 0; at < N; at += 4) {
+      simd::point4(o, n.lo[0] + at, n.lo[1] + at, n.lo[2] + at, n.hi[0] + at, n.hi[1] + at, n.hi[2] + at, got + at);
+    }
+    expect_lanes("sse", point_scalar, "point");
+    compared += " sse";
+#endif
+#if defined(TRAILBVH_USE_AVX)
+    if constexpr (N == 8) {
+      simd::ray8(r, n.lo, n.hi, got);
+      expect_lanes("avx", ray_scalar, "ray");
+      simd::point8(o, n.lo, n.hi, got);
+      expect_lanes("avx", point_scalar, "point");
+      compared += " avx";
+    }
+#endif
+    // And what the traversal calls.
+    ray_box_entries<N>(r, n.lo, n.hi, got);
+    expect_lanes(simd_name(), ray_scalar, "ray (dispatched)");
+    point_box_distances<N>(o, n.lo, n.hi, got);
+    expect_lanes(simd_name(), point_scalar, "point (dispatched)");
   }
+  return compared;
 }
 
 template <int N>
@@ -211,9 +257,15 @@ Bvh chain_bvh() {
 }  // namespace
 
 TEST(Wide, SimdLanesEqualTheScalarTest) {
-  check_lanes<4>(1);
-  check_lanes<8>(2);
-  std::printf("lane implementation: %s\n", simd_name());
+  const std::string four = check_lanes<4>(1), eight = check_lanes<8>(2);
+  std::printf("lanes compared with the scalar test: 4 wide: %s; 8 wide: %s (traversal uses %s)\n", four.c_str(),
+              eight.c_str(), simd_name());
+#if defined(__AVX__) && !defined(TRAILBVH_PORTABLE)
+  EXPECT_NE(eight.find("avx"), std::string::npos) << "an AVX build must test its AVX lanes";
+#endif
+#if defined(__SSE2__) && !defined(TRAILBVH_PORTABLE)
+  EXPECT_NE(four.find("sse"), std::string::npos) << "an x86-64 build must test its SSE lanes";
+#endif
 }
 
 TEST(Wide, CollapsedTreesAreValidAndFitTheTrail) {

@@ -113,7 +113,7 @@ std::vector<PointSet> point_sets(const Options& o) {
   // A real scan: airborne LiDAR terrain, moved to its box's corner in double (UTM coordinates in
   // float lose the metres otherwise).
   const auto scan = o.data / "pointclouds/pcl_isprs_terrain/CSite1_red1-utm.pcd";
-  if (tb::io::has_pcd() && std::filesystem::exists(scan)) {
+  if (std::filesystem::exists(scan)) {
     progress("loading " + scan.string());
     auto pts = tb::io::load_points(scan);
     tb::Vec3 lo = tb::Vec3::Constant(std::numeric_limits<float>::infinity());

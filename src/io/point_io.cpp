@@ -9,7 +9,7 @@
 namespace trailbvh::io {
 
 namespace detail {
-std::vector<Vec3> load_pcd(const std::filesystem::path& path);  // pcd_io.cpp (PCL) or no_pcd.cpp
+std::vector<Vec3> load_pcd(const std::filesystem::path& path);  // pcd.cpp
 }
 
 namespace {
@@ -55,7 +55,7 @@ std::vector<Vec3> load_points(const std::filesystem::path& path, const PointLoad
   } else if (ext == ".ply") {
     pts = std::move(detail::read_ply(path, false).vertices);
   } else if (ext == ".pcd") {
-    pts = detail::load_pcd(path);  // pcd_io.cpp, or no_pcd.cpp's refusal
+    pts = detail::load_pcd(path);
   } else {
     if (!std::ifstream(path)) throw IoError("cannot open point file '" + path.string() + "'");
     throw IoError("point file '" + path.string() + "': unknown format '" + path.extension().string() +

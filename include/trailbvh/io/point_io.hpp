@@ -1,5 +1,5 @@
 #pragma once
-// Point input: XYZ text, PLY (through OpenMesh) and PCD (through PCL, when built with it).
+// Point input: XYZ text, PLY and PCD, all read by trailbvh's own readers.
 #include <filesystem>
 #include <vector>
 
@@ -19,13 +19,10 @@ struct PointLoadOptions {
 ///  - .xyz / .txt: one point per line, three numbers separated by whitespace (more columns are
 ///    ignored), blank lines and lines starting with '#' skipped;
 ///  - .ply: the vertex element (faces, if any, are ignored);
-///  - .pcd: the x, y, z fields of any PCD (ASCII, binary, binary_compressed), when trailbvh::io was
-///    built with PCL (`io::has_pcd()`).
+///  - .pcd: the x, y, z fields (float, or integers converted) of a PCD file, ASCII, binary or
+///    binary_compressed (LZF).
 /// Throws IoError naming the file (and line) when it is missing, unreadable or malformed, and
 /// InvalidInput naming the first non-finite point.
 std::vector<Vec3> load_points(const std::filesystem::path& path, const PointLoadOptions& options = {});
-
-/// Whether this build reads PCD files.
-bool has_pcd();
 
 }  // namespace trailbvh::io
