@@ -3,6 +3,8 @@
 // all of them are replaced, so that every delete matches its new under AddressSanitizer.
 #include <gtest/gtest.h>
 
+#include <malloc.h>
+
 #include <atomic>
 #include <cstdlib>
 #include <new>
@@ -13,32 +15,41 @@
 
 namespace {
 std::atomic<long> g_news{0};
+std::atomic<std::size_t> g_bytes{0}, g_peak{0};  // heap bytes held through operator new, and their peak
+
+void* counted(std::size_t n) noexcept {
+  g_news.fetch_add(1, std::memory_order_relaxed);
+  void* p = std::malloc(n ? n : 1);
+  if (!p) return nullptr;
+  const std::size_t now = g_bytes.fetch_add(malloc_usable_size(p)) + malloc_usable_size(p);
+  std::size_t peak = g_peak.load();
+  while (now > peak && !g_peak.compare_exchange_weak(peak, now)) {
+  }
+  return p;
+}
+void release(void* p) noexcept {
+  if (!p) return;
+  g_bytes.fetch_sub(malloc_usable_size(p));
+  std::free(p);
+}
 }  // namespace
 
 void* operator new(std::size_t n) {
-  g_news.fetch_add(1, std::memory_order_relaxed);
-  if (void* p = std::malloc(n ? n : 1)) return p;
+  if (void* p = counted(n)) return p;
   throw std::bad_alloc();
 }
 void* operator new[](std::size_t n) {
-  g_news.fetch_add(1, std::memory_order_relaxed);
-  if (void* p = std::malloc(n ? n : 1)) return p;
+  if (void* p = counted(n)) return p;
   throw std::bad_alloc();
 }
-void* operator new(std::size_t n, const std::nothrow_t&) noexcept {
-  g_news.fetch_add(1, std::memory_order_relaxed);
-  return std::malloc(n ? n : 1);
-}
-void* operator new[](std::size_t n, const std::nothrow_t&) noexcept {
-  g_news.fetch_add(1, std::memory_order_relaxed);
-  return std::malloc(n ? n : 1);
-}
-void operator delete(void* p, const std::nothrow_t&) noexcept { std::free(p); }
-void operator delete[](void* p, const std::nothrow_t&) noexcept { std::free(p); }
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete[](void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+void* operator new(std::size_t n, const std::nothrow_t&) noexcept { return counted(n); }
+void* operator new[](std::size_t n, const std::nothrow_t&) noexcept { return counted(n); }
+void operator delete(void* p) noexcept { release(p); }
+void operator delete[](void* p) noexcept { release(p); }
+void operator delete(void* p, std::size_t) noexcept { release(p); }
+void operator delete[](void* p, std::size_t) noexcept { release(p); }
+void operator delete(void* p, const std::nothrow_t&) noexcept { release(p); }
+void operator delete[](void* p, const std::nothrow_t&) noexcept { release(p); }
 
 using namespace trailbvh;
 
@@ -148,5 +159,32 @@ TEST(Alloc, BatchesAllocateNothingPerQuery) {
     // Fixed costs per batch (threads, per-worker buffers growing geometrically): a handful.
     EXPECT_LE(per_batch[0], 200) << threads << " threads";
     EXPECT_LE(per_batch[1], per_batch[0] + 40) << threads << " threads: allocations grow with the batch size";
+  }
+}
+
+TEST(Alloc, BuildsAllocateAtMostADocumentedConstantPerPrimitive) {
+  // README, "Memory": a build holds at most 160 bytes a point and 320 bytes a triangle at once
+  // (heap bytes above what was held before it), on any number of build threads.
+  const auto pts = scene::points(scene::PointDistribution::clustered, 100000, 7);
+  const TriangleMesh mesh = scene::random_triangles(50000, 8, 0.01f);
+  for (int threads : {1, 2}) {
+    for (int arity : {2, 4, 8}) {
+      auto peak_of = [](auto&& build) {
+        g_peak.store(g_bytes.load());
+        const std::size_t before = g_bytes.load();
+        build();
+        return g_peak.load() - before;
+      };
+      BuildOptions po = PointBvh::default_build_options(), mo = MeshBvh::default_build_options();
+      po.arity = mo.arity = arity;
+      po.threads = mo.threads = threads;
+      const std::size_t p = peak_of([&] { PointBvh index(pts, po); });
+      const std::size_t m = peak_of([&] { MeshBvh index(mesh, mo); });
+      std::printf("build peak, arity %d, %d threads: %.1f bytes a point, %.1f bytes a triangle\n", arity, threads,
+                  static_cast<double>(p) / static_cast<double>(pts.size()),
+                  static_cast<double>(m) / static_cast<double>(mesh.size()));
+      EXPECT_LE(p, 160 * pts.size()) << "arity " << arity << ", " << threads << " threads";
+      EXPECT_LE(m, 320 * mesh.size()) << "arity " << arity << ", " << threads << " threads";
+    }
   }
 }

@@ -1,5 +1,6 @@
 // Embree 3: rtcIntersect1 / rtcOccluded1 (robust mode, high build quality) and rtcPointQuery
 // with a closest-point callback (the same double-precision triangle routine trailbvh uses).
+#include <atomic>
 #include <embree3/rtcore.h>
 
 #include <limits>
@@ -14,15 +15,32 @@ struct EmbreeScene {
   RTCDevice device = nullptr;
   RTCScene scene = nullptr;
   const TriangleMesh* mesh = nullptr;
+  // Embree's own allocations, as its memory monitor reports them.
+  std::atomic<std::int64_t> current{0}, peak{0};
+  std::int64_t index_bytes = 0, build_peak = 0;
+  static bool monitor(void* self, ssize_t bytes, bool /*post*/) {
+    auto* e = static_cast<EmbreeScene*>(self);
+    const std::int64_t now = e->current.fetch_add(bytes) + bytes;
+    std::int64_t p = e->peak.load();
+    while (now > p && !e->peak.compare_exchange_weak(p, now)) {
+    }
+    return true;
+  }
   ~EmbreeScene() {
     if (scene) rtcReleaseScene(scene);
     if (device) rtcReleaseDevice(device);
   }
   double build(const TriangleMesh& m) {
     if (scene) rtcReleaseScene(scene);
-    if (!device) device = rtcNewDevice(nullptr);
+    scene = nullptr;
+    if (!device) {
+      device = rtcNewDevice(nullptr);
+      rtcSetDeviceMemoryMonitorFunction(device, monitor, this);
+    }
     mesh = &m;
-    return median_seconds(1, [&] {
+    const std::int64_t before = current.load();
+    peak.store(before);
+    const double seconds = median_seconds(1, [&] {
       scene = rtcNewScene(device);
       rtcSetSceneFlags(scene, RTC_SCENE_FLAG_ROBUST);
       rtcSetSceneBuildQuality(scene, RTC_BUILD_QUALITY_HIGH);
@@ -41,6 +59,12 @@ struct EmbreeScene {
       rtcReleaseGeometry(g);
       rtcCommitScene(scene);
     });
+    index_bytes = current.load() - before;
+    build_peak = peak.load() - before;
+    return seconds;
+  }
+  [[nodiscard]] MemoryUse memory() const {
+    return MemoryUse{static_cast<std::size_t>(index_bytes), static_cast<std::size_t>(build_peak)};
   }
 };
 
@@ -71,6 +95,7 @@ std::unique_ptr<RayPeer> make_embree_rays() {
   auto p = std::make_unique<RayPeer>();
   p->name = "Embree 3 rtcIntersect1/rtcOccluded1 (robust)";
   p->build = [e](const TriangleMesh& m) { return e->build(m); };
+  p->memory = [e] { return e->memory(); };
   p->intersect = [e](const Ray& r, std::int32_t& prim, float& t) {
     RTCIntersectContext ctx;
     rtcInitIntersectContext(&ctx);

@@ -17,12 +17,15 @@ std::unique_ptr<PointPeer> make_flann() {
   p->name = "FLANN 1.9 KDTreeSingleIndex (leaf 10, exact)";
   p->build = [s](const std::vector<Vec3>& pts) {
     s->pts = pts;
+    s->index.reset();
     return median_seconds(1, [&] {
       flann::Matrix<float> data(s->pts[0].data(), s->pts.size(), 3, sizeof(Vec3));
       s->index = std::make_unique<flann::Index<flann::L2<float>>>(data, flann::KDTreeSingleIndexParams(10));
       s->index->buildIndex();
     });
   };
+  // Its pool allocator takes memory with malloc, which the operator new count does not see.
+  p->memory = [s] { return MemoryUse{static_cast<std::size_t>(s->index->usedMemory()), MemoryUse::kUnknown}; };
   p->knn = [s](const Vec3& q, std::size_t k, std::vector<float>& d2) {
     thread_local std::vector<std::size_t> idx;
     idx.resize(k);

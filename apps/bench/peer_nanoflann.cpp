@@ -30,11 +30,14 @@ std::unique_ptr<PointPeer> make_nanoflann() {
   p->name = "nanoflann 1.4 (leaf 10)";
   p->build = [s](const std::vector<Vec3>& pts) {
     s->cloud.pts = pts;
+    s->index.reset();
     return median_seconds(1, [&] {
       // Debian's nanoflann 1.4.2 builds the index in its constructor.
       s->index = std::make_unique<Index>(3, s->cloud, nanoflann::KDTreeSingleIndexAdaptorParams(10));
     });
   };
+  // Its pool allocator takes memory with malloc, which the operator new count does not see.
+  p->memory = [s] { return MemoryUse{s->index->usedMemory(*s->index) + sizeof(Index), MemoryUse::kUnknown}; };
   p->knn = [s](const Vec3& q, std::size_t k, std::vector<float>& d2) {
     thread_local std::vector<std::size_t> idx;  // no allocation per query once warm
     idx.resize(k);

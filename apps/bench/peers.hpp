@@ -12,12 +12,37 @@
 
 namespace trailbvh::bench {
 
+/// Heap bytes allocated through operator new in this program (heap.cpp), and their peak since
+/// the last reset_peak().
+namespace heap {
+std::size_t current();
+std::size_t peak();
+void reset_peak();
+}  // namespace heap
+
+/// What an index holds once built, and the most its build had allocated at once (bytes above
+/// what was allocated before the build started).
+struct MemoryUse {
+  static constexpr std::size_t kUnknown = static_cast<std::size_t>(-1);
+  std::size_t index = 0, build_peak = 0;  ///< build_peak: kUnknown where the library allocates past operator new
+};
+
+/// Runs build() and returns how far the heap rose above its level before, at most.
+template <class F>
+std::size_t heap_peak_of(F&& build) {
+  heap::reset_peak();
+  const std::size_t before = heap::current();
+  build();
+  return heap::peak() - before;
+}
+
 struct RayPeer {
   std::string name;
   std::function<double(const TriangleMesh&)> build;  ///< returns build seconds
   /// Closest hit: prim (-1 for a miss) and t. Must be callable from several threads at once.
   std::function<void(const Ray&, std::int32_t& prim, float& t)> intersect;
   std::function<bool(const Ray&)> occluded;
+  std::function<MemoryUse()> memory;  ///< of the last build; empty when not known
 };
 
 struct ClosestPointPeer {
@@ -33,6 +58,7 @@ struct PointPeer {
   std::function<void(const Vec3&, std::size_t k, std::vector<float>& d2)> knn;
   /// every point within r (Euclidean): squared distances in ascending order; empty if unsupported.
   std::function<void(const Vec3&, float r, std::vector<float>& d2)> radius;
+  std::function<MemoryUse()> memory;  ///< of the last build (the caller's points not counted); empty when not known
 };
 
 std::vector<std::unique_ptr<RayPeer>> ray_peers();

@@ -347,12 +347,70 @@ Table point_speed(const Options& o, const std::vector<PointSet>& sets, bool& mis
 
 }  // namespace
 
+// Memory: what each index holds once built and the most its build allocated at once, per point
+// or triangle, for trailbvh at every arity and for the peers that report it.
+Table memory_table(const std::vector<MeshScene>& scenes, const std::vector<PointSet>& sets) {
+  Table t{"Memory of the indexes",
+          "memory",
+          {"data", "primitives", "library", "index bytes", "bytes / primitive", "build peak bytes / primitive"},
+          {},
+          ""};
+  auto row = [&](const std::string& data, std::size_t n, const std::string& lib, const MemoryUse& m) {
+    const double per = n ? 1.0 / static_cast<double>(n) : 0.0;
+    t.add({data, std::to_string(n), lib, std::to_string(m.index), fmt_num(static_cast<double>(m.index) * per, 1),
+           m.build_peak == MemoryUse::kUnknown ? "n/a" : fmt_num(static_cast<double>(m.build_peak) * per, 1)});
+  };
+  for (const auto& set : sets) {
+    for (int arity : {2, 4, 8}) {
+      BuildOptions b = PointBvh::default_build_options();
+      b.arity = arity;
+      b.threads = 1;
+      std::unique_ptr<PointBvh> bvh;
+      const std::size_t peak = heap_peak_of([&] { bvh = std::make_unique<PointBvh>(set.points, b); });
+      row(set.name, set.points.size(), fmt::format("trailbvh arity {} (points copied in)", arity),
+          MemoryUse{bvh->memory_bytes(), peak});
+    }
+    for (auto& p : point_peers()) {
+      if (!p->memory) continue;
+      progress(fmt::format("memory: {} {}", set.name, p->name));
+      (void)p->build(set.points);
+      row(set.name, set.points.size(), p->name + " (points not counted)", p->memory());
+    }
+  }
+  for (const auto& s : scenes) {
+    for (int arity : {2, 4, 8}) {
+      BuildOptions b = MeshBvh::default_build_options();
+      b.arity = arity;
+      b.threads = 1;
+      std::unique_ptr<MeshBvh> bvh;
+      const std::size_t peak = heap_peak_of([&] { bvh = std::make_unique<MeshBvh>(s.mesh, b); });
+      row(s.name, s.mesh.size(), fmt::format("trailbvh arity {} (triangles copied in)", arity),
+          MemoryUse{bvh->memory_bytes(), peak});
+    }
+    for (auto& p : ray_peers()) {
+      if (!p->memory) continue;
+      progress(fmt::format("memory: {} {}", s.name, p->name));
+      (void)p->build(s.mesh);
+      row(s.name, s.mesh.size(), p->name + " (its vertex and index buffers counted)", p->memory());
+    }
+  }
+  t.note =
+      "Index bytes: what the built index holds (trailbvh: memory_bytes(), with its copy of the points or of the "
+      "triangles in leaf order; nanoflann and FLANN: usedMemory(), without the caller's points, which they reference; "
+      "Embree: its memory monitor, with the vertex and index buffers it was given). Build peak: the most the build "
+      "allocated at once above what was allocated before it (trailbvh: every operator new; Embree: its monitor; "
+      "nanoflann and FLANN: n/a, their pool allocators call malloc, which this count does not see), one build thread "
+      "for trailbvh.";
+  return t;
+}
+
 std::vector<Table> speed_tables(const Options& o, const std::vector<MeshScene>& scenes,
                                 const std::vector<PointSet>& sets, bool& mismatch) {
   std::vector<Table> t;
   t.push_back(ray_speed(o, scenes, mismatch));
   t.push_back(closest_speed(o, scenes, mismatch));
   t.push_back(point_speed(o, sets, mismatch));
+  t.push_back(memory_table(scenes, sets));
   return t;
 }
 

@@ -41,6 +41,10 @@ class MeshBvh : public IndexTrees {
 
   /// Number of triangles.
   [[nodiscard]] std::size_t size() const { return tris_.size(); }
+  /// Heap bytes the index holds: the trees and the triangles in leaf order (36 bytes each).
+  [[nodiscard]] std::size_t memory_bytes() const {
+    return trees_.memory_bytes() + tris_.capacity() * sizeof(LeafTriangle);
+  }
 
   /// The closest hit in [ray.tmin, ray.tmax]; `prim = -1` for a miss. trail2 on a wide tree throws
   /// InvalidInput.

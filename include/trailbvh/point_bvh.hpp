@@ -70,6 +70,8 @@ class PointBvh : public IndexTrees {
   [[nodiscard]] std::size_t size() const { return points_.size(); }
   /// The points in leaf order.
   [[nodiscard]] const std::vector<Vec3>& leaf_points() const { return points_; }
+  /// Heap bytes the index holds: the trees and the points in leaf order (12 bytes each).
+  [[nodiscard]] std::size_t memory_bytes() const { return trees_.memory_bytes() + points_.capacity() * sizeof(Vec3); }
 
   /// The k nearest points to q within options.max_radius, sorted, into out[0 .. n); returns n
   /// (at most k and size()). `out` needs min(k, size()) entries. Allocates nothing. Throws

@@ -53,6 +53,14 @@ class Trees {
     return f(binary_);
   }
 
+  /// Heap bytes the trees hold (their vectors' capacities): the binary tree's nodes and primitive
+  /// order, and the wide tree's nodes and leaves when one was built.
+  [[nodiscard]] std::size_t memory_bytes() const {
+    return binary_.nodes.capacity() * sizeof(BvhNode) + binary_.prim_index.capacity() * sizeof(std::uint32_t) +
+           wide4_.nodes.capacity() * sizeof(WideNode<4>) + wide4_.leaves.capacity() * sizeof(WideLeaf) +
+           wide8_.nodes.capacity() * sizeof(WideNode<8>) + wide8_.leaves.capacity() * sizeof(WideLeaf);
+  }
+
  private:
   int arity_ = 2;
   Bvh binary_;
