@@ -67,6 +67,23 @@ pcd_head = lambda n, data: (
     f"VIEWPOINT 0 0 0 1 0 0 0\nPOINTS {n}\nDATA {data}\n")
 put("points_pcd", "ascii.pcd", pcd_head(3, "ascii") + "0 0 0\n1 2 3\n-1 -2 -3.5\n")
 put("points_pcd", "binary.pcd", pcd_head(3, "binary").encode() + struct.pack("<9f", 0, 0, 0, 1, 2, 3, -1, -2, -3.5))
+
+
+def lzf_literals(data):
+    """LZF as literal runs only (what a reader must decode; no back references needed)."""
+    out = b""
+    for i in range(0, len(data), 32):
+        chunk = data[i:i + 32]
+        out += bytes([len(chunk) - 1]) + chunk
+    return out
+
+
+# binary_compressed stores the fields one after another: all x, then all y, then all z.
+P = [(0, 0, 0), (1, 2, 3), (-1, -2, -3.5)]
+raw = b"".join(struct.pack("<3f", *[p[a] for p in P]) for a in range(3))
+comp = lzf_literals(raw)
+put("points_pcd", "compressed.pcd",
+    pcd_head(3, "binary_compressed").encode() + struct.pack("<II", len(comp), len(raw)) + comp)
 put("points_pcd", "rgb.pcd",
     "VERSION 0.7\nFIELDS x y z rgb\nSIZE 4 4 4 4\nTYPE F F F U\nCOUNT 1 1 1 1\nWIDTH 2\nHEIGHT 1\nPOINTS 2\n"
     "DATA ascii\n0 0 0 255\n1 1 1 0\n")
