@@ -14,6 +14,7 @@ gtest_discover_tests(trailbvh_tests DISCOVERY_TIMEOUT 60)
 # Allocations per query: counts every operator new, so in an executable of its own.
 add_executable(trailbvh_alloc_tests test_alloc.cpp)
 target_link_libraries(trailbvh_alloc_tests PRIVATE trailbvh GTest::gtest_main trailbvh_warnings)
+target_include_directories(trailbvh_alloc_tests PRIVATE ${PROJECT_SOURCE_DIR}/apps)  # heap_count.hpp
 # The replaced operator new and delete pair malloc with free on purpose; GCC's check of new/delete
 # pairs sees only the names once they are inlined.
 target_compile_options(trailbvh_alloc_tests PRIVATE $<$<CXX_COMPILER_ID:GNU>:-Wno-mismatched-new-delete>)

@@ -1,55 +1,12 @@
 // Allocations per query: a warmed-up single query, and a batch per query, allocate nothing.
-// Every (unaligned) operator new of this program is counted (this test is an executable of its own);
-// all of them are replaced, so that every delete matches its new under AddressSanitizer.
+// Every operator new of this program is counted (apps/heap_count.hpp; this test is an executable of
+// its own).
 #include <gtest/gtest.h>
 
-#include <malloc.h>
-
-#include <atomic>
-#include <cstdlib>
-#include <new>
-
+#include "heap_count.hpp"
 #include "trailbvh/mesh_bvh.hpp"
 #include "trailbvh/point_bvh.hpp"
 #include "trailbvh/scene/procedural.hpp"
-
-namespace {
-std::atomic<long> g_news{0};
-std::atomic<std::size_t> g_bytes{0}, g_peak{0};  // heap bytes held through operator new, and their peak
-
-void* counted(std::size_t n) noexcept {
-  g_news.fetch_add(1, std::memory_order_relaxed);
-  void* p = std::malloc(n ? n : 1);
-  if (!p) return nullptr;
-  const std::size_t now = g_bytes.fetch_add(malloc_usable_size(p)) + malloc_usable_size(p);
-  std::size_t peak = g_peak.load();
-  while (now > peak && !g_peak.compare_exchange_weak(peak, now)) {
-  }
-  return p;
-}
-void release(void* p) noexcept {
-  if (!p) return;
-  g_bytes.fetch_sub(malloc_usable_size(p));
-  std::free(p);
-}
-}  // namespace
-
-void* operator new(std::size_t n) {
-  if (void* p = counted(n)) return p;
-  throw std::bad_alloc();
-}
-void* operator new[](std::size_t n) {
-  if (void* p = counted(n)) return p;
-  throw std::bad_alloc();
-}
-void* operator new(std::size_t n, const std::nothrow_t&) noexcept { return counted(n); }
-void* operator new[](std::size_t n, const std::nothrow_t&) noexcept { return counted(n); }
-void operator delete(void* p) noexcept { release(p); }
-void operator delete[](void* p) noexcept { release(p); }
-void operator delete(void* p, std::size_t) noexcept { release(p); }
-void operator delete[](void* p, std::size_t) noexcept { release(p); }
-void operator delete(void* p, const std::nothrow_t&) noexcept { release(p); }
-void operator delete[](void* p, const std::nothrow_t&) noexcept { release(p); }
 
 using namespace trailbvh;
 
@@ -58,9 +15,9 @@ namespace {
 // Allocations made by f().
 template <class F>
 long allocations(F&& f) {
-  const long before = g_news.load();
+  const long before = heap_count::calls.load();
   f();
-  return g_news.load() - before;
+  return heap_count::calls.load() - before;
 }
 
 const Traversal kSome[] = {Traversal::stack, Traversal::short3, Traversal::trail, Traversal::trail2};
@@ -170,10 +127,10 @@ TEST(Alloc, BuildsAllocateAtMostADocumentedConstantPerPrimitive) {
   for (int threads : {1, 2}) {
     for (int arity : {2, 4, 8}) {
       auto peak_of = [](auto&& build) {
-        g_peak.store(g_bytes.load());
-        const std::size_t before = g_bytes.load();
+        heap_count::reset_peak();
+        const std::size_t before = heap_count::bytes.load();
         build();
-        return g_peak.load() - before;
+        return heap_count::peak.load() - before;
       };
       BuildOptions po = PointBvh::default_build_options(), mo = MeshBvh::default_build_options();
       po.arity = mo.arity = arity;
