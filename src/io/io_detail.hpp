@@ -83,12 +83,11 @@ class SoupImporter final : public OpenMesh::IO::BaseImporter {
   void set_status(FaceHandle, const OpenMesh::Attributes::StatusInfo&) override {}
   void add_texture_information(int, std::string) override {}
   void reserve(unsigned int nv, unsigned int, unsigned int nf) override {
-    // The callers check the header's counts against the file's length before reading.
+    // Only STL comes through OpenMesh, after read_with_openmesh checked a binary STL's triangle
+    // count against the file's length.
     mesh.vertices.reserve(nv);
     mesh.triangles.reserve(nf);
-    declared_faces = nf;
   }
-  std::size_t declared_faces = 0;  // the face count of a PLY or OFF header
   size_t n_vertices() const override { return mesh.vertices.size(); }
   size_t n_faces() const override { return faces; }
   size_t n_edges() const override { return 0; }

@@ -1,12 +1,12 @@
 // Our own OBJ and OFF readers. OBJ: OpenMesh's asserts (aborts the program) on malformed face lines and drops
 // faces that repeat a vertex; OBJ geometry is two kinds of lines, so we read it ourselves: every
 // face is kept, in file order, polygons as fans; everything but `v` and `f` is ignored.
-#include <charconv>
 #include <fstream>
 #include <string>
 #include <string_view>
 
 #include "io_detail.hpp"
+#include "text.hpp"
 #include "trailbvh/error.hpp"
 
 namespace trailbvh::io::detail {
@@ -31,7 +31,6 @@ TriangleMesh read_obj(const std::filesystem::path& path) {
   TriangleMesh mesh;
   std::string line;
   std::size_t lineno = 0;
-  std::vector<std::int64_t> corners;
   struct Face {
     std::size_t line;
     std::size_t first, count;  // into `indices`
@@ -50,10 +49,7 @@ TriangleMesh read_obj(const std::filesystem::path& path) {
     if (key == "v") {
       float v[3];
       for (float& c : v) {
-        const std::string_view t = token(l, at);
-        const auto r = std::from_chars(t.data(), t.data() + t.size(), c);
-        if (t.empty() || r.ec != std::errc() || r.ptr != t.data() + t.size())
-          fail("a vertex needs three numbers, got '" + std::string(l) + "'");
+        if (!parse_whole(token(l, at), c)) fail("a vertex needs three numbers, got '" + std::string(l) + "'");
       }
       mesh.vertices.emplace_back(v[0], v[1], v[2]);
     } else if (key == "f") {
@@ -61,9 +57,7 @@ TriangleMesh read_obj(const std::filesystem::path& path) {
       for (std::string_view t = token(l, at); !t.empty(); t = token(l, at)) {
         const std::string_view idx = t.substr(0, t.find('/'));  // v, v/vt, v//vn, v/vt/vn
         std::int64_t i = 0;
-        const auto r = std::from_chars(idx.data(), idx.data() + idx.size(), i);
-        if (idx.empty() || r.ec != std::errc() || r.ptr != idx.data() + idx.size() || i == 0)
-          fail("bad vertex reference '" + std::string(t) + "'");
+        if (!parse_whole(idx, i) || i == 0) fail("bad vertex reference '" + std::string(t) + "'");
         // 1-based; negative counts back from the last vertex read so far.
         indices.push_back(i > 0 ? i - 1 : static_cast<std::int64_t>(mesh.vertices.size()) + i);
       }
@@ -115,9 +109,7 @@ TriangleMesh read_off(const std::filesystem::path& path) {
     return false;
   };
   auto number = [&](std::string_view t, auto& v, const char* what) {
-    const auto r = std::from_chars(t.data(), t.data() + t.size(), v);
-    if (t.empty() || r.ec != std::errc() || r.ptr != t.data() + t.size())
-      fail(std::string("expected ") + what + ", got '" + std::string(t) + "'");
+    if (!parse_whole(t, v)) fail(std::string("expected ") + what + ", got '" + std::string(t) + "'");
   };
   std::string_view l;
   if (!next(l)) fail("empty file");

@@ -2,15 +2,14 @@
 // PCL's PCDReader crashes on some malformed files and allocated from garbage sizes (a fuzz
 // finding: tests/data/fuzz_regressions/pcl_header_alloc.pcd); PCD is a short format, so the
 // header is parsed strictly here and every count is bounded by the bytes the file has.
-#include <charconv>
 #include <cmath>
 #include <cstring>
-#include <fstream>
 #include <limits>
 #include <sstream>
 #include <string>
 #include <vector>
 
+#include "text.hpp"
 #include "trailbvh/error.hpp"
 #include "trailbvh/io/point_io.hpp"
 
@@ -86,20 +85,11 @@ bool lzf_decompress(const unsigned char* in, std::size_t in_len, std::vector<uns
 
 std::vector<Vec3> load_pcd(const std::filesystem::path& path) {
   const std::string name = path.string();
-  std::string data;
-  {
-    std::ifstream in(path, std::ios::binary);
-    if (!in) throw IoError("cannot open point file '" + name + "'");
-    std::ostringstream s;
-    s << in.rdbuf();
-    data = std::move(s).str();
-  }
+  const std::string data = read_whole_file(path, "point file");
   auto fail = [&](const std::string& what) -> void { throw IoError("PCD file '" + name + "' is malformed: " + what); };
   auto parse_count = [&](const std::string& t, const char* what) {
     std::uint64_t v = 0;
-    const auto r = std::from_chars(t.data(), t.data() + t.size(), v);
-    if (t.empty() || r.ec != std::errc() || r.ptr != t.data() + t.size())
-      fail(std::string("bad ") + what + " '" + t + "'");
+    if (!parse_whole(t, v)) fail(std::string("bad ") + what + " '" + t + "'");
     if (v > data.size()) fail(std::string(what) + " " + t + " is more than the file can hold");
     return static_cast<std::size_t>(v);
   };
@@ -201,13 +191,7 @@ std::vector<Vec3> load_pcd(const std::filesystem::path& path) {
       std::string t;
       for (std::size_t v = 0; v < values; ++v) {
         if (!(s >> t)) fail("point " + std::to_string(p) + " has fewer than " + std::to_string(values) + " numbers");
-        if (t == "nan" || t == "NaN" || t == "-nan") {
-          row[v] = std::numeric_limits<double>::quiet_NaN();
-          continue;
-        }
-        const auto r = std::from_chars(t.data(), t.data() + t.size(), row[v]);
-        if (r.ec != std::errc() || r.ptr != t.data() + t.size())
-          fail("point " + std::to_string(p) + ": not a number '" + t + "'");
+        if (!parse_whole(t, row[v])) fail("point " + std::to_string(p) + ": not a number '" + t + "'");  // nan too
       }
       pts.emplace_back(static_cast<float>(row[xyz[0]->offset]), static_cast<float>(row[xyz[1]->offset]),
                        static_cast<float>(row[xyz[2]->offset]));

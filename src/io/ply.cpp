@@ -4,15 +4,14 @@
 // count by the bytes the file has.
 #include <algorithm>
 #include <bit>
-#include <charconv>
 #include <cmath>
 #include <cstring>
-#include <fstream>
 #include <limits>
 #include <optional>
 #include <sstream>
 
 #include "io_detail.hpp"
+#include "text.hpp"
 #include "trailbvh/error.hpp"
 
 namespace trailbvh::io::detail {
@@ -124,8 +123,7 @@ class Body {
     double v = 0;
     if (is_integer(t)) {
       long long i = 0;
-      const auto r = std::from_chars(token.data(), token.data() + token.size(), i);
-      if (r.ec != std::errc() || r.ptr != token.data() + token.size()) fail("not an integer '" + token + "'");
+      if (!parse_whole(token, i)) fail("not an integer '" + token + "'");
       v = static_cast<double>(i);
     } else {
       std::istringstream s(token);
@@ -151,14 +149,7 @@ class Body {
 
 PlyData read_ply(const std::filesystem::path& path, bool with_faces) {
   const std::string name = path.string();
-  std::string data;
-  {
-    std::ifstream in(path, std::ios::binary);
-    if (!in) throw IoError("cannot open file '" + name + "'");
-    std::ostringstream s;
-    s << in.rdbuf();
-    data = std::move(s).str();
-  }
+  const std::string data = read_whole_file(path, "file");
   auto fail = [&](const std::string& what) -> void { throw IoError("PLY file '" + name + "' is malformed: " + what); };
 
   // ---- header: lines up to end_header ----
@@ -202,9 +193,7 @@ PlyData read_ply(const std::filesystem::path& path, bool with_faces) {
       Element e;
       std::string count;
       if (!(words >> e.name >> count)) fail("element line '" + line + "' needs a name and a count");
-      const auto r = std::from_chars(count.data(), count.data() + count.size(), e.count);
-      if (r.ec != std::errc() || r.ptr != count.data() + count.size())
-        fail("element '" + e.name + "' has a bad count '" + count + "'");
+      if (!parse_whole(count, e.count)) fail("element '" + e.name + "' has a bad count '" + count + "'");
       elements.push_back(std::move(e));
     } else if (key == "property") {
       if (elements.empty()) fail("a property before any element");
