@@ -79,7 +79,7 @@ ClosestPoint MeshBvh::closest_point(const Vec3& q, const ClosestPointOptions& o)
 void MeshBvh::intersect_batch(std::span<const Ray> rays, std::span<Hit> out, const RayOptions& o) const {
   detail::check_output_size(out.size(), rays.size(), "intersect_batch");
   detail::check_traversal(o.traversal, arity());
-  detail::run_batch(rays.size(), o.threads, o.stats, [&](std::size_t i, TraversalStats* s) {
+  detail::run_batch(rays.size(), o.threads, o.stats, [&](std::size_t i, TraversalStats* s, int /*worker*/) {
     out[i] = detail::dispatch(trees_, o.traversal, s, [&](const auto& tree, auto& p, auto& obs) {
       return intersect_on(tree, rays[i], p, obs);
     });
@@ -89,7 +89,7 @@ void MeshBvh::intersect_batch(std::span<const Ray> rays, std::span<Hit> out, con
 void MeshBvh::occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t> out, const RayOptions& o) const {
   detail::check_output_size(out.size(), rays.size(), "occluded_batch");
   detail::check_traversal(o.traversal, arity());
-  detail::run_batch(rays.size(), o.threads, o.stats, [&](std::size_t i, TraversalStats* s) {
+  detail::run_batch(rays.size(), o.threads, o.stats, [&](std::size_t i, TraversalStats* s, int /*worker*/) {
     out[i] = detail::dispatch(trees_, o.traversal, s, [&](const auto& tree, auto& p, auto& obs) {
       return static_cast<std::uint8_t>(occluded_on(tree, rays[i], p, obs));
     });
@@ -102,7 +102,7 @@ void MeshBvh::closest_point_batch(std::span<const Vec3> queries, std::span<Close
   check_max_distance(o.max_distance);
   detail::check_traversal(o.traversal, arity());
   detail::check_query_points(queries);
-  detail::run_batch(queries.size(), o.threads, o.stats, [&](std::size_t i, TraversalStats* s) {
+  detail::run_batch(queries.size(), o.threads, o.stats, [&](std::size_t i, TraversalStats* s, int /*worker*/) {
     out[i] = detail::dispatch(trees_, o.traversal, s, [&](const auto& tree, auto& p, auto& obs) {
       return closest_point_on(tree, queries[i], o, p, obs);
     });

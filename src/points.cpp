@@ -94,7 +94,7 @@ void PointBvh::knn_batch(std::span<const Vec3> queries, std::size_t k, std::span
   detail::check_traversal(o.traversal, arity());
   detail::check_query_points(queries);
   const Neighbor missing{static_cast<std::uint32_t>(size()), std::numeric_limits<float>::infinity()};
-  detail::run_batch(queries.size(), o.threads, o.stats, [&](std::size_t i, TraversalStats* s) {
+  detail::run_batch(queries.size(), o.threads, o.stats, [&](std::size_t i, TraversalStats* s, int /*worker*/) {
     const std::span<Neighbor> row = out.subspan(i * k, k);
     const std::size_t n = detail::dispatch(trees_, o.traversal, s, [&](const auto& tree, auto& p, auto& obs) {
       return knn_on(tree, queries[i], k, row, o, p, obs);
@@ -107,25 +107,17 @@ void PointBvh::radius_batch(std::span<const Vec3> queries, float r, NeighborList
   check_radius_value(r);
   detail::check_traversal(o.traversal, arity());
   detail::check_query_points(queries);
-  const auto workers = static_cast<std::size_t>(resolve_threads(o.threads));
-  std::vector<std::vector<Neighbor>> buffers(workers);
-  std::vector<TraversalStats> per(o.stats ? workers : 0);
+  std::vector<std::vector<Neighbor>> buffers(static_cast<std::size_t>(resolve_threads(o.threads)));
   std::vector<Span> spans(queries.size());
-  parallel_for(queries.size(), o.threads, [&](std::size_t b, std::size_t e, int worker) {
-    const auto w = static_cast<std::size_t>(worker);
-    std::vector<Neighbor>& buf = buffers[w];
-    TraversalStats* s = o.stats ? &per[w] : nullptr;
-    for (std::size_t i = b; i < e; ++i) {
-      const std::size_t first = buf.size();
-      detail::dispatch(trees_, o.traversal, s, [&](const auto& tree, auto& p, auto& obs) {
-        radius_on(tree, queries[i], r, buf, o, p, obs);
-        return 0;
-      });
-      spans[i] = Span{static_cast<std::uint32_t>(worker), first, buf.size() - first};
-    }
+  detail::run_batch(queries.size(), o.threads, o.stats, [&](std::size_t i, TraversalStats* s, int worker) {
+    std::vector<Neighbor>& buf = buffers[static_cast<std::size_t>(worker)];
+    const std::size_t first = buf.size();
+    detail::dispatch(trees_, o.traversal, s, [&](const auto& tree, auto& p, auto& obs) {
+      radius_on(tree, queries[i], r, buf, o, p, obs);
+      return 0;
+    });
+    spans[i] = Span{static_cast<std::uint32_t>(worker), first, buf.size() - first};
   });
-  if (o.stats)
-    for (const auto& st : per) *o.stats += st;
   out.offsets.resize(queries.size() + 1);
   out.offsets[0] = 0;
   for (std::size_t i = 0; i < queries.size(); ++i) out.offsets[i + 1] = out.offsets[i] + spans[i].count;
