@@ -360,16 +360,20 @@ Table memory_table(const std::vector<MeshScene>& scenes, const std::vector<Point
     t.add({data, std::to_string(n), lib, std::to_string(m.index), fmt_num(static_cast<double>(m.index) * per, 1),
            m.build_peak == MemoryUse::kUnknown ? "n/a" : fmt_num(static_cast<double>(m.build_peak) * per, 1)});
   };
-  for (const auto& set : sets) {
+  // trailbvh at every arity, one build thread: Index is PointBvh or MeshBvh, built from `input`.
+  auto ours = [&]<class Index>(const std::string& data, const auto& input, std::size_t n, const char* copied) {
     for (int arity : {2, 4, 8}) {
-      BuildOptions b = PointBvh::default_build_options();
+      BuildOptions b = Index::default_build_options();
       b.arity = arity;
       b.threads = 1;
-      std::unique_ptr<PointBvh> bvh;
-      const std::size_t peak = heap_peak_of([&] { bvh = std::make_unique<PointBvh>(set.points, b); });
-      row(set.name, set.points.size(), fmt::format("trailbvh arity {} (points copied in)", arity),
-          MemoryUse{bvh->memory_bytes(), peak});
+      std::unique_ptr<Index> index;
+      const std::size_t peak = heap_peak_of([&] { index = std::make_unique<Index>(input, b); });
+      row(data, n, fmt::format("trailbvh arity {} ({} copied in)", arity, copied),
+          MemoryUse{index->memory_bytes(), peak});
     }
+  };
+  for (const auto& set : sets) {
+    ours.template operator()<PointBvh>(set.name, set.points, set.points.size(), "points");
     for (auto& p : point_peers()) {
       if (!p->memory) continue;
       progress(fmt::format("memory: {} {}", set.name, p->name));
@@ -378,15 +382,7 @@ Table memory_table(const std::vector<MeshScene>& scenes, const std::vector<Point
     }
   }
   for (const auto& s : scenes) {
-    for (int arity : {2, 4, 8}) {
-      BuildOptions b = MeshBvh::default_build_options();
-      b.arity = arity;
-      b.threads = 1;
-      std::unique_ptr<MeshBvh> bvh;
-      const std::size_t peak = heap_peak_of([&] { bvh = std::make_unique<MeshBvh>(s.mesh, b); });
-      row(s.name, s.mesh.size(), fmt::format("trailbvh arity {} (triangles copied in)", arity),
-          MemoryUse{bvh->memory_bytes(), peak});
-    }
+    ours.template operator()<MeshBvh>(s.name, s.mesh, s.mesh.size(), "triangles");
     for (auto& p : ray_peers()) {
       if (!p->memory) continue;
       progress(fmt::format("memory: {} {}", s.name, p->name));
