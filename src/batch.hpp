@@ -1,6 +1,5 @@
 #pragma once
-// Input checks, and running many independent queries on several threads with counters summed
-// afterwards (used by the batch calls). Private to the compiled library.
+// Input checks of the query calls. Private to the compiled library.
 #include <cmath>
 #include <span>
 #include <sstream>
@@ -46,20 +45,6 @@ inline void check_traversal(Traversal t, int arity) {
   if (!applies(t, arity))
     throw InvalidInput("traversal '" + to_string(t) + "' (the 2-bit trail) applies to binary trees only, not arity " +
                        std::to_string(arity));
-}
-
-/// one(i, stats_of_this_worker, worker) for every i in [0, n) on `threads` threads (worker in
-/// [0, resolve_threads(threads)), for per-worker buffers); the stats, when asked for, are summed
-/// into *stats. Allocates once per batch (the workers' counters), never per query.
-template <class One>
-void run_batch(std::size_t n, int threads, TraversalStats* stats, One&& one) {
-  std::vector<TraversalStats> per(stats ? static_cast<std::size_t>(resolve_threads(threads)) : 0);
-  parallel_for(n, threads, [&](std::size_t b, std::size_t e, int worker) {
-    TraversalStats* s = stats ? &per[static_cast<std::size_t>(worker)] : nullptr;
-    for (std::size_t i = b; i < e; ++i) one(i, s, worker);
-  });
-  if (stats)
-    for (const auto& s : per) *stats += s;
 }
 
 }  // namespace trailbvh::detail

@@ -1,9 +1,18 @@
 #pragma once
 // The run-time choice of tree and traversal, compiled here once for every index query: a user's
 // file that calls MeshBvh::intersect or PointBvh::knn instantiates no policy.
+#include <cstddef>
+#include <memory>
+#include <span>
+#include <string>
 #include <type_traits>
+#include <vector>
 
 #include "trailbvh/bvh/trees.hpp"
+#include "trailbvh/error.hpp"
+#include "trailbvh/options.hpp"
+#include "trailbvh/parallel.hpp"
+#include "trailbvh/traversal/engine.hpp"
 #include "trailbvh/traversal/select.hpp"
 
 namespace trailbvh::detail {
@@ -15,6 +24,74 @@ decltype(auto) dispatch(const Trees& trees, Traversal t, TraversalStats* stats, 
   return trees.visit([&](const auto& tree) {
     constexpr int arity = std::remove_cvref_t<decltype(tree)>::arity;
     return run_query<arity>(t, stats, [&](auto& policy, auto& obs) { return q(tree, policy, obs); });
+  });
+}
+
+/// Throws InvalidInput unless a batch's `interleave` is in [1, kMaxInterleave].
+inline void check_interleave(int interleave) {
+  if (interleave < 1 || interleave > kMaxInterleave)
+    throw InvalidInput("interleave must be 1 to " + std::to_string(kMaxInterleave) + " queries in flight (got " +
+                       std::to_string(interleave) + ")");
+}
+
+/// The lanes of a batch of n queries: one per query in flight on each worker thread, numbered
+/// worker * group + slot. A caller that needs per-query scratch space (a radius search's list)
+/// makes count() of them.
+struct BatchLanes {
+  int threads = 1;  ///< worker threads
+  int group = 1;    ///< queries in flight per thread
+  /// Lanes in all.
+  [[nodiscard]] std::size_t count() const {
+    return static_cast<std::size_t>(threads) * static_cast<std::size_t>(group);
+  }
+};
+
+/// The lanes run_batch() uses for n queries with these options (group at most n).
+inline BatchLanes batch_lanes(std::size_t n, int threads, int interleave) {
+  const std::size_t g = std::max<std::size_t>(1, std::min<std::size_t>(static_cast<std::size_t>(interleave), n));
+  return {resolve_threads(threads), static_cast<int>(g)};
+}
+
+/// Runs a batch of n independent queries on the built arity's tree under traversal t:
+/// `threads` workers each keep `interleave` queries in flight (traverse_interleaved). start(i,
+/// lane) makes query i's visitor, finish(i, lane, visitor) takes its result; lane is the query's
+/// slot (see BatchLanes), private to it while it runs. Counters, when asked for, are summed into
+/// *stats. Allocates once per batch (each worker's slots and counters), never per query.
+template <class Start, class Finish>
+void run_batch(const Trees& trees, Traversal t, std::size_t n, int threads, int interleave, TraversalStats* stats,
+               Start&& start, Finish&& finish) {
+  check_interleave(interleave);
+  if (n == 0) return;
+  const BatchLanes lanes = batch_lanes(n, threads, interleave);
+  using V = decltype(start(std::size_t{}, std::size_t{}));
+  trees.visit([&](const auto& tree) {
+    using Tree = std::remove_cvref_t<decltype(tree)>;
+    return with_policy<Tree::arity>(t, [&](auto& prototype) {
+      using P = std::remove_cvref_t<decltype(prototype)>;
+      using Slot = InterleavedSlot<Tree, V, P>;
+      auto go = [&]<class O>() {
+        // Default-initialised: a full stack is not cleared (begin() resets what it reads).
+        const auto slots = std::make_unique_for_overwrite<Slot[]>(lanes.count());
+        std::vector<O> observers(static_cast<std::size_t>(lanes.threads));
+        parallel_for(n, lanes.threads, [&](std::size_t b, std::size_t e, int worker) {
+          const std::size_t base = static_cast<std::size_t>(worker) * static_cast<std::size_t>(lanes.group);
+          const std::span<Slot> mine(slots.get() + base, static_cast<std::size_t>(lanes.group));
+          traverse_interleaved(
+              tree, mine, b, e, observers[static_cast<std::size_t>(worker)],
+              [&](std::size_t i, std::size_t slot) { return start(i, base + slot); },
+              [&](std::size_t i, std::size_t slot, V& v) { finish(i, base + slot, v); });
+        });
+        if constexpr (O::enabled) {
+          for (const auto& o : observers) *stats += o.s;
+          stats->queries += n;
+        }
+      };
+      if (stats)
+        go.template operator()<Stats>();
+      else
+        go.template operator()<NoStats>();
+      return 0;
+    });
   });
 }
 

@@ -75,25 +75,26 @@ ClosestPoint MeshBvh::closest_point(const Vec3& q, const ClosestPointOptions& o)
                           [&](const auto& tree, auto& p, auto& obs) { return closest_point_on(tree, q, o, p, obs); });
 }
 
-// Rays are checked when constructed, so the ray batches check only their output.
+// Rays are checked when constructed, so the ray batches check only their output. Every batch
+// runs interleaved (detail::run_batch): each thread keeps options.interleave queries in flight.
 void MeshBvh::intersect_batch(std::span<const Ray> rays, std::span<Hit> out, const RayOptions& o) const {
   detail::check_output_size(out.size(), rays.size(), "intersect_batch");
   detail::check_traversal(o.traversal, arity());
-  detail::run_batch(rays.size(), o.threads, o.stats, [&](std::size_t i, TraversalStats* s, int /*worker*/) {
-    out[i] = detail::dispatch(trees_, o.traversal, s, [&](const auto& tree, auto& p, auto& obs) {
-      return intersect_on(tree, rays[i], p, obs);
-    });
-  });
+  detail::run_batch(
+      trees_, o.traversal, rays.size(), o.threads, o.interleave, o.stats,
+      [&](std::size_t i, std::size_t) {
+        return ClosestHitVisitor(RayData(rays[i]), tris_.data(), bvh().prim_index.data());
+      },
+      [&](std::size_t i, std::size_t, const ClosestHitVisitor& v) { out[i] = v.hit(); });
 }
 
 void MeshBvh::occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t> out, const RayOptions& o) const {
   detail::check_output_size(out.size(), rays.size(), "occluded_batch");
   detail::check_traversal(o.traversal, arity());
-  detail::run_batch(rays.size(), o.threads, o.stats, [&](std::size_t i, TraversalStats* s, int /*worker*/) {
-    out[i] = detail::dispatch(trees_, o.traversal, s, [&](const auto& tree, auto& p, auto& obs) {
-      return static_cast<std::uint8_t>(occluded_on(tree, rays[i], p, obs));
-    });
-  });
+  detail::run_batch(
+      trees_, o.traversal, rays.size(), o.threads, o.interleave, o.stats,
+      [&](std::size_t i, std::size_t) { return AnyHitVisitor(RayData(rays[i]), tris_.data()); },
+      [&](std::size_t i, std::size_t, const AnyHitVisitor& v) { out[i] = static_cast<std::uint8_t>(v.found()); });
 }
 
 void MeshBvh::closest_point_batch(std::span<const Vec3> queries, std::span<ClosestPoint> out,
@@ -102,11 +103,13 @@ void MeshBvh::closest_point_batch(std::span<const Vec3> queries, std::span<Close
   check_max_distance(o.max_distance);
   detail::check_traversal(o.traversal, arity());
   detail::check_query_points(queries);
-  detail::run_batch(queries.size(), o.threads, o.stats, [&](std::size_t i, TraversalStats* s, int /*worker*/) {
-    out[i] = detail::dispatch(trees_, o.traversal, s, [&](const auto& tree, auto& p, auto& obs) {
-      return closest_point_on(tree, queries[i], o, p, obs);
-    });
-  });
+  const double max_d2 = o.max_distance * o.max_distance;
+  detail::run_batch(
+      trees_, o.traversal, queries.size(), o.threads, o.interleave, o.stats,
+      [&](std::size_t i, std::size_t) {
+        return ClosestPointVisitor(queries[i], max_d2, tris_.data(), bvh().prim_index.data());
+      },
+      [&](std::size_t i, std::size_t, const ClosestPointVisitor& v) { out[i] = v.result(); });
 }
 
 std::vector<Hit> MeshBvh::intersect_batch(std::span<const Ray> rays, const RayOptions& o) const {

@@ -26,6 +26,9 @@ struct Span {
   std::size_t first = 0, count = 0;
 };
 
+// Neighbours a radius batch's lane list holds before it first grows.
+constexpr std::size_t kLaneReserve = 64;
+
 }  // namespace
 
 PointBvh::PointBvh(std::span<const Vec3> points, const BuildOptions& options) {
@@ -85,6 +88,8 @@ std::vector<Neighbor> PointBvh::radius(const Vec3& q, float r, const RadiusOptio
   return out;
 }
 
+// The batches run interleaved (detail::run_batch): each thread keeps options.interleave queries
+// in flight, each with its visitor in its own lane.
 void PointBvh::knn_batch(std::span<const Vec3> queries, std::size_t k, std::span<Neighbor> out,
                          const KnnOptions& o) const {
   check_knn_options(k, o);
@@ -92,32 +97,76 @@ void PointBvh::knn_batch(std::span<const Vec3> queries, std::size_t k, std::span
     throw InvalidInput("kNN batch: queries.size() * k overflows");
   detail::check_output_size(out.size(), queries.size() * k, "knn_batch");
   detail::check_traversal(o.traversal, arity());
+  detail::check_interleave(o.interleave);
   detail::check_query_points(queries);
   const Neighbor missing{static_cast<std::uint32_t>(size()), std::numeric_limits<float>::infinity()};
-  detail::run_batch(queries.size(), o.threads, o.stats, [&](std::size_t i, TraversalStats* s, int /*worker*/) {
-    const std::span<Neighbor> row = out.subspan(i * k, k);
-    const std::size_t n = detail::dispatch(trees_, o.traversal, s, [&](const auto& tree, auto& p, auto& obs) {
-      return knn_on(tree, queries[i], k, row, o, p, obs);
-    });
-    std::fill(row.begin() + static_cast<std::ptrdiff_t>(n), row.end(), missing);
-  });
+  const std::size_t kk = std::min(k, size());
+  if (kk == 0) {
+    std::fill(out.begin(), out.end(), missing);
+    return;
+  }
+  const float max_d2 = o.max_radius * o.max_radius;
+  auto run = [&]<class C>() {
+    detail::run_batch(
+        trees_, o.traversal, queries.size(), o.threads, o.interleave, o.stats,
+        [&](std::size_t i, std::size_t) {
+          return KnnVisitor<C>(queries[i], out.subspan(i * k, k), kk, max_d2, points_.data(), bvh().prim_index.data());
+        },
+        [&](std::size_t i, std::size_t, KnnVisitor<C>& v) {
+          const std::span<Neighbor> row = out.subspan(i * k, k);
+          std::fill(row.begin() + static_cast<std::ptrdiff_t>(v.finish()), row.end(), missing);
+        });
+  };
+  if (uses_heap(kk, o.candidates))
+    run.template operator()<HeapCandidates>();
+  else
+    run.template operator()<SortedCandidates>();
 }
 
 void PointBvh::radius_batch(std::span<const Vec3> queries, float r, NeighborLists& out, const RadiusOptions& o) const {
   check_radius_value(r);
   detail::check_traversal(o.traversal, arity());
+  detail::check_interleave(o.interleave);
   detail::check_query_points(queries);
-  std::vector<std::vector<Neighbor>> buffers(static_cast<std::size_t>(resolve_threads(o.threads)));
+  // Each query collects into its lane's list, then appends it to its worker's buffer; the
+  // buffers are copied into the compressed rows in query order at the end.
+  const detail::BatchLanes lanes = detail::batch_lanes(queries.size(), o.threads, o.interleave);
+  std::vector<std::vector<Neighbor>> buffers(static_cast<std::size_t>(lanes.threads));
+  std::vector<std::vector<Neighbor>> lists(lanes.count());
+  for (auto& l : lists) l.reserve(kLaneReserve);  // one allocation per lane for most radii
   std::vector<Span> spans(queries.size());
-  detail::run_batch(queries.size(), o.threads, o.stats, [&](std::size_t i, TraversalStats* s, int worker) {
-    std::vector<Neighbor>& buf = buffers[static_cast<std::size_t>(worker)];
-    const std::size_t first = buf.size();
-    detail::dispatch(trees_, o.traversal, s, [&](const auto& tree, auto& p, auto& obs) {
-      radius_on(tree, queries[i], r, buf, o, p, obs);
-      return 0;
-    });
-    spans[i] = Span{static_cast<std::uint32_t>(worker), first, buf.size() - first};
-  });
+  auto keep = [&](std::size_t i, std::size_t lane, std::size_t n) {
+    const auto worker = static_cast<std::uint32_t>(lane / static_cast<std::size_t>(lanes.group));
+    std::vector<Neighbor>& buf = buffers[worker];
+    spans[i] = Span{worker, buf.size(), n};
+    buf.insert(buf.end(), lists[lane].begin(), lists[lane].begin() + static_cast<std::ptrdiff_t>(n));
+  };
+  const float r2 = r * r;
+  const std::size_t kk = std::min(o.max_count, size());
+  if (o.max_count == 0) {
+    detail::run_batch(
+        trees_, o.traversal, queries.size(), o.threads, o.interleave, o.stats,
+        [&](std::size_t i, std::size_t lane) {
+          lists[lane].clear();
+          return RadiusVisitor(queries[i], r2, lists[lane], points_.data(), bvh().prim_index.data());
+        },
+        [&](std::size_t i, std::size_t lane, RadiusVisitor& v) { keep(i, lane, v.finish()); });
+  } else if (kk > 0) {
+    // The nearest max_count within r: a kNN bounded by the radius.
+    auto run = [&]<class C>() {
+      detail::run_batch(
+          trees_, o.traversal, queries.size(), o.threads, o.interleave, o.stats,
+          [&](std::size_t i, std::size_t lane) {
+            lists[lane].resize(kk);
+            return KnnVisitor<C>(queries[i], lists[lane], kk, r2, points_.data(), bvh().prim_index.data());
+          },
+          [&](std::size_t i, std::size_t lane, KnnVisitor<C>& v) { keep(i, lane, v.finish()); });
+    };
+    if (uses_heap(kk, Candidates::automatic))
+      run.template operator()<HeapCandidates>();
+    else
+      run.template operator()<SortedCandidates>();
+  }
   out.offsets.resize(queries.size() + 1);
   out.offsets[0] = 0;
   for (std::size_t i = 0; i < queries.size(); ++i) out.offsets[i + 1] = out.offsets[i] + spans[i].count;

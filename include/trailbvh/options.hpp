@@ -1,7 +1,8 @@
 #pragma once
 /// @file
 /// The options of every query of MeshBvh and PointBvh: one struct per query type, the same three
-/// run fields in each (traversal, stats, threads). Every field holding a squared quantity ends in
+/// run fields in each (traversal, stats, threads) and, for the batch calls, the number of
+/// queries each thread keeps in flight (interleave). Every field holding a squared quantity ends in
 /// `_squared`; every other distance is Euclidean.
 #include <cstddef>
 #include <limits>
@@ -11,12 +12,21 @@
 
 namespace trailbvh {
 
+/// The most queries a batch thread keeps in flight (the largest `interleave`).
+inline constexpr int kMaxInterleave = 64;
+/// The `interleave` every batch call uses unless its options say otherwise: chosen from the
+/// group-size sweep of docs/RESULTS.md.
+inline constexpr int kDefaultInterleave = 16;
+
 /// Closest-hit and any-hit rays (MeshBvh::intersect, MeshBvh::occluded and their batch forms).
 /// The ray's own [tmin, tmax] limits the hit.
 struct RayOptions {
   Traversal traversal = kDefaultTraversal;  ///< how the tree is walked; every choice gives the same answer
   TraversalStats* stats = nullptr;          ///< added to when given (batch calls: summed over queries)
   int threads = 0;                          ///< batch calls: worker threads, 0 = every core
+  /// Batch calls: queries in flight per thread, 1 to kMaxInterleave (1: one after the other).
+  /// Every value gives the same answers; see traverse_interleaved().
+  int interleave = kDefaultInterleave;
 };
 
 /// Closest point on a mesh (MeshBvh::closest_point, MeshBvh::closest_point_batch).
@@ -25,6 +35,9 @@ struct ClosestPointOptions {
   Traversal traversal = kDefaultTraversal;  ///< how the tree is walked; every choice gives the same answer
   TraversalStats* stats = nullptr;          ///< added to when given (batch calls: summed over queries)
   int threads = 0;                          ///< batch calls: worker threads, 0 = every core
+  /// Batch calls: queries in flight per thread, 1 to kMaxInterleave (1: one after the other).
+  /// Every value gives the same answers; see traverse_interleaved().
+  int interleave = kDefaultInterleave;
 };
 
 /// How a kNN query keeps its candidates: a sorted list (fast for small k) or a max-heap.
@@ -43,6 +56,9 @@ struct KnnOptions {
   Traversal traversal = kDefaultTraversal;  ///< how the tree is walked; every choice gives the same answer
   TraversalStats* stats = nullptr;          ///< added to when given (batch calls: summed over queries)
   int threads = 0;                          ///< batch calls: worker threads, 0 = every core
+  /// Batch calls: queries in flight per thread, 1 to kMaxInterleave (1: one after the other).
+  /// Every value gives the same answers; see traverse_interleaved().
+  int interleave = kDefaultInterleave;
 };
 
 /// Radius search (PointBvh::radius, PointBvh::radius_batch). The radius itself is an argument.
@@ -51,6 +67,9 @@ struct RadiusOptions {
   Traversal traversal = kDefaultTraversal;  ///< how the tree is walked; every choice gives the same answer
   TraversalStats* stats = nullptr;          ///< added to when given (batch calls: summed over queries)
   int threads = 0;                          ///< batch calls: worker threads, 0 = every core
+  /// Batch calls: queries in flight per thread, 1 to kMaxInterleave (1: one after the other).
+  /// Every value gives the same answers; see traverse_interleaved().
+  int interleave = kDefaultInterleave;
 };
 
 }  // namespace trailbvh

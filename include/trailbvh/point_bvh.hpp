@@ -127,16 +127,18 @@ class PointBvh : public IndexTrees {
   void check_knn(const Vec3& q, std::size_t k, std::size_t out_size, const KnnOptions& options) const;
   static void check_radius(const Vec3& q, float r);
 
+  // Whether a kNN of k neighbours keeps its candidates in a heap (else a sorted list).
+  static bool uses_heap(std::size_t k, Candidates c) {
+    return c == Candidates::heap || (c == Candidates::automatic && k > kSortedCandidatesMaxK);
+  }
   // kNN into out (min(k, size()) entries at least), without checks; returns the count found.
   template <class Tree, class Policy, class Observer>
   std::size_t knn_on(const Tree& tree, const Vec3& q, std::size_t k, std::span<Neighbor> out, const KnnOptions& o,
                      Policy& policy, Observer& obs) const {
     k = std::min(k, points_.size());
     if (k == 0) return 0;
-    const bool heap =
-        o.candidates == Candidates::heap || (o.candidates == Candidates::automatic && k > kSortedCandidatesMaxK);
     const float max_d2 = o.max_radius * o.max_radius;
-    if (heap) {
+    if (uses_heap(k, o.candidates)) {
       KnnVisitor<HeapCandidates> v(q, out, k, max_d2, points_.data(), bvh().prim_index.data());
       traverse(tree, v, policy, obs);
       return v.finish();

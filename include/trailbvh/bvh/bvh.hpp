@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "trailbvh/bvh/depth.hpp"
+#include "trailbvh/bvh/prefetch.hpp"
 #include "trailbvh/geometry/box.hpp"
 
 namespace trailbvh {
@@ -60,6 +61,13 @@ class Bvh {
   /// The box of inner node n's child in slot 0 or 1.
   [[nodiscard]] Box child_box(NodeId n, int slot) const { return nodes[child(n, slot)].box(); }
   /// @}
+  /// Prefetches what entering inner node n reads (trailbvh::PrefetchTree): its two children,
+  /// adjacent in `nodes`. Node n itself was read when its box was tested. A leaf's range is in
+  /// the node: nothing to fetch.
+  void prefetch(NodeId n) const {
+    const BvhNode& node = nodes[n];
+    if (!node.is_leaf()) prefetch_bytes(&nodes[node.index], 2 * sizeof(BvhNode));
+  }
   /// Node n.
   [[nodiscard]] const BvhNode& node(NodeId n) const { return nodes[n]; }
   /// Number of leaves, counted over all nodes.

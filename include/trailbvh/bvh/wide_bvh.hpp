@@ -11,6 +11,7 @@
 
 #include "trailbvh/bvh/bvh.hpp"
 #include "trailbvh/bvh/depth.hpp"
+#include "trailbvh/bvh/prefetch.hpp"
 #include "trailbvh/geometry/box.hpp"
 
 namespace trailbvh {
@@ -80,6 +81,14 @@ class WideBvh {
     return {Vec3(n.lo[0][slot], n.lo[1][slot], n.lo[2][slot]), Vec3(n.hi[0][slot], n.hi[1][slot], n.hi[2][slot])};
   }
   /// @}
+  /// Prefetches what entering id reads (trailbvh::PrefetchTree): an inner node's whole record
+  /// (its children's boxes and references), or a leaf's range record.
+  void prefetch(NodeId id) const {
+    if (is_leaf(id))
+      prefetch_bytes(&leaves[id & ~kLeafBit], sizeof(WideLeaf));
+    else
+      prefetch_bytes(&nodes[id], sizeof(WideNode<N>));
+  }
   /// The leaf that reference id (kLeafBit set) names.
   [[nodiscard]] const WideLeaf& leaf(NodeId id) const { return leaves[id & ~kLeafBit]; }
   /// Inner node id.

@@ -10,6 +10,7 @@
 #include <span>
 #include <vector>
 
+#include "trailbvh/bvh/prefetch.hpp"
 #include "trailbvh/geometry/distance.hpp"
 #include "trailbvh/geometry/wide_box.hpp"
 #include "trailbvh/queries/ray_queries.hpp"
@@ -134,6 +135,12 @@ class KnnVisitor : public PointKeys {
   [[nodiscard]] float bound() const { return bound_; }
   /// Always false: the search needs the whole traversal.
   [[nodiscard]] bool done() const { return false; }
+  /// Prefetches the points (and their indices) at leaf positions [first, first + count)
+  /// (trailbvh::PrefetchVisitor).
+  void prefetch(std::uint32_t first, std::uint32_t count) const {
+    prefetch_bytes(points_ + first, count * sizeof(Vec3));
+    prefetch_bytes(ids_ + first, count * sizeof(std::uint32_t));
+  }
   /// Offers the points at leaf positions [first, first + count) within the limit; returns count.
   std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {
     for (std::uint32_t i = first; i < first + count; ++i) {
@@ -171,6 +178,12 @@ class RadiusVisitor : public PointKeys {
   [[nodiscard]] float bound() const { return bound_; }
   /// Always false: the search needs the whole traversal.
   [[nodiscard]] bool done() const { return false; }
+  /// Prefetches the points (and their indices) at leaf positions [first, first + count)
+  /// (trailbvh::PrefetchVisitor).
+  void prefetch(std::uint32_t first, std::uint32_t count) const {
+    prefetch_bytes(points_ + first, count * sizeof(Vec3));
+    prefetch_bytes(ids_ + first, count * sizeof(std::uint32_t));
+  }
   /// Appends the points at leaf positions [first, first + count) within r2 (inclusive); returns count.
   std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {
     for (std::uint32_t i = first; i < first + count; ++i) {
@@ -224,6 +237,10 @@ class ClosestPointVisitor : public PointKeys {
   [[nodiscard]] float bound() const { return bound_; }
   /// Always false: the search needs the whole traversal.
   [[nodiscard]] bool done() const { return false; }
+  /// Prefetches the triangles at leaf positions [first, first + count) (trailbvh::PrefetchVisitor).
+  void prefetch(std::uint32_t first, std::uint32_t count) const {
+    prefetch_bytes(tris_ + first, count * sizeof(LeafTriangle));
+  }
   /// Finds the closest points on the triangles at leaf positions [first, first + count); returns count.
   std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {
     for (std::uint32_t i = first; i < first + count; ++i) {

@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <limits>
 
+#include "trailbvh/bvh/prefetch.hpp"
 #include "trailbvh/geometry/ray.hpp"
 #include "trailbvh/geometry/wide_box.hpp"
 #include "trailbvh/geometry/triangle.hpp"
@@ -63,6 +64,10 @@ class ClosestHitVisitor : public RayKeys {
   /// Always false: the closest hit needs the whole traversal.
   [[nodiscard]] bool done() const { return false; }
 
+  /// Prefetches the triangles at leaf positions [first, first + count) (trailbvh::PrefetchVisitor).
+  void prefetch(std::uint32_t first, std::uint32_t count) const {
+    prefetch_bytes(tris_ + first, count * sizeof(LeafTriangle));
+  }
   /// Intersects the triangles at leaf positions [first, first + count); returns count.
   std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {
     for (std::uint32_t i = first; i < first + count; ++i) {
@@ -102,6 +107,10 @@ class AnyHitVisitor : public RayKeys {
   /// True once a hit is found: it ends the traversal.
   [[nodiscard]] bool done() const { return found_; }
 
+  /// Prefetches the triangles at leaf positions [first, first + count) (trailbvh::PrefetchVisitor).
+  void prefetch(std::uint32_t first, std::uint32_t count) const {
+    prefetch_bytes(tris_ + first, count * sizeof(LeafTriangle));
+  }
   /// Intersects the triangles at leaf positions [first, first + count) up to the first hit;
   /// returns the number tested.
   std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {

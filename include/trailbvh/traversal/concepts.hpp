@@ -59,6 +59,13 @@ concept SoaNodeTree = TraversalTree<T> && requires(const T& t, typename T::NodeI
   { t.node(n).hi[0][0] } -> std::convertible_to<float>;
 };
 
+/// Optional tree hook for traverse_interleaved(): `prefetch(n)` asks the memory system for what
+/// entering node n will read (an inner node's child boxes, a leaf's record), without waiting.
+template <class T>
+concept PrefetchTree = TraversalTree<T> && requires(const T& t, typename T::NodeId n) {
+  t.prefetch(n);
+};
+
 /// What a query tells the engine.
 ///  - key(lo, hi): how far the box [lo, hi] is: the ordering key of a child (ray entry distance,
 ///    squared point-box distance). NaN means culled. It must not depend on the current bound, so
@@ -91,6 +98,14 @@ template <class V, int N>
 concept WideKeysVisitor = TraversalVisitor<V> &&
     requires(const V& v, const float (&lo)[3][N], const float (&hi)[3][N], float* out) {
   v.template keys<N>(lo, hi, out);
+};
+
+/// Optional visitor hook for traverse_interleaved(): `prefetch(first, count)` asks for the
+/// primitives at leaf positions [first, first + count) that leaf() will read. A query whose next
+/// node is a leaf then issues this and yields, and processes the leaf on its next turn.
+template <class V>
+concept PrefetchVisitor = TraversalVisitor<V> && requires(const V& v, std::uint32_t i) {
+  v.prefetch(i, i);
 };
 
 /// What the engine reports to: see stats.hpp (NoStats, Stats).

@@ -3,7 +3,10 @@
 /// The traversal loop, written once for every tree and query. A visitor says how far a box is,
 /// what a leaf does and what the current bound is; a policy owns the traversal state (stack,
 /// trail); the tree says what a node's children are (TraversalTree). The engine combines them.
+#include <cstddef>
 #include <cstdint>
+#include <optional>
+#include <span>
 
 #include "trailbvh/traversal/concepts.hpp"
 #include "trailbvh/traversal/stats.hpp"
@@ -67,41 +70,136 @@ inline Children<typename Tree::NodeId, Tree::arity> sorted_children(const Tree& 
   return ch;
 }
 
+/// Starts a query: false when the tree is empty or its root box is culled (nothing to visit),
+/// else begins `policy` and sets `id` to the root, the first node to enter.
+template <TraversalTree Tree, TraversalVisitor V, class Policy, TraversalObserver O>
+bool traverse_begin(const Tree& tree, const V& vis, Policy& policy, O& obs, typename Tree::NodeId& id) {
+  if (tree.empty()) return false;
+  const Box rb = tree.root_box();
+  obs.box_tests(1);
+  if (culled(vis.key(rb.min, rb.max), vis.bound())) return false;
+  id = tree.root();
+  policy.begin(id);
+  return true;
+}
+
+/// Enters node `id` (a leaf: its primitives go to the visitor; an inner node: the policy picks a
+/// child) and sets `id` to the next node to enter; false when the traversal is over. This is
+/// the loop body of traverse() and of traverse_interleaved(): one step is one node. A
+/// SteeringPolicy (the 2-bit trail) is asked first at each inner node whether it knows the child
+/// without testing boxes.
+template <TraversalTree Tree, TraversalVisitor V, class Policy, TraversalObserver O>
+requires TraversalPolicy<Policy, typename Tree::NodeId, Tree::arity, O>
+inline bool traverse_step(const Tree& tree, V& vis, Policy& policy, O& obs, typename Tree::NodeId& id) {
+  if (tree.is_leaf(id)) {
+    obs.enter(id, true);
+    const auto [first, count] = tree.leaf_range(id);
+    obs.prim_tests(vis.leaf(first, count));
+    if (vis.done()) return false;
+  } else {
+    obs.enter(id, false);
+    if constexpr (SteeringPolicy<Policy>) {
+      const int slot = policy.steer();
+      if (slot >= 0) {
+        id = tree.child(id, slot);
+        return true;
+      }
+    }
+    obs.box_tests(Tree::arity);
+    const auto next = policy.descend(sorted_children(tree, id, vis), obs);
+    if (next != Policy::kNone) {
+      id = next;
+      return true;
+    }
+  }
+  return policy.finish(id, vis.bound(), obs);
+}
+
 /// Runs one query: walks `tree` under `policy`, reporting to `obs`, with `vis` deciding the order,
-/// the culling and what leaves do. A SteeringPolicy (the 2-bit trail) is asked first at each inner
-/// node whether it knows the child without testing boxes.
+/// the culling and what leaves do.
 template <TraversalTree Tree, TraversalVisitor V, class Policy, TraversalObserver O = NoStats>
 requires TraversalPolicy<Policy, typename Tree::NodeId, Tree::arity, O>
 void traverse(const Tree& tree, V& vis, Policy& policy, O& obs) {
-  if (tree.empty()) return;
-  const Box rb = tree.root_box();
-  obs.box_tests(1);
-  if (culled(vis.key(rb.min, rb.max), vis.bound())) return;
-  typename Tree::NodeId id = tree.root();
-  policy.begin(id);
-  for (;;) {
-    if (tree.is_leaf(id)) {
-      obs.enter(id, true);
-      const auto [first, count] = tree.leaf_range(id);
-      obs.prim_tests(vis.leaf(first, count));
-      if (vis.done()) return;
-    } else {
-      obs.enter(id, false);
-      if constexpr (SteeringPolicy<Policy>) {
-        const int slot = policy.steer();
-        if (slot >= 0) {
-          id = tree.child(id, slot);
+  typename Tree::NodeId id;
+  if (!traverse_begin(tree, vis, policy, obs, id)) return;
+  while (traverse_step(tree, vis, policy, obs, id)) {
+  }
+}
+
+/// The state of one query in flight in traverse_interleaved(): its visitor (empty while the slot
+/// is free), its policy, the next node to enter, and which query of the batch it is. A slot
+/// array is made once per batch and per thread and reused for every query that passes through.
+template <TraversalTree Tree, TraversalVisitor V, class Policy>
+struct InterleavedSlot {
+  std::optional<V> vis;          ///< the query's visitor; empty: the slot is free
+  Policy policy;                 ///< the query's traversal state
+  typename Tree::NodeId node{};  ///< the next node to enter
+  std::size_t query = 0;         ///< the query's position in the batch
+  bool leaf_ready = false;       ///< `node` is a leaf whose primitives were prefetched last turn
+};
+
+/// Runs queries [first, last) of a batch with slots.size() of them in flight (the group size G):
+/// each turn advances one query by one node (traverse_step(), the single query's loop body),
+/// prefetches the node it will enter next (PrefetchTree) and moves on to the next query while
+/// that memory arrives; a leaf is first prefetched (PrefetchVisitor) and entered on the query's
+/// next turn. A finished query's slot takes the next query of the batch.
+///
+/// start(i, slot) makes query i's visitor, to run in slots[slot]; finish(i, slot, visitor) takes
+/// its result. Each query runs
+/// exactly the steps traverse() would run, so every answer, counter and leaf visit is the same
+/// as traverse()'s, for every G; only the order in which the queries' steps interleave changes.
+template <TraversalTree Tree, TraversalVisitor V, class Policy, TraversalObserver O, class Start, class Finish>
+requires TraversalPolicy<Policy, typename Tree::NodeId, Tree::arity, O>
+void traverse_interleaved(const Tree& tree, std::span<InterleavedSlot<Tree, V, Policy>> slots, std::size_t first,
+                          std::size_t last, O& obs, Start&& start, Finish&& finish) {
+  using Slot = InterleavedSlot<Tree, V, Policy>;
+  const bool yield_at_leaves = PrefetchVisitor<V> && slots.size() > 1;
+  std::size_t next = first;
+  // Fills slot s with the next query that has a node to enter; false when the batch is exhausted.
+  auto fill = [&](Slot& s) {
+    const auto slot = static_cast<std::size_t>(&s - slots.data());
+    while (next < last) {
+      const std::size_t i = next++;
+      s.vis.emplace(start(i, slot));
+      s.query = i;
+      s.leaf_ready = false;
+      if (traverse_begin(tree, *s.vis, s.policy, obs, s.node)) {
+        if constexpr (PrefetchTree<Tree>) tree.prefetch(s.node);
+        return true;
+      }
+      finish(i, slot, *s.vis);
+    }
+    s.vis.reset();
+    return false;
+  };
+  std::size_t live = 0;
+  for (Slot& s : slots) {
+    if (!fill(s)) break;
+    ++live;
+  }
+  // Round robin over the slots in flight; a finished query's slot is refilled, and left empty
+  // (skipped) once the batch has no queries left.
+  const std::size_t used = live;
+  while (live > 0) {
+    for (std::size_t k = 0; k < used; ++k) {
+      Slot& s = slots[k];
+      if (!s.vis) continue;
+      if constexpr (PrefetchVisitor<V>) {
+        if (yield_at_leaves && !s.leaf_ready && tree.is_leaf(s.node)) {
+          const auto [f, c] = tree.leaf_range(s.node);
+          s.vis->prefetch(f, c);
+          s.leaf_ready = true;
           continue;
         }
       }
-      obs.box_tests(Tree::arity);
-      const auto next = policy.descend(sorted_children(tree, id, vis), obs);
-      if (next != Policy::kNone) {
-        id = next;
+      s.leaf_ready = false;
+      if (traverse_step(tree, *s.vis, s.policy, obs, s.node)) {
+        if constexpr (PrefetchTree<Tree>) tree.prefetch(s.node);
         continue;
       }
+      finish(s.query, k, *s.vis);
+      if (!fill(s)) --live;
     }
-    if (!policy.finish(id, vis.bound(), obs)) return;
   }
 }
 
