@@ -68,6 +68,7 @@ add_library(trailbvh
   src/build.cpp
   src/collapse.cpp
   src/mesh.cpp
+  src/interleave.cpp
   src/points.cpp
   src/procedural.cpp)
 add_library(trailbvh::trailbvh ALIAS trailbvh)

@@ -26,7 +26,7 @@ target_link_libraries(photon_demo PRIVATE trailbvh_photon trailbvh_appkit CLI11:
 install(TARGETS photon_demo RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 
 #trailbench : overvisit tables and speed against the peers found on this machine.
-add_executable(trailbench bench/trailbench.cpp bench/bench.cpp bench/speed.cpp bench/heap.cpp)
+add_executable(trailbench bench/trailbench.cpp bench/bench.cpp bench/speed.cpp bench/batch.cpp bench/heap.cpp)
 target_link_libraries(trailbench PRIVATE trailbvh trailbvh_io fmt::fmt CLI11::CLI11 trailbvh_warnings)
 find_package(embree 3 CONFIG QUIET)
 if(embree_FOUND)

@@ -27,11 +27,13 @@ decltype(auto) dispatch(const Trees& trees, Traversal t, TraversalStats* stats, 
   });
 }
 
-/// Throws InvalidInput unless a batch's `interleave` is in [1, kMaxInterleave].
-inline void check_interleave(int interleave) {
-  if (interleave < 1 || interleave > kMaxInterleave)
-    throw InvalidInput("interleave must be 1 to " + std::to_string(kMaxInterleave) + " queries in flight (got " +
-                       std::to_string(interleave) + ")");
+/// The queries in flight for a batch asking for `interleave` on an index of `index_bytes`: itself
+/// when 1 to kMaxInterleave, automatic_interleave() for 0; anything else throws InvalidInput.
+inline int resolve_interleave(int interleave, std::size_t index_bytes) {
+  if (interleave < 0 || interleave > kMaxInterleave)
+    throw InvalidInput("interleave must be 1 to " + std::to_string(kMaxInterleave) +
+                       " queries in flight, or 0 for automatic (got " + std::to_string(interleave) + ")");
+  return interleave == 0 ? automatic_interleave(index_bytes) : interleave;
 }
 
 /// The lanes of a batch of n queries: one per query in flight on each worker thread, numbered
@@ -53,14 +55,14 @@ inline BatchLanes batch_lanes(std::size_t n, int threads, int interleave) {
 }
 
 /// Runs a batch of n independent queries on the built arity's tree under traversal t:
-/// `threads` workers each keep `interleave` queries in flight (traverse_interleaved). start(i,
+/// `threads` workers each keep `interleave` (1 to kMaxInterleave, see resolve_interleave())
+/// queries in flight (traverse_interleaved). start(i,
 /// lane) makes query i's visitor, finish(i, lane, visitor) takes its result; lane is the query's
 /// slot (see BatchLanes), private to it while it runs. Counters, when asked for, are summed into
 /// *stats. Allocates once per batch (each worker's slots and counters), never per query.
 template <class Start, class Finish>
 void run_batch(const Trees& trees, Traversal t, std::size_t n, int threads, int interleave, TraversalStats* stats,
                Start&& start, Finish&& finish) {
-  check_interleave(interleave);
   if (n == 0) return;
   const BatchLanes lanes = batch_lanes(n, threads, interleave);
   using V = decltype(start(std::size_t{}, std::size_t{}));
@@ -72,17 +74,20 @@ void run_batch(const Trees& trees, Traversal t, std::size_t n, int threads, int 
       auto go = [&]<class O>() {
         // Default-initialised: a full stack is not cleared (begin() resets what it reads).
         const auto slots = std::make_unique_for_overwrite<Slot[]>(lanes.count());
-        std::vector<O> observers(static_cast<std::size_t>(lanes.threads));
+        struct alignas(64) Counter {  // one cache line (or more) per worker: no false sharing
+          O o;
+        };
+        std::vector<Counter> observers(static_cast<std::size_t>(lanes.threads));
         parallel_for(n, lanes.threads, [&](std::size_t b, std::size_t e, int worker) {
           const std::size_t base = static_cast<std::size_t>(worker) * static_cast<std::size_t>(lanes.group);
           const std::span<Slot> mine(slots.get() + base, static_cast<std::size_t>(lanes.group));
           traverse_interleaved(
-              tree, mine, b, e, observers[static_cast<std::size_t>(worker)],
+              tree, mine, b, e, observers[static_cast<std::size_t>(worker)].o,
               [&](std::size_t i, std::size_t slot) { return start(i, base + slot); },
               [&](std::size_t i, std::size_t slot, V& v) { finish(i, base + slot, v); });
         });
         if constexpr (O::enabled) {
-          for (const auto& o : observers) *stats += o.s;
+          for (const auto& c : observers) *stats += c.o.s;
           stats->queries += n;
         }
       };

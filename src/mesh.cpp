@@ -80,8 +80,9 @@ ClosestPoint MeshBvh::closest_point(const Vec3& q, const ClosestPointOptions& o)
 void MeshBvh::intersect_batch(std::span<const Ray> rays, std::span<Hit> out, const RayOptions& o) const {
   detail::check_output_size(out.size(), rays.size(), "intersect_batch");
   detail::check_traversal(o.traversal, arity());
+  const int g = detail::resolve_interleave(o.interleave, memory_bytes());
   detail::run_batch(
-      trees_, o.traversal, rays.size(), o.threads, o.interleave, o.stats,
+      trees_, o.traversal, rays.size(), o.threads, g, o.stats,
       [&](std::size_t i, std::size_t) {
         return ClosestHitVisitor(RayData(rays[i]), tris_.data(), bvh().prim_index.data());
       },
@@ -91,8 +92,9 @@ void MeshBvh::intersect_batch(std::span<const Ray> rays, std::span<Hit> out, con
 void MeshBvh::occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t> out, const RayOptions& o) const {
   detail::check_output_size(out.size(), rays.size(), "occluded_batch");
   detail::check_traversal(o.traversal, arity());
+  const int g = detail::resolve_interleave(o.interleave, memory_bytes());
   detail::run_batch(
-      trees_, o.traversal, rays.size(), o.threads, o.interleave, o.stats,
+      trees_, o.traversal, rays.size(), o.threads, g, o.stats,
       [&](std::size_t i, std::size_t) { return AnyHitVisitor(RayData(rays[i]), tris_.data()); },
       [&](std::size_t i, std::size_t, const AnyHitVisitor& v) { out[i] = static_cast<std::uint8_t>(v.found()); });
 }
@@ -102,10 +104,11 @@ void MeshBvh::closest_point_batch(std::span<const Vec3> queries, std::span<Close
   detail::check_output_size(out.size(), queries.size(), "closest_point_batch");
   check_max_distance(o.max_distance);
   detail::check_traversal(o.traversal, arity());
+  const int g = detail::resolve_interleave(o.interleave, memory_bytes());
   detail::check_query_points(queries);
   const double max_d2 = o.max_distance * o.max_distance;
   detail::run_batch(
-      trees_, o.traversal, queries.size(), o.threads, o.interleave, o.stats,
+      trees_, o.traversal, queries.size(), o.threads, g, o.stats,
       [&](std::size_t i, std::size_t) {
         return ClosestPointVisitor(queries[i], max_d2, tris_.data(), bvh().prim_index.data());
       },

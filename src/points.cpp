@@ -97,7 +97,7 @@ void PointBvh::knn_batch(std::span<const Vec3> queries, std::size_t k, std::span
     throw InvalidInput("kNN batch: queries.size() * k overflows");
   detail::check_output_size(out.size(), queries.size() * k, "knn_batch");
   detail::check_traversal(o.traversal, arity());
-  detail::check_interleave(o.interleave);
+  const int g = detail::resolve_interleave(o.interleave, memory_bytes());
   detail::check_query_points(queries);
   const Neighbor missing{static_cast<std::uint32_t>(size()), std::numeric_limits<float>::infinity()};
   const std::size_t kk = std::min(k, size());
@@ -108,7 +108,7 @@ void PointBvh::knn_batch(std::span<const Vec3> queries, std::size_t k, std::span
   const float max_d2 = o.max_radius * o.max_radius;
   auto run = [&]<class C>() {
     detail::run_batch(
-        trees_, o.traversal, queries.size(), o.threads, o.interleave, o.stats,
+        trees_, o.traversal, queries.size(), o.threads, g, o.stats,
         [&](std::size_t i, std::size_t) {
           return KnnVisitor<C>(queries[i], out.subspan(i * k, k), kk, max_d2, points_.data(), bvh().prim_index.data());
         },
@@ -126,11 +126,11 @@ void PointBvh::knn_batch(std::span<const Vec3> queries, std::size_t k, std::span
 void PointBvh::radius_batch(std::span<const Vec3> queries, float r, NeighborLists& out, const RadiusOptions& o) const {
   check_radius_value(r);
   detail::check_traversal(o.traversal, arity());
-  detail::check_interleave(o.interleave);
+  const int g = detail::resolve_interleave(o.interleave, memory_bytes());
   detail::check_query_points(queries);
   // Each query collects into its lane's list, then appends it to its worker's buffer; the
   // buffers are copied into the compressed rows in query order at the end.
-  const detail::BatchLanes lanes = detail::batch_lanes(queries.size(), o.threads, o.interleave);
+  const detail::BatchLanes lanes = detail::batch_lanes(queries.size(), o.threads, g);
   std::vector<std::vector<Neighbor>> buffers(static_cast<std::size_t>(lanes.threads));
   std::vector<std::vector<Neighbor>> lists(lanes.count());
   for (auto& l : lists) l.reserve(kLaneReserve);  // one allocation per lane for most radii
@@ -145,7 +145,7 @@ void PointBvh::radius_batch(std::span<const Vec3> queries, float r, NeighborList
   const std::size_t kk = std::min(o.max_count, size());
   if (o.max_count == 0) {
     detail::run_batch(
-        trees_, o.traversal, queries.size(), o.threads, o.interleave, o.stats,
+        trees_, o.traversal, queries.size(), o.threads, g, o.stats,
         [&](std::size_t i, std::size_t lane) {
           lists[lane].clear();
           return RadiusVisitor(queries[i], r2, lists[lane], points_.data(), bvh().prim_index.data());
@@ -155,7 +155,7 @@ void PointBvh::radius_batch(std::span<const Vec3> queries, float r, NeighborList
     // The nearest max_count within r: a kNN bounded by the radius.
     auto run = [&]<class C>() {
       detail::run_batch(
-          trees_, o.traversal, queries.size(), o.threads, o.interleave, o.stats,
+          trees_, o.traversal, queries.size(), o.threads, g, o.stats,
           [&](std::size_t i, std::size_t lane) {
             lists[lane].resize(kk);
             return KnnVisitor<C>(queries[i], lists[lane], kk, r2, points_.data(), bvh().prim_index.data());

@@ -18,7 +18,8 @@ using namespace trailbvh;
 
 namespace {
 
-const int kGroups[] = {1, 4, 8, 16, 32, 64};
+// 0: automatic (1 for these small indexes, see AutomaticGroupSize).
+const int kGroups[] = {0, 1, 4, 8, 16, 32, 64};
 
 // The counters of two runs agree on everything summed (max_stack_depth is a maximum).
 void expect_same_counts(const TraversalStats& a, const TraversalStats& b, const std::string& label) {
@@ -259,7 +260,7 @@ TEST(Interleave, RejectsGroupSizesOutOfRange) {
   const MeshBvh mesh(scene::sphere(Vec3::Zero(), 1.0f));
   const std::vector<Vec3> qs(3, Vec3(0.5f, 0.5f, 0.5f));
   const std::vector<Ray> rays(3, Ray(Vec3(0, 0, -3), Vec3(0, 0, 1)));
-  for (int g : {0, -1, kMaxInterleave + 1}) {
+  for (int g : {-1, -16, kMaxInterleave + 1}) {
     KnnOptions ko;
     ko.interleave = g;
     EXPECT_THROW((void)points.knn_batch(qs, 3, ko), InvalidInput) << g;
@@ -278,9 +279,17 @@ TEST(Interleave, RejectsGroupSizesOutOfRange) {
   }
   try {
     KnnOptions ko;
-    ko.interleave = 0;
+    ko.interleave = -1;
     (void)points.knn_batch(qs, 3, ko);
   } catch (const InvalidInput& e) {
     EXPECT_NE(std::string(e.what()).find("interleave"), std::string::npos) << e.what();
   }
+}
+
+TEST(Interleave, AutomaticGroupSize) {
+  // Interleave once the index outgrows the L2 cache, where prefetching hides the misses.
+  ASSERT_GT(l2_cache_bytes(), 0u);
+  EXPECT_EQ(automatic_interleave(l2_cache_bytes()), 1);
+  EXPECT_EQ(automatic_interleave(l2_cache_bytes() + 1), kDefaultInterleave);
+  EXPECT_EQ(automatic_interleave(0), 1);
 }

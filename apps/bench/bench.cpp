@@ -9,6 +9,7 @@
 #include <numbers>
 
 #include "trailbvh/error.hpp"
+#include "trailbvh/parallel.hpp"
 #include "trailbvh/io/mesh_io.hpp"
 #include "trailbvh/random.hpp"
 #include "trailbvh/scene/camera.hpp"
@@ -125,6 +126,23 @@ double median_seconds(int repeats, const std::function<void()>& f) {
   }
   std::sort(t.begin(), t.end());
   return t[t.size() / 2];
+}
+
+double throughput(const Options& o, std::size_t n, int threads, const std::function<void(std::size_t)>& per_item) {
+  const double s = median_seconds(o.repeats, [&] {
+    parallel_for(n, threads, [&](std::size_t b, std::size_t e, int) {
+      for (std::size_t i = b; i < e; ++i) per_item(i);
+    });
+  });
+  return static_cast<double>(n) / std::max(s, 1e-12);
+}
+
+float radius_for_30(const PointBvh& bvh, const std::vector<Vec3>& queries) {
+  std::vector<float> d30;
+  for (std::size_t i = 0; i < std::min<std::size_t>(queries.size(), 1000); ++i)
+    d30.push_back(bvh.knn(queries[i], 30).back().distance());
+  std::nth_element(d30.begin(), d30.begin() + static_cast<std::ptrdiff_t>(d30.size() / 2), d30.end());
+  return d30[d30.size() / 2];
 }
 
 std::string Table::markdown() const {

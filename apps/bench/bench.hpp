@@ -1,12 +1,15 @@
 #pragma once
 // trailbench: shared pieces — data sets, cameras and rays, timing, the report.
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <filesystem>
 #include <functional>
 #include <string>
 #include <vector>
 
 #include "trailbvh/mesh_bvh.hpp"
+#include "trailbvh/point_bvh.hpp"
 
 namespace trailbvh::bench {
 
@@ -52,6 +55,17 @@ std::vector<Vec3> near_surface_queries(const TriangleMesh& m, std::size_t n, std
 
 /// Median wall time of `repeats` runs of f.
 double median_seconds(int repeats, const std::function<void()>& f);
+
+/// Throughput of `per_item` over n items on `threads` threads (parallel_for): items per second,
+/// the median of o.repeats runs.
+double throughput(const Options& o, std::size_t n, int threads, const std::function<void(std::size_t)>& per_item);
+
+/// Squared distances equal up to a relative 1e-5 (how peers' answers are compared).
+inline bool close_d2(double a, double b) { return std::abs(a - b) <= 1e-5 * std::max(std::abs(b), 1e-12) + 1e-12; }
+
+/// The radius search's radius: the median distance of the 30th neighbour over the first 1,000
+/// queries (about 30 neighbours a query).
+float radius_for_30(const PointBvh& bvh, const std::vector<Vec3>& queries);
 
 /// A table that is written as Markdown (into the report) and as CSV.
 struct Table {

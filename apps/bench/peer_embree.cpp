@@ -4,6 +4,7 @@
 #include <embree3/rtcore.h>
 
 #include <limits>
+#include <vector>
 
 #include "peers.hpp"
 #include "trailbvh/geometry/distance.hpp"
@@ -74,6 +75,16 @@ struct Closest {
   Eigen::Vector3d q;
 };
 
+// An RTCRay from ours.
+void to_embree(const Ray& r, RTCRay& ray) {
+  ray = RTCRay{};
+  ray.org_x = r.origin.x(), ray.org_y = r.origin.y(), ray.org_z = r.origin.z();
+  ray.dir_x = r.direction.x(), ray.dir_y = r.direction.y(), ray.dir_z = r.direction.z();
+  ray.tnear = r.tmin;
+  ray.tfar = r.tmax;
+  ray.mask = 0xffffffffu;
+}
+
 bool closest_callback(RTCPointQueryFunctionArguments* args) {
   auto* c = static_cast<Closest*>(args->userPtr);
   const auto& f = c->mesh->triangles[args->primID];
@@ -100,11 +111,7 @@ std::unique_ptr<RayPeer> make_embree_rays() {
     RTCIntersectContext ctx;
     rtcInitIntersectContext(&ctx);
     RTCRayHit rh{};
-    rh.ray.org_x = r.origin.x(), rh.ray.org_y = r.origin.y(), rh.ray.org_z = r.origin.z();
-    rh.ray.dir_x = r.direction.x(), rh.ray.dir_y = r.direction.y(), rh.ray.dir_z = r.direction.z();
-    rh.ray.tnear = r.tmin;
-    rh.ray.tfar = r.tmax;
-    rh.ray.mask = 0xffffffffu;
+    to_embree(r, rh.ray);
     rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
     rtcIntersect1(e->scene, &ctx, &rh);
     prim = rh.hit.geomID == RTC_INVALID_GEOMETRY_ID ? -1 : static_cast<std::int32_t>(rh.hit.primID);
@@ -113,14 +120,37 @@ std::unique_ptr<RayPeer> make_embree_rays() {
   p->occluded = [e](const Ray& r) {
     RTCIntersectContext ctx;
     rtcInitIntersectContext(&ctx);
-    RTCRay ray{};
-    ray.org_x = r.origin.x(), ray.org_y = r.origin.y(), ray.org_z = r.origin.z();
-    ray.dir_x = r.direction.x(), ray.dir_y = r.direction.y(), ray.dir_z = r.direction.z();
-    ray.tnear = r.tmin;
-    ray.tfar = r.tmax;
-    ray.mask = 0xffffffffu;
+    RTCRay ray;
+    to_embree(r, ray);
     rtcOccluded1(e->scene, &ctx, &ray);
     return ray.tfar < 0.0f;
+  };
+  // Streams of incoherent rays (the context's default), from a reused per-thread buffer.
+  p->stream_name = "Embree 3 rtcIntersect1M/rtcOccluded1M stream (robust)";
+  p->intersect_stream = [e](std::span<const Ray> rays, std::span<std::int32_t> prim, std::span<float> t) {
+    thread_local std::vector<RTCRayHit> buf;
+    buf.resize(rays.size());
+    for (std::size_t i = 0; i < rays.size(); ++i) {
+      to_embree(rays[i], buf[i].ray);
+      buf[i].hit = RTCHit{};
+      buf[i].hit.geomID = RTC_INVALID_GEOMETRY_ID;
+    }
+    RTCIntersectContext ctx;
+    rtcInitIntersectContext(&ctx);
+    rtcIntersect1M(e->scene, &ctx, buf.data(), static_cast<unsigned>(buf.size()), sizeof(RTCRayHit));
+    for (std::size_t i = 0; i < rays.size(); ++i) {
+      prim[i] = buf[i].hit.geomID == RTC_INVALID_GEOMETRY_ID ? -1 : static_cast<std::int32_t>(buf[i].hit.primID);
+      t[i] = buf[i].ray.tfar;
+    }
+  };
+  p->occluded_stream = [e](std::span<const Ray> rays, std::span<std::uint8_t> blocked) {
+    thread_local std::vector<RTCRay> buf;
+    buf.resize(rays.size());
+    for (std::size_t i = 0; i < rays.size(); ++i) to_embree(rays[i], buf[i]);
+    RTCIntersectContext ctx;
+    rtcInitIntersectContext(&ctx);
+    rtcOccluded1M(e->scene, &ctx, buf.data(), static_cast<unsigned>(buf.size()), sizeof(RTCRay));
+    for (std::size_t i = 0; i < rays.size(); ++i) blocked[i] = buf[i].tfar < 0.0f;
   };
   return p;
 }

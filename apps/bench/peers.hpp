@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -43,6 +44,11 @@ struct RayPeer {
   std::function<void(const Ray&, std::int32_t& prim, float& t)> intersect;
   std::function<bool(const Ray&)> occluded;
   std::function<MemoryUse()> memory;  ///< of the last build; empty when not known
+  /// The stream forms, over many rays in one call (Embree's rtcIntersect1M / rtcOccluded1M);
+  /// empty when the peer has none.
+  std::string stream_name;
+  std::function<void(std::span<const Ray>, std::span<std::int32_t> prim, std::span<float> t)> intersect_stream;
+  std::function<void(std::span<const Ray>, std::span<std::uint8_t> blocked)> occluded_stream;
 };
 
 struct ClosestPointPeer {
@@ -64,6 +70,11 @@ struct PointPeer {
 std::vector<std::unique_ptr<RayPeer>> ray_peers();
 std::vector<std::unique_ptr<ClosestPointPeer>> closest_point_peers();
 std::vector<std::unique_ptr<PointPeer>> point_peers();
+
+/// The interleaved batch tables (section 4): throughput against the queries in flight per
+/// thread, and the best batch configurations against the peers; sets `mismatch` as above.
+std::vector<Table> batch_tables(const Options& o, const std::vector<MeshScene>& scenes,
+                                const std::vector<PointSet>& sets, bool& mismatch);
 
 /// The speed tables (section 3); sets `mismatch` when a peer disagrees with trailbvh.
 std::vector<Table> speed_tables(const Options& o, const std::vector<MeshScene>& scenes,

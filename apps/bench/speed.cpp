@@ -76,16 +76,6 @@ const Config kConfigs[] = {{2, Traversal::stack}, {2, Traversal::short3}, {2, Tr
                            {4, Traversal::stack}, {4, Traversal::short3}, {4, Traversal::trail},
                            {8, Traversal::stack}, {8, Traversal::short3}, {8, Traversal::trail}};
 
-// Throughput of `per_item` over n items on `threads` threads: items per second, median of repeats.
-double throughput(const Options& o, std::size_t n, int threads, const std::function<void(std::size_t)>& per_item) {
-  const double s = median_seconds(o.repeats, [&] {
-    parallel_for(n, threads, [&](std::size_t b, std::size_t e, int) {
-      for (std::size_t i = b; i < e; ++i) per_item(i);
-    });
-  });
-  return static_cast<double>(n) / std::max(s, 1e-12);
-}
-
 struct Speeds {
   std::string name;
   double one = 0, all = 0, build = -1;
@@ -107,8 +97,6 @@ void speed_rows(Table& t, const std::string& data, const std::string& query, con
   for (const auto& s : ours) row(s, false);
   for (const auto& s : peers) row(s, true);
 }
-
-bool close_d2(double a, double b) { return std::abs(a - b) <= 1e-5 * std::max(std::abs(b), 1e-12) + 1e-12; }
 
 Table ray_speed(const Options& o, const std::vector<MeshScene>& scenes, bool& mismatch) {
   Table t{"Ray casting speed (closest hit, any hit) against Embree",
@@ -268,12 +256,7 @@ Table point_speed(const Options& o, const std::vector<PointSet>& sets, bool& mis
     std::vector<double> peer_builds;
     for (auto& p : peers) peer_builds.push_back(p->build(set.points));
     const auto& qs = set.queries;
-    // Radius giving about 30 neighbours: the median 30th-neighbour distance.
-    std::vector<float> d30;
-    for (std::size_t i = 0; i < std::min<std::size_t>(qs.size(), 1000); ++i)
-      d30.push_back(tree_of(2).knn(qs[i], 30).back().distance());
-    std::nth_element(d30.begin(), d30.begin() + static_cast<std::ptrdiff_t>(d30.size() / 2), d30.end());
-    const float r = d30[d30.size() / 2];
+    const float r = radius_for_30(tree_of(2), qs);
     struct Query {
       std::string name;
       std::size_t k;  // 0: radius

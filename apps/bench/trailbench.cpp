@@ -2,7 +2,8 @@
 //   1. the paper's overvisit table: primary and diffuse secondary rays on the public scenes, for
 //      every traversal and arity;
 //   2. the same for point queries: closest point on those meshes, kNN on point sets;
-//   3. speed side by side with the peers built in (see peers.hpp).
+//   3. speed side by side with the peers built in (see peers.hpp);
+//   4. interleaved batches: throughput against the queries in flight per thread, and against the peers.
 // Writes results.md, one CSV per table and PNG plots (with gnuplot) into --out.
 #include <fmt/format.h>
 #include <sys/utsname.h>
@@ -285,13 +286,13 @@ int main(int argc, char** argv) {
   CLI::App app{"trailbench: overvisit of restart trails, and speed against the peers"};
   Options o;
   std::string data = "../shared/datasets", out = "bench-report";
-  std::string sections = "rays,points,speed";
+  std::string sections = "rays,points,speed,batch";
   app.add_option("--data", data, "datasets folder (the layout of ../shared/datasets)")->capture_default_str();
   app.add_option("--out", out, "report folder")->capture_default_str();
   app.add_flag("--quick", o.quick, "a small run (CI smoke test, under 2 minutes on 2 cores)");
   app.add_option("--threads", o.threads, "threads for the multi-threaded runs (0: all)")->capture_default_str();
   app.add_option("--repeats", o.repeats, "timed runs per measurement (the median is reported)")->capture_default_str();
-  app.add_option("--sections", sections, "which parts: rays, points, speed")->capture_default_str();
+  app.add_option("--sections", sections, "which parts: rays, points, speed, batch")->capture_default_str();
   try {
     app.parse(argc, argv);
     if (const char* env = std::getenv("TRAILBVH_DATA"); env && data == "../shared/datasets") data = env;
@@ -310,13 +311,16 @@ int main(int argc, char** argv) {
     std::vector<Table> tables;
     if (sections.find("rays") != std::string::npos) tables.push_back(ray_overvisit(o, scenes));
     std::vector<PointSet> sets;
-    if (sections.find("points") != std::string::npos || sections.find("speed") != std::string::npos)
+    const bool batch = sections.find("batch") != std::string::npos;
+    if (sections.find("points") != std::string::npos || sections.find("speed") != std::string::npos || batch)
       sets = point_sets(o);
     if (sections.find("points") != std::string::npos) tables.push_back(point_overvisit(o, scenes, sets));
     bool mismatch = false;
     if (sections.find("speed") != std::string::npos) {
       for (auto& t : speed_tables(o, scenes, sets, mismatch)) tables.push_back(std::move(t));
     }
+    if (batch)
+      for (auto& t : batch_tables(o, scenes, sets, mismatch)) tables.push_back(std::move(t));
     std::string md = "# trailbench results\n\nMachine: " + machine() + ".\n\nRun: `trailbench" +
                      std::string(o.quick ? " --quick" : "") + "`, " + std::to_string(o.repeats) +
                      " timed runs per measurement (medians), data from `" + o.data.string() + "`.\n\n";

@@ -14,9 +14,19 @@ namespace trailbvh {
 
 /// The most queries a batch thread keeps in flight (the largest `interleave`).
 inline constexpr int kMaxInterleave = 64;
-/// The `interleave` every batch call uses unless its options say otherwise: chosen from the
-/// group-size sweep of docs/RESULTS.md.
+/// The queries in flight that `interleave = 0` (automatic, the default) picks for an index
+/// larger than the L2 cache: the best G of the sweep in docs/RESULTS.md (8 to 32 are within a
+/// few per cent of each other there).
 inline constexpr int kDefaultInterleave = 16;
+
+/// Bytes of one core's L2 cache as the system reports it (sysconf), 1 MiB when it does not.
+std::size_t l2_cache_bytes();
+
+/// What `interleave = 0` means for an index of `index_bytes` (memory_bytes()): kDefaultInterleave
+/// when the index is larger than l2_cache_bytes(), where each node and leaf is a cache miss that
+/// prefetching hides, else 1: when everything is cached, interleaving only adds work (15-25 %
+/// in the sweep).
+int automatic_interleave(std::size_t index_bytes);
 
 /// Closest-hit and any-hit rays (MeshBvh::intersect, MeshBvh::occluded and their batch forms).
 /// The ray's own [tmin, tmax] limits the hit.
@@ -24,9 +34,9 @@ struct RayOptions {
   Traversal traversal = kDefaultTraversal;  ///< how the tree is walked; every choice gives the same answer
   TraversalStats* stats = nullptr;          ///< added to when given (batch calls: summed over queries)
   int threads = 0;                          ///< batch calls: worker threads, 0 = every core
-  /// Batch calls: queries in flight per thread, 1 to kMaxInterleave (1: one after the other).
-  /// Every value gives the same answers; see traverse_interleaved().
-  int interleave = kDefaultInterleave;
+  /// Batch calls: queries in flight per thread, 1 to kMaxInterleave (1: one after the other),
+  /// or 0: automatic_interleave(). Every value gives the same answers; see traverse_interleaved().
+  int interleave = 0;
 };
 
 /// Closest point on a mesh (MeshBvh::closest_point, MeshBvh::closest_point_batch).
@@ -35,9 +45,9 @@ struct ClosestPointOptions {
   Traversal traversal = kDefaultTraversal;  ///< how the tree is walked; every choice gives the same answer
   TraversalStats* stats = nullptr;          ///< added to when given (batch calls: summed over queries)
   int threads = 0;                          ///< batch calls: worker threads, 0 = every core
-  /// Batch calls: queries in flight per thread, 1 to kMaxInterleave (1: one after the other).
-  /// Every value gives the same answers; see traverse_interleaved().
-  int interleave = kDefaultInterleave;
+  /// Batch calls: queries in flight per thread, 1 to kMaxInterleave (1: one after the other),
+  /// or 0: automatic_interleave(). Every value gives the same answers; see traverse_interleaved().
+  int interleave = 0;
 };
 
 /// How a kNN query keeps its candidates: a sorted list (fast for small k) or a max-heap.
@@ -56,9 +66,9 @@ struct KnnOptions {
   Traversal traversal = kDefaultTraversal;  ///< how the tree is walked; every choice gives the same answer
   TraversalStats* stats = nullptr;          ///< added to when given (batch calls: summed over queries)
   int threads = 0;                          ///< batch calls: worker threads, 0 = every core
-  /// Batch calls: queries in flight per thread, 1 to kMaxInterleave (1: one after the other).
-  /// Every value gives the same answers; see traverse_interleaved().
-  int interleave = kDefaultInterleave;
+  /// Batch calls: queries in flight per thread, 1 to kMaxInterleave (1: one after the other),
+  /// or 0: automatic_interleave(). Every value gives the same answers; see traverse_interleaved().
+  int interleave = 0;
 };
 
 /// Radius search (PointBvh::radius, PointBvh::radius_batch). The radius itself is an argument.
@@ -67,9 +77,9 @@ struct RadiusOptions {
   Traversal traversal = kDefaultTraversal;  ///< how the tree is walked; every choice gives the same answer
   TraversalStats* stats = nullptr;          ///< added to when given (batch calls: summed over queries)
   int threads = 0;                          ///< batch calls: worker threads, 0 = every core
-  /// Batch calls: queries in flight per thread, 1 to kMaxInterleave (1: one after the other).
-  /// Every value gives the same answers; see traverse_interleaved().
-  int interleave = kDefaultInterleave;
+  /// Batch calls: queries in flight per thread, 1 to kMaxInterleave (1: one after the other),
+  /// or 0: automatic_interleave(). Every value gives the same answers; see traverse_interleaved().
+  int interleave = 0;
 };
 
 }  // namespace trailbvh

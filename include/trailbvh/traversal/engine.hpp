@@ -129,8 +129,10 @@ void traverse(const Tree& tree, V& vis, Policy& policy, O& obs) {
 /// The state of one query in flight in traverse_interleaved(): its visitor (empty while the slot
 /// is free), its policy, the next node to enter, and which query of the batch it is. A slot
 /// array is made once per batch and per thread and reused for every query that passes through.
+/// Aligned to a cache line, so that slots of different threads never share one (a step writes
+/// its slot's node; two threads writing one line slowed two-thread batches by a third).
 template <TraversalTree Tree, TraversalVisitor V, class Policy>
-struct InterleavedSlot {
+struct alignas(64) InterleavedSlot {
   std::optional<V> vis;          ///< the query's visitor; empty: the slot is free
   Policy policy;                 ///< the query's traversal state
   typename Tree::NodeId node{};  ///< the next node to enter
