@@ -85,6 +85,9 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--arity", o.arity, "children per node: 2, 4 or 8")->capture_default_str();
   app.add_option("--threads", o.threads, "worker threads (0: all cores)")->capture_default_str();
+  app.add_option("--interleave", o.interleave,
+                 "queries in flight per thread in every batch (1 to 64; 0: automatic); the same picture")
+      ->capture_default_str();
   app.add_option("--seed", o.seed, "random seed")->capture_default_str();
   app.add_option("--exposure", o.exposure, "scale before tone mapping")->capture_default_str();
   app.add_option("--out", out, "output PNG")->capture_default_str();

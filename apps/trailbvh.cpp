@@ -25,6 +25,7 @@ struct Common {
   std::string traversal = tb::to_string(tb::kDefaultTraversal);
   int arity = 0;  // 0: the index's default (8 for meshes, 4 for points)
   int threads = 0;
+  int interleave = 0;  // 0: automatic
   std::string stats_json;
 
   // The build options: the index's defaults with --arity and --threads applied.
@@ -40,12 +41,13 @@ struct Common {
       throw tb::InvalidInput("--traversal " + traversal + " (the 2-bit trail) applies to --arity 2 only");
     return t;
   }
-  // The run options of a query (every options struct has these three fields).
+  // The run options of a query (every options struct has these four fields).
   template <class Options>
   [[nodiscard]] Options run_options(const tb::BuildOptions& b, tb::TraversalStats& stats, Options o = {}) const {
     o.traversal = checked_traversal(b);
     o.stats = stats_json.empty() ? nullptr : &stats;
     o.threads = threads;
+    o.interleave = interleave;
     return o;
   }
 };
@@ -57,6 +59,10 @@ void add_common(CLI::App* cmd, Common& c) {
       ->check(CLI::IsMember({2, 4, 8}));
   cmd->add_option("--threads", c.threads, "worker threads (0: all cores)")
       ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  cmd->add_option("--interleave", c.interleave,
+                  "queries in flight per thread in the batch (1 to 64; 0: automatic, by index size)")
+      ->check(CLI::Range(0, tb::kMaxInterleave))
       ->capture_default_str();
   cmd->add_option("--stats-json", c.stats_json, "write traversal counters summed over all queries");
 }
@@ -200,46 +206,62 @@ int run_render(const std::string& mesh_path, int width, int height, const std::s
   }
   const tb::scene::PinholeCamera camera(eye, target, 40.0f, width, height);
 
-  std::vector<std::uint8_t> rgb(static_cast<std::size_t>(width) * static_cast<std::size_t>(height) * 3);
-  const int t = tb::resolve_threads(c.threads);
-  std::vector<tb::TraversalStats> per(static_cast<std::size_t>(t));
-  tb::app::Timer query_timer;
-  tb::parallel_for(static_cast<std::size_t>(width) * static_cast<std::size_t>(height), t,
-                   [&](std::size_t b, std::size_t e, int th) {
-                     const tb::RayOptions ro{.traversal = traversal, .stats = &per[static_cast<std::size_t>(th)]};
-                     for (std::size_t p = b; p < e; ++p) {
-                       const int x = static_cast<int>(p % static_cast<std::size_t>(width));
-                       const int y = static_cast<int>(p / static_cast<std::size_t>(width));
-                       const tb::Ray ray = camera.ray(x, y);
-                       const tb::Hit h = bvh.intersect(ray, ro);
-                       tb::Vec3 color(0.05f, 0.06f, 0.08f);
-                       if (h) {
-                         const auto& f = mesh.triangles[static_cast<std::size_t>(h.prim)];
-                         const tb::Vec3 &a = mesh.vertices[f[0]], &bv = mesh.vertices[f[1]], &cv = mesh.vertices[f[2]];
-                         tb::Vec3 n = (bv - a).cross(cv - a).normalized();
-                         if (n.dot(ray.direction) > 0) n = -n;
-                         const tb::Vec3 pos = ray.origin + h.t * ray.direction;
-                         const tb::Vec3 to_light = light - pos;
-                         const float dist = to_light.norm();
-                         const tb::Vec3 l = to_light / dist;
-                         float direct = std::max(0.0f, n.dot(l));
-                         if (direct > 0.0f) {
-                           const tb::Ray shadow(pos + 1e-4f * n, l, 0.0f, dist * 0.999f);
-                           if (bvh.occluded(shadow, ro)) direct = 0.0f;
-                         }
-                         // Albedo by orientation: warm walls one way, cool the other, so the picture reads.
-                         const tb::Vec3 albedo = 0.55f * tb::Vec3(0.9f, 0.85f, 0.8f) + 0.35f * n.cwiseAbs();
-                         color = albedo * (0.12f + 0.95f * direct / (1.0f + 0.15f * dist * dist));
-                       }
-                       for (int k = 0; k < 3; ++k) {
-                         const float g = std::pow(std::clamp(color[k], 0.0f, 1.0f), 1.0f / 2.2f);
-                         rgb[p * 3 + static_cast<std::size_t>(k)] = static_cast<std::uint8_t>(std::lround(g * 255.0f));
-                       }
-                     }
-                   });
-  const double query_s = query_timer.seconds();
+  // Two waves of batch calls: every primary ray, then the shadow ray of every lit hit.
+  const std::size_t pixels = static_cast<std::size_t>(width) * static_cast<std::size_t>(height);
+  std::vector<tb::Ray> rays;
+  rays.reserve(pixels);
+  for (std::size_t p = 0; p < pixels; ++p)
+    rays.push_back(camera.ray(static_cast<int>(p % static_cast<std::size_t>(width)),
+                              static_cast<int>(p / static_cast<std::size_t>(width))));
   tb::TraversalStats stats;
-  for (const auto& s : per) stats += s;
+  const auto ro = c.run_options<tb::RayOptions>(bo, stats);
+  tb::app::Timer query_timer;
+  std::vector<tb::Hit> hits(pixels);
+  bvh.intersect_batch(rays, hits, ro);
+  double query_s = query_timer.seconds();
+  struct Lit {
+    tb::Vec3 n, albedo;
+    float direct = 0.0f, dist = 0.0f;
+  };
+  std::vector<Lit> lit(pixels);
+  std::vector<tb::Ray> shadows;
+  std::vector<std::size_t> shadow_of;
+  for (std::size_t p = 0; p < pixels; ++p) {
+    const tb::Hit& h = hits[p];
+    if (!h) continue;
+    const auto& f = mesh.triangles[static_cast<std::size_t>(h.prim)];
+    const tb::Vec3 &a = mesh.vertices[f[0]], &bv = mesh.vertices[f[1]], &cv = mesh.vertices[f[2]];
+    tb::Vec3 n = (bv - a).cross(cv - a).normalized();
+    if (n.dot(rays[p].direction) > 0) n = -n;
+    const tb::Vec3 pos = rays[p].origin + h.t * rays[p].direction;
+    const tb::Vec3 to_light = light - pos;
+    const float dist = to_light.norm();
+    const tb::Vec3 l = to_light / dist;
+    // Albedo by orientation: warm walls one way, cool the other, so the picture reads.
+    lit[p] = Lit{n, 0.55f * tb::Vec3(0.9f, 0.85f, 0.8f) + 0.35f * n.cwiseAbs(), std::max(0.0f, n.dot(l)), dist};
+    if (lit[p].direct > 0.0f) {
+      shadows.emplace_back(pos + 1e-4f * n, l, 0.0f, dist * 0.999f);
+      shadow_of.push_back(p);
+    }
+  }
+  std::vector<std::uint8_t> blocked(shadows.size());
+  query_timer = tb::app::Timer();
+  bvh.occluded_batch(shadows, blocked, ro);
+  query_s += query_timer.seconds();
+  for (std::size_t j = 0; j < shadows.size(); ++j)
+    if (blocked[j]) lit[shadow_of[j]].direct = 0.0f;
+  std::vector<std::uint8_t> rgb(pixels * 3);
+  for (std::size_t p = 0; p < pixels; ++p) {
+    tb::Vec3 color(0.05f, 0.06f, 0.08f);
+    if (hits[p]) {
+      const Lit& q = lit[p];
+      color = q.albedo * (0.12f + 0.95f * q.direct / (1.0f + 0.15f * q.dist * q.dist));
+    }
+    for (int k = 0; k < 3; ++k) {
+      const float g = std::pow(std::clamp(color[k], 0.0f, 1.0f), 1.0f / 2.2f);
+      rgb[p * 3 + static_cast<std::size_t>(k)] = static_cast<std::uint8_t>(std::lround(g * 255.0f));
+    }
+  }
   tb::app::write_png(out, width, height, rgb);
   write_stats(c, stats, build_s, query_s);
   fmt::print(

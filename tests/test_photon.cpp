@@ -15,7 +15,7 @@
 using namespace trailbvh;
 namespace fs = std::filesystem;
 
-TEST(Photon, PictureIsBitIdenticalUnderEveryTraversalAndThreadCount) {
+TEST(Photon, PictureIsBitIdenticalUnderEveryTraversalGroupSizeAndThreadCount) {
   const photon::Scene scene = photon::cornell_box();
   photon::Options o;
   o.width = 40;
@@ -40,13 +40,17 @@ TEST(Photon, PictureIsBitIdenticalUnderEveryTraversalAndThreadCount) {
   for (int arity : {2, 4, 8}) {
     for (Traversal t : traversals) {
       if (!applies(t, arity)) continue;
-      for (int threads : {1, 2}) {
+      // Every batch call of the demo runs with `interleave` queries in flight per thread (0:
+      // automatic, 1 for this small scene).
+      for (auto [threads, interleave] : {std::pair{1, 0}, std::pair{2, 0}, std::pair{1, 5}, std::pair{2, 64}}) {
         o.traversal = t;
         o.arity = arity;
         o.threads = threads;
+        o.interleave = interleave;
         photon::Report r;
         const photon::Image img = photon::render(scene, o, r);
-        EXPECT_EQ(img.rgb, ref.rgb) << to_string(t) << ", arity " << arity << ", " << threads << " threads";
+        EXPECT_EQ(img.rgb, ref.rgb) << to_string(t) << ", arity " << arity << ", " << threads << " threads, interleave "
+                                    << interleave;
         EXPECT_EQ(r.photons_stored, ref_report.photons_stored);
         EXPECT_EQ(r.knn.stats.queries, ref_report.knn.stats.queries);
         if (t == Traversal::stack) {
@@ -109,6 +113,11 @@ TEST(Photon, BadOptionsAreRejected) {
   EXPECT_THROW(o.validate(), InvalidInput);
   o = {};
   o.arity = 3;
+  EXPECT_THROW(o.validate(), InvalidInput);
+  o = {};
+  o.interleave = kMaxInterleave + 1;
+  EXPECT_THROW(o.validate(), InvalidInput);
+  o.interleave = -1;
   EXPECT_THROW(o.validate(), InvalidInput);
   o = {};
   o.arity = 4;

@@ -17,7 +17,8 @@ namespace trailbvh::photon {
 namespace {
 
 constexpr float kPi = std::numbers::pi_v<float>;
-constexpr std::size_t kSampleEvery = 16;  // overvisit is measured on every 16th query
+constexpr std::size_t kSampleEvery = 16;      // overvisit is measured on every 16th query
+constexpr std::size_t kTilePixels = 1 << 15;  // pixels rendered per wave of batch calls
 
 // An independent random sequence per (seed, stream, index): per photon and per pixel, so that the
 // result does not depend on which thread runs what.
@@ -59,23 +60,34 @@ float scene_scale(const MeshBvh& bvh) {
   return bvh.bvh().empty() ? 1.0f : std::max(bvh.bvh().nodes[0].box().extent().maxCoeff(), 1e-6f);
 }
 
-// Runs a counted query and, for sampled queries, the full stack as well (counting only).
-template <class Run>
-auto counted(QueryReport& r, bool sample, Traversal traversal, Run&& run) {
-  TraversalStats one;
-  auto result = run(traversal, &one);
-  r.stats += one;
-  if (sample) {
-    r.sample += one;
-    (void)run(Traversal::stack, &r.sample_full_stack);
-  }
-  return result;
+// Runs a batch of queries through run(queries, out, traversal, stats) with its counters added to
+// r.stats, then the sampled queries (sampled[i] != 0) again, counting only: under the chosen
+// traversal and under the full stack, for the overvisit figure. `width` results a query.
+template <class Q, class R, class Run>
+void counted_batch(QueryReport& r, std::span<const Q> qs, const std::vector<std::uint8_t>& sampled, Traversal t,
+                   std::span<R> out, std::size_t width, Run&& run) {
+  TraversalStats s;
+  run(qs, out, t, &s);
+  r.stats += s;
+  std::vector<Q> sub;
+  for (std::size_t i = 0; i < qs.size(); ++i)
+    if (sampled[i]) sub.push_back(qs[i]);
+  if (sub.empty()) return;
+  std::vector<R> scratch(sub.size() * width);
+  run(std::span<const Q>(sub), std::span<R>(scratch), t, &r.sample);
+  run(std::span<const Q>(sub), std::span<R>(scratch), Traversal::stack, &r.sample_full_stack);
 }
 
-void merge(QueryReport& into, const QueryReport& from) {
-  into.stats += from.stats;
-  into.sample += from.sample;
-  into.sample_full_stack += from.sample_full_stack;
+// Closest hits of a wave of rays (options.interleave queries in flight per thread).
+std::vector<Hit> cast(const MeshBvh& bvh, std::span<const Ray> rays, const std::vector<std::uint8_t>& sampled,
+                      const Options& o, QueryReport& r) {
+  std::vector<Hit> hits(rays.size());
+  counted_batch(r, rays, sampled, o.traversal, std::span<Hit>(hits), 1,
+                [&](std::span<const Ray> q, std::span<Hit> out, Traversal t, TraversalStats* st) {
+                  bvh.intersect_batch(q, out,
+                                      {.traversal = t, .stats = st, .threads = o.threads, .interleave = o.interleave});
+                });
+  return hits;
 }
 
 void add_quad(Scene& s, const Vec3& p, const Vec3& u, const Vec3& v, std::uint32_t mat) {
@@ -105,6 +117,9 @@ void Options::validate() const {
   if (light_samples < 0) throw InvalidInput("light samples must be >= 0");
   if (max_bounces < 1) throw InvalidInput("max bounces must be >= 1");
   if (threads < 0) throw InvalidInput("threads must be >= 0 (0: all cores)");
+  if (interleave < 0 || interleave > kMaxInterleave)
+    throw InvalidInput("interleave must be 0 (automatic) to " + std::to_string(kMaxInterleave) + " (got " +
+                       std::to_string(interleave) + ")");
   if (arity != 2 && arity != 4 && arity != 8)
     throw InvalidInput("arity must be 2, 4 or 8 (got " + std::to_string(arity) + ")");
   if (!applies(traversal, arity)) throw InvalidInput("traversal trail2 (the 2-bit trail) applies to arity 2 only");
@@ -163,63 +178,91 @@ Scene mesh_scene(TriangleMesh mesh, const Vec3& light, float power) {
   return s;
 }
 
+// Photons travel in waves: every live path's next ray goes into one batch (intersect_batch),
+// then each path is shaded on its own (its own random stream), so the result is the same for
+// every thread count, traversal and group size. Stored photons are ordered by (photon, bounce):
+// the order of a loop over photons.
 std::vector<Photon> trace_photons(const Scene& scene, const MeshBvh& bvh, const Options& o, Report& report,
                                   const ProgressFn& progress) {
   const float eps = 1e-4f * scene_scale(bvh);
   const Vec3 light_n = scene.light_u.cross(scene.light_v).normalized();
   const Vec3 power0 = scene.light_power / static_cast<float>(std::max<std::size_t>(o.photons, 1));
-  std::mutex mutex;
-  std::vector<std::pair<std::size_t, std::vector<Photon>>> chunks;
-  std::vector<QueryReport> per(static_cast<std::size_t>(resolve_threads(o.threads)));
-  std::atomic<std::size_t> done{0};
-  parallel_for(o.photons, o.threads, [&](std::size_t b, std::size_t e, int worker) {
-    std::vector<Photon> local;
-    QueryReport& qr = per[static_cast<std::size_t>(worker)];
-    for (std::size_t i = b; i < e; ++i) {
-      Rng rng = stream_rng(o.seed, 1, i);
-      Vec3 pos, dir;
-      if (scene.area) {
-        pos = scene.light_corner + rng.uniform() * scene.light_u + rng.uniform() * scene.light_v;
-        dir = cosine_direction(rng, light_n);
-        pos += eps * light_n;
-      } else {
-        pos = scene.light_position;
-        dir = sphere_direction(rng);
-      }
-      Vec3 power = power0;
-      const bool sample = i % kSampleEvery == 0;
-      for (int bounce = 0; bounce < o.max_bounces; ++bounce) {
-        const Ray ray(pos, dir);
-        const Hit h = counted(qr, sample, o.traversal, [&](Traversal t, TraversalStats* s) {
-          return bvh.intersect(ray, {.traversal = t, .stats = s});
-        });
-        if (!h) break;
+  struct Path {
+    Vec3 pos, dir, power;
+    Rng rng;
+    std::size_t photon;
+  };
+  std::vector<Path> live;
+  live.reserve(o.photons);
+  for (std::size_t i = 0; i < o.photons; ++i) {
+    Rng rng = stream_rng(o.seed, 1, i);
+    Vec3 pos, dir;
+    if (scene.area) {
+      pos = scene.light_corner + rng.uniform() * scene.light_u + rng.uniform() * scene.light_v;
+      dir = cosine_direction(rng, light_n);
+      pos += eps * light_n;
+    } else {
+      pos = scene.light_position;
+      dir = sphere_direction(rng);
+    }
+    live.push_back(Path{pos, dir, power0, rng, i});
+  }
+  struct Stored {
+    std::size_t photon;
+    int bounce;
+    Photon p;
+  };
+  std::vector<Stored> stored;
+  std::vector<Ray> rays;
+  std::vector<std::uint8_t> sampled, keep, store;
+  std::vector<Photon> landed;
+  for (int bounce = 0; bounce < o.max_bounces && !live.empty(); ++bounce) {
+    rays.clear();
+    sampled.clear();
+    for (const Path& path : live) {
+      rays.emplace_back(path.pos, path.dir);
+      sampled.push_back(path.photon % kSampleEvery == 0);
+    }
+    const std::vector<Hit> hits = cast(bvh, rays, sampled, o, report.closest_hit);
+    keep.assign(live.size(), 0);
+    store.assign(live.size(), 0);
+    landed.resize(live.size());
+    parallel_for(live.size(), o.threads, [&](std::size_t b, std::size_t e, int) {
+      for (std::size_t i = b; i < e; ++i) {
+        Path& path = live[i];
+        const Hit& h = hits[i];
+        if (!h) continue;
         const Material& m = scene.materials[scene.material[static_cast<std::size_t>(h.prim)]];
-        if (m.emission.squaredNorm() > 0.0f) break;  // absorbed by the light
-        const Vec3 x = pos + h.t * dir;
+        if (m.emission.squaredNorm() > 0.0f) continue;  // absorbed by the light
+        const Vec3 x = path.pos + h.t * path.dir;
         Vec3 n = geometric_normal(scene.mesh, h.prim);
-        if (n.dot(dir) > 0.0f) n = -n;
-        if (bounce > 0) local.push_back(Photon{x, dir, power});  // direct light comes from shadow rays
+        if (n.dot(path.dir) > 0.0f) n = -n;
+        if (bounce > 0) {  // direct light comes from shadow rays
+          landed[i] = Photon{x, path.dir, path.power};
+          store[i] = 1;
+        }
         const float survive = std::min(1.0f, m.albedo.maxCoeff());
-        if (!(rng.uniform() < survive)) break;  // Russian roulette
-        power = power.cwiseProduct(m.albedo) / survive;
-        dir = cosine_direction(rng, n);
-        pos = x + eps * n;
+        if (!(path.rng.uniform() < survive)) continue;  // Russian roulette
+        path.power = path.power.cwiseProduct(m.albedo) / survive;
+        path.dir = cosine_direction(path.rng, n);
+        path.pos = x + eps * n;
+        keep[i] = 1;
       }
+    });
+    std::size_t next = 0;
+    for (std::size_t i = 0; i < live.size(); ++i) {
+      if (store[i]) stored.push_back(Stored{live[i].photon, bounce, landed[i]});
+      if (keep[i]) live[next++] = live[i];
     }
-    {
-      std::lock_guard lock(mutex);
-      chunks.emplace_back(b, std::move(local));
-    }
-    const std::size_t d = done.fetch_add(e - b) + (e - b);
-    if (progress) progress("photons", d, o.photons);
+    live.erase(live.begin() + static_cast<std::ptrdiff_t>(next), live.end());
+    if (progress) progress("photons", o.photons - live.size(), o.photons);
+  }
+  std::sort(stored.begin(), stored.end(), [](const Stored& a, const Stored& b) {
+    return a.photon < b.photon || (a.photon == b.photon && a.bounce < b.bounce);
   });
-  // Chunks cover contiguous photon ranges: ordered by their first photon, the stored photons are
-  // in photon order whatever the thread count.
-  std::sort(chunks.begin(), chunks.end(), [](const auto& a, const auto& c) { return a.first < c.first; });
   std::vector<Photon> photons;
-  for (auto& [start, v] : chunks) photons.insert(photons.end(), v.begin(), v.end());
-  for (const auto& q : per) merge(report.closest_hit, q);
+  photons.reserve(stored.size());
+  for (const Stored& st : stored) photons.push_back(st.p);
   return photons;
 }
 
@@ -234,7 +277,10 @@ Vec3 estimate_irradiance(const PointBvh& map, const std::vector<Photon>& photons
   KnnOptions ko;
   ko.traversal = traversal;
   ko.stats = stats;
-  const std::span<const Neighbor> nb = scratch.first(map.knn(x, k, scratch, ko));
+  return irradiance_from(photons, scratch.first(map.knn(x, k, scratch, ko)), n);
+}
+
+Vec3 irradiance_from(const std::vector<Photon>& photons, std::span<const Neighbor> nb, const Vec3& n) {
   if (nb.empty()) return Vec3::Zero();
   const float r2 = nb.back().distance_squared;
   if (!(r2 > 0.0f)) return Vec3::Zero();
@@ -286,69 +332,128 @@ Image render(const Scene& scene, const Options& o, Report& report, const Progres
   img.height = o.height;
   const std::size_t pixels = static_cast<std::size_t>(o.width) * static_cast<std::size_t>(o.height);
   img.rgb.assign(pixels * 3, 0);
-  struct Worker {
-    QueryReport closest, any, knn;
-    std::vector<Neighbor> neighbors;  // each density estimate's k nearest photons: no allocation per pixel
-  };
-  std::vector<Worker> per(static_cast<std::size_t>(resolve_threads(o.threads)));
-  for (auto& w : per) w.neighbors.resize(std::min(o.k, map.size()));
-  std::atomic<std::size_t> done{0};
-  parallel_for(pixels, o.threads, [&](std::size_t b, std::size_t e, int worker) {
-    Worker& w = per[static_cast<std::size_t>(worker)];
-    for (std::size_t p = b; p < e; ++p) {
-      const bool sample = p % kSampleEvery == 0;
-      const int px = static_cast<int>(p % static_cast<std::size_t>(o.width));
-      const int py = static_cast<int>(p / static_cast<std::size_t>(o.width));
-      const Ray ray = camera.ray(px, py);
-      const Hit h = counted(w.closest, sample, o.traversal, [&](Traversal tr, TraversalStats* s) {
-        return bvh.intersect(ray, {.traversal = tr, .stats = s});
-      });
-      Vec3 color = Vec3::Zero();
-      if (h) {
+  // Tiles of pixels, each in three waves: primary rays, shadow rays, photon kNN, each one
+  // batch call; per-pixel work in between on all threads, each pixel on its own random stream.
+  const std::size_t per_tile = std::max<std::size_t>(1, kTilePixels);
+  const auto samples = static_cast<std::size_t>(o.light_samples);
+  const std::size_t kk = std::min(o.k, map.size());
+  std::vector<Ray> primary, shadow;
+  std::vector<std::uint8_t> sampled, shadow_sampled;
+  std::vector<Vec3> xs, normals, direct, contribution;
+  std::vector<std::uint8_t> shaded, valid;
+  std::vector<std::size_t> shadow_of, knn_of;
+  std::vector<Neighbor> table;
+  for (std::size_t first = 0; first < pixels; first += per_tile) {
+    const std::size_t n = std::min(per_tile, pixels - first);
+    primary.clear();
+    sampled.resize(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      const std::size_t p = first + i;
+      primary.push_back(camera.ray(static_cast<int>(p % static_cast<std::size_t>(o.width)),
+                                   static_cast<int>(p / static_cast<std::size_t>(o.width))));
+      sampled[i] = p % kSampleEvery == 0;
+    }
+    const std::vector<Hit> hits = cast(bvh, primary, sampled, o, report.closest_hit);
+    // Shading points, and one shadow ray slot per light sample (valid when the light faces it).
+    xs.assign(n, Vec3::Zero());
+    normals.assign(n, Vec3::Zero());
+    shaded.assign(n, 0);
+    valid.assign(n * samples, 0);
+    contribution.assign(n * samples, Vec3::Zero());
+    shadow.assign(n * samples, Ray(Vec3::Zero(), Vec3::UnitZ()));  // slots, filled where valid
+    parallel_for(n, o.threads, [&](std::size_t b, std::size_t e, int) {
+      for (std::size_t i = b; i < e; ++i) {
+        const Hit& h = hits[i];
+        if (!h) continue;
         const Material& m = scene.materials[scene.material[static_cast<std::size_t>(h.prim)]];
-        Vec3 n = geometric_normal(scene.mesh, h.prim);
-        if (n.dot(ray.direction) > 0.0f) n = -n;
-        const Vec3 x = ray.origin + h.t * ray.direction;
-        color = m.emission;
-        if (m.albedo.maxCoeff() > 0.0f) {
-          Rng rng = stream_rng(o.seed, 2, p);
-          Vec3 direct = Vec3::Zero();
-          for (int s = 0; s < o.light_samples; ++s) {
-            const Vec3 y =
-                scene.area ? Vec3(scene.light_corner + rng.uniform() * scene.light_u + rng.uniform() * scene.light_v)
-                           : scene.light_position;
-            const Vec3 to = y - x;
-            const float d2 = to.squaredNorm(), d = std::sqrt(d2);
-            if (!(d > eps)) continue;
-            const Vec3 l = to / d;
-            const float cx = n.dot(l), cy = scene.area ? -light_n.dot(l) : 1.0f;
-            if (cx <= 0.0f || cy <= 0.0f) continue;
-            const Ray shadow(x + eps * n, l, 0.0f, d - 2.0f * eps);
-            const bool blocked = counted(w.any, sample && s == 0, o.traversal, [&](Traversal tr, TraversalStats* st) {
-              return bvh.occluded(shadow, {.traversal = tr, .stats = st});
-            });
-            if (blocked) continue;
-            direct += scene.area ? Vec3(light_le * (light_area * cx * cy / d2)) : Vec3(intensity * (cx / d2));
-          }
-          if (o.light_samples > 0) direct /= static_cast<float>(o.light_samples);
-          const Vec3 indirect = counted(w.knn, sample, o.traversal, [&](Traversal tr, TraversalStats* st) {
-            return estimate_irradiance(map, photons, x, n, o.k, tr, st, w.neighbors);
-          });
-          color += m.albedo.cwiseProduct(direct + indirect) / kPi;
+        if (!(m.albedo.maxCoeff() > 0.0f)) continue;
+        Vec3 nn = geometric_normal(scene.mesh, h.prim);
+        if (nn.dot(primary[i].direction) > 0.0f) nn = -nn;
+        const Vec3 x = primary[i].origin + h.t * primary[i].direction;
+        xs[i] = x;
+        normals[i] = nn;
+        shaded[i] = 1;
+        Rng rng = stream_rng(o.seed, 2, first + i);
+        for (std::size_t s = 0; s < samples; ++s) {
+          const Vec3 y = scene.area
+                             ? Vec3(scene.light_corner + rng.uniform() * scene.light_u + rng.uniform() * scene.light_v)
+                             : scene.light_position;
+          const Vec3 to = y - x;
+          const float d2 = to.squaredNorm(), d = std::sqrt(d2);
+          if (!(d > eps)) continue;
+          const Vec3 l = to / d;
+          const float cx = nn.dot(l), cy = scene.area ? -light_n.dot(l) : 1.0f;
+          if (cx <= 0.0f || cy <= 0.0f) continue;
+          shadow[i * samples + s] = Ray(x + eps * nn, l, 0.0f, d - 2.0f * eps);
+          contribution[i * samples + s] =
+              scene.area ? Vec3(light_le * (light_area * cx * cy / d2)) : Vec3(intensity * (cx / d2));
+          valid[i * samples + s] = 1;
         }
       }
-      for (int c = 0; c < 3; ++c) {
-        const float v = std::pow(std::clamp(color[c] * o.exposure, 0.0f, 1.0f), 1.0f / 2.2f);
-        img.rgb[p * 3 + static_cast<std::size_t>(c)] = static_cast<std::uint8_t>(std::lround(v * 255.0f));
-      }
+    });
+    // The shadow rays that exist, in pixel and sample order; the first sample of a sampled pixel
+    // is counted for the overvisit figure.
+    std::vector<Ray> rays;
+    shadow_of.clear();
+    shadow_sampled.clear();
+    for (std::size_t j = 0; j < n * samples; ++j) {
+      if (!valid[j]) continue;
+      rays.push_back(shadow[j]);
+      shadow_of.push_back(j);
+      shadow_sampled.push_back(sampled[j / samples] && j % samples == 0);
     }
-    const std::size_t d = done.fetch_add(e - b) + (e - b);
-    if (progress) progress("render", d, pixels);
-  });
-  for (const auto& w : per) {
-    merge(report.closest_hit, w.closest);
-    merge(report.any_hit, w.any);
-    merge(report.knn, w.knn);
+    std::vector<std::uint8_t> blocked(rays.size());
+    counted_batch(
+        report.any_hit, std::span<const Ray>(rays), shadow_sampled, o.traversal, std::span<std::uint8_t>(blocked), 1,
+        [&](std::span<const Ray> q, std::span<std::uint8_t> out, Traversal tr, TraversalStats* st) {
+          bvh.occluded_batch(q, out, {.traversal = tr, .stats = st, .threads = o.threads, .interleave = o.interleave});
+        });
+    direct.assign(n, Vec3::Zero());
+    for (std::size_t j = 0; j < rays.size(); ++j)  // in sample order, as one pixel's loop adds them
+      if (!blocked[j]) direct[shadow_of[j] / samples] += contribution[shadow_of[j]];
+    // The density estimates: one kNN batch over the shaded points.
+    std::vector<Vec3> queries;
+    std::vector<std::uint8_t> knn_sampled;
+    knn_of.clear();
+    for (std::size_t i = 0; i < n; ++i) {
+      if (!shaded[i]) continue;
+      queries.push_back(xs[i]);
+      knn_of.push_back(i);
+      knn_sampled.push_back(sampled[i]);
+    }
+    table.resize(queries.size() * kk);
+    if (kk > 0)
+      counted_batch(report.knn, std::span<const Vec3>(queries), knn_sampled, o.traversal, std::span<Neighbor>(table),
+                    kk, [&](std::span<const Vec3> q, std::span<Neighbor> out, Traversal tr, TraversalStats* st) {
+                      KnnOptions ko;
+                      ko.traversal = tr, ko.stats = st, ko.threads = o.threads, ko.interleave = o.interleave;
+                      map.knn_batch(q, kk, out, ko);
+                    });
+    std::vector<Vec3> indirect(n, Vec3::Zero());
+    parallel_for(queries.size(), o.threads, [&](std::size_t b, std::size_t e, int) {
+      for (std::size_t j = b; j < e; ++j)
+        indirect[knn_of[j]] =
+            irradiance_from(photons, std::span<const Neighbor>(table).subspan(j * kk, kk), normals[knn_of[j]]);
+    });
+    parallel_for(n, o.threads, [&](std::size_t b, std::size_t e, int) {
+      for (std::size_t i = b; i < e; ++i) {
+        Vec3 color = Vec3::Zero();
+        if (hits[i]) {
+          const Material& m = scene.materials[scene.material[static_cast<std::size_t>(hits[i].prim)]];
+          color = m.emission;
+          if (shaded[i]) {
+            Vec3 d = direct[i];
+            if (o.light_samples > 0) d /= static_cast<float>(o.light_samples);
+            color += m.albedo.cwiseProduct(d + indirect[i]) / kPi;
+          }
+        }
+        for (int c = 0; c < 3; ++c) {
+          const float v = std::pow(std::clamp(color[c] * o.exposure, 0.0f, 1.0f), 1.0f / 2.2f);
+          img.rgb[(first + i) * 3 + static_cast<std::size_t>(c)] = static_cast<std::uint8_t>(std::lround(v * 255.0f));
+        }
+      }
+    });
+    if (progress) progress("render", first + n, pixels);
   }
   report.render_seconds = seconds(t);
   report.total_seconds = seconds(t0);

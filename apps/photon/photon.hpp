@@ -1,7 +1,8 @@
 #pragma once
 // Photon mapping on trailbvh: photons traced with closest-hit rays, direct light with any-hit
-// shadow rays, indirect light as a k-nearest-photon density estimate. Every query goes through
-// the chosen traversal policy; the picture is bit-identical under every policy and thread count.
+// shadow rays, indirect light as a k-nearest-photon density estimate. Every query goes through a
+// batch call (waves of rays and of density estimates) under the chosen traversal policy and
+// group size; the picture is bit-identical under every policy, arity, group size and thread count.
 #include <cstdint>
 #include <functional>
 #include <string>
@@ -49,6 +50,7 @@ struct Options {
   Traversal traversal = kDefaultTraversal;
   int arity = 4;  ///< children per node of both trees: 2, 4 or 8 (4: the fastest for kNN, near it for rays)
   int threads = 0;
+  int interleave = 0;  ///< queries in flight per thread in every batch call (0: automatic)
   std::uint64_t seed = 1;
   float exposure = 1.0f;
   void validate() const;  ///< throws InvalidInput naming the bad option
@@ -95,6 +97,10 @@ Vec3 estimate_irradiance(const PointBvh& map, const std::vector<Photon>& photons
 /// allocates nothing.
 Vec3 estimate_irradiance(const PointBvh& map, const std::vector<Photon>& photons, const Vec3& x, const Vec3& n,
                          std::size_t k, Traversal traversal, TraversalStats* stats, std::span<Neighbor> scratch);
+
+/// The irradiance estimate from the k nearest photons `nb` (sorted, as kNN returns them) at a
+/// point with normal n.
+Vec3 irradiance_from(const std::vector<Photon>& photons, std::span<const Neighbor> nb, const Vec3& n);
 
 /// The whole job: build, trace, estimate, render.
 Image render(const Scene& scene, const Options& o, Report& report, const ProgressFn& progress = {});
