@@ -28,12 +28,15 @@ decltype(auto) dispatch(const Trees& trees, Traversal t, TraversalStats* stats, 
 }
 
 /// The queries in flight for a batch asking for `interleave` on an index of `index_bytes`: itself
-/// when 1 to kMaxInterleave, automatic_interleave() for 0; anything else throws InvalidInput.
-inline int resolve_interleave(int interleave, std::size_t index_bytes) {
+/// when 1 to kMaxInterleave; for 0, automatic_interleave() for point queries and 1 for rays
+/// (`rays`), which usually come coherent (camera and shadow rays in pixel order) and ran fastest
+/// one after the other in the sweep; anything else throws InvalidInput.
+inline int resolve_interleave(int interleave, std::size_t index_bytes, bool rays = false) {
   if (interleave < 0 || interleave > kMaxInterleave)
     throw InvalidInput("interleave must be 1 to " + std::to_string(kMaxInterleave) +
                        " queries in flight, or 0 for automatic (got " + std::to_string(interleave) + ")");
-  return interleave == 0 ? automatic_interleave(index_bytes) : interleave;
+  if (interleave > 0) return interleave;
+  return rays ? 1 : automatic_interleave(index_bytes);
 }
 
 /// The lanes of a batch of n queries: one per query in flight on each worker thread, numbered

@@ -80,7 +80,7 @@ ClosestPoint MeshBvh::closest_point(const Vec3& q, const ClosestPointOptions& o)
 void MeshBvh::intersect_batch(std::span<const Ray> rays, std::span<Hit> out, const RayOptions& o) const {
   detail::check_output_size(out.size(), rays.size(), "intersect_batch");
   detail::check_traversal(o.traversal, arity());
-  const int g = detail::resolve_interleave(o.interleave, memory_bytes());
+  const int g = detail::resolve_interleave(o.interleave, memory_bytes(), /*rays=*/true);
   detail::run_batch(
       trees_, o.traversal, rays.size(), o.threads, g, o.stats,
       [&](std::size_t i, std::size_t) {
@@ -92,7 +92,7 @@ void MeshBvh::intersect_batch(std::span<const Ray> rays, std::span<Hit> out, con
 void MeshBvh::occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t> out, const RayOptions& o) const {
   detail::check_output_size(out.size(), rays.size(), "occluded_batch");
   detail::check_traversal(o.traversal, arity());
-  const int g = detail::resolve_interleave(o.interleave, memory_bytes());
+  const int g = detail::resolve_interleave(o.interleave, memory_bytes(), /*rays=*/true);
   detail::run_batch(
       trees_, o.traversal, rays.size(), o.threads, g, o.stats,
       [&](std::size_t i, std::size_t) { return AnyHitVisitor(RayData(rays[i]), tris_.data()); },

@@ -57,16 +57,17 @@ std::pair<Best, Best> sweep(const Options& o, const BatchQuery& q, Table& t) {
     const std::size_t state = traversal_state_bytes(c.traversal, c.arity);
     std::vector<std::string> row{q.data, q.query, std::to_string(c.arity), to_string(c.traversal),
                                  std::to_string(state)};
-    double row_best = 0;
+    double row_best = 0, at_one = 0;
     int row_g = 1;
     for (int g : kGroups) {
       const double r = batch_rate(o, q, c, g, 1);
+      if (g == 1) at_one = r;
       row.push_back(fmt_num(r / 1e6, 3));
       if (r > row_best) row_best = r, row_g = g;
       if (r > best.one) best = Best{c, g, r};
       if (is_trail(c.traversal) && r > best_trail.one) best_trail = Best{c, g, r};
     }
-    row.push_back(fmt_num(row_best / batch_rate(o, q, c, 1, 1), 2));
+    row.push_back(fmt_num(row_best / at_one, 2));
     row.push_back(std::to_string(row_g));
     row.push_back(std::to_string(state * static_cast<std::size_t>(row_g)));
     t.add(std::move(row));
@@ -145,6 +146,7 @@ std::vector<Table> batch_tables(const Options& o, const std::vector<MeshScene>& 
   // Points: kNN k = 1, 10, 50 and radius search (about 30 neighbours).
   auto point_peer_list = point_peers();
   for (const auto& set : sets) {
+    if (!o.batch_data.empty() && o.batch_data.find(set.name) == std::string::npos) continue;
     std::vector<std::unique_ptr<PointBvh>> trees;
     for (int arity : {2, 4, 8}) {
       BuildOptions b = PointBvh::default_build_options();
@@ -194,6 +196,7 @@ std::vector<Table> batch_tables(const Options& o, const std::vector<MeshScene>& 
   auto cp_peer_list = closest_point_peers();
   const std::size_t ncp = o.quick ? 20000 : 100000;
   for (const auto& s : scenes) {
+    if (!o.batch_data.empty() && o.batch_data.find(s.name) == std::string::npos) continue;
     std::vector<std::unique_ptr<MeshBvh>> trees;
     for (int arity : {2, 4, 8}) {
       BuildOptions b;

@@ -23,6 +23,7 @@ struct Options {
   int speed_width = 512, speed_height = 512;  ///< primary rays of the speed table
   std::size_t secondary_stride = 4;           ///< secondary rays from every 4th primary hit
   std::size_t points = 1000000, queries = 100000;
+  std::string batch_data;  ///< the batch section's data sets and scenes by name (comma-separated; empty: all)
 };
 
 /// A mesh scene with its documented camera (eye and target as fractions of the bounding box).

@@ -293,6 +293,8 @@ int main(int argc, char** argv) {
   app.add_option("--threads", o.threads, "threads for the multi-threaded runs (0: all)")->capture_default_str();
   app.add_option("--repeats", o.repeats, "timed runs per measurement (the median is reported)")->capture_default_str();
   app.add_option("--sections", sections, "which parts: rays, points, speed, batch")->capture_default_str();
+  app.add_option("--batch-data", o.batch_data,
+                 "the batch section's point sets and scenes by name, comma-separated (default: all)");
   try {
     app.parse(argc, argv);
     if (const char* env = std::getenv("TRAILBVH_DATA"); env && data == "../shared/datasets") data = env;

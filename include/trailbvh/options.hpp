@@ -34,8 +34,10 @@ struct RayOptions {
   Traversal traversal = kDefaultTraversal;  ///< how the tree is walked; every choice gives the same answer
   TraversalStats* stats = nullptr;          ///< added to when given (batch calls: summed over queries)
   int threads = 0;                          ///< batch calls: worker threads, 0 = every core
-  /// Batch calls: queries in flight per thread, 1 to kMaxInterleave (1: one after the other),
-  /// or 0: automatic_interleave(). Every value gives the same answers; see traverse_interleaved().
+  /// Batch calls: rays in flight per thread, 1 to kMaxInterleave. 0 (automatic) means 1 for rays:
+  /// camera and shadow rays come coherent, their nodes are cached, and interleaving only cost
+  /// (up to 35 % on the four scenes of docs/RESULTS.md); set it for incoherent rays (diffuse
+  /// bounces on a large mesh: 1.4x on the dragon at 64). Every value gives the same answers.
   int interleave = 0;
 };
 
