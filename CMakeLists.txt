@@ -1,5 +1,5 @@
 cmake_minimum_required(VERSION 3.25)
-project(trailbvh VERSION 1.0.0 LANGUAGES CXX
+project(trailbvh VERSION 1.1.0 LANGUAGES CXX
         DESCRIPTION "BVH spatial queries with stackless restart-trail traversal")
 
 set(CMAKE_CXX_STANDARD 20)
@@ -17,6 +17,7 @@ option(TRAILBVH_BUILD_APPS "Build the command-line tools" ON)
 option(TRAILBVH_WERROR "Treat warnings in trailbvh's own code as errors" ON)
 option(TRAILBVH_NATIVE "Compile for the build machine's CPU (-march=native)" OFF)
 set(TRAILBVH_SANITIZE "" CACHE STRING "Sanitizers for the build, e.g. address,undefined")
+option(TRAILBVH_PYTHON "The Python extension module (python/, built by pip install . through scikit-build-core)" OFF)
 option(TRAILBVH_FUZZ "libFuzzer targets for the file readers (clang; builds the readers and nothing else)" OFF)
 # The wide-node test (geometry/wide_box.hpp): AUTO uses what the compiler targets (SSE on every
 # x86-64, AVX too with TRAILBVH_NATIVE on a CPU that has it); AVX2 adds -mavx2; PORTABLE forces
@@ -100,13 +101,19 @@ elseif(TRAILBVH_SIMD STREQUAL "PORTABLE")
 endif()
 
 # ---- optional: mesh and point input (OpenMesh for STL; OBJ, PLY, OFF, XYZ and PCD are read by
-# trailbvh's own readers). A shared library, so that OpenMesh stays private.
+# trailbvh's own readers). A shared library, so that OpenMesh stays private; static (and
+# position-independent) inside the Python module, which must not depend on a library outside it.
+if(TRAILBVH_PYTHON)
+  set(_io_kind STATIC)
+else()
+  set(_io_kind SHARED)
+endif()
 if(TRAILBVH_WITH_OPENMESH)
-  add_library(trailbvh_io SHARED src/io/mesh_io.cpp src/io/obj_off.cpp src/io/ply.cpp src/io/pcd.cpp
+  add_library(trailbvh_io ${_io_kind} src/io/mesh_io.cpp src/io/obj_off.cpp src/io/ply.cpp src/io/pcd.cpp
               src/io/point_io.cpp)
   add_library(trailbvh::io ALIAS trailbvh_io)
   target_link_libraries(trailbvh_io PUBLIC trailbvh PRIVATE OpenMeshCore $<BUILD_INTERFACE:trailbvh_warnings>)
-  set_target_properties(trailbvh_io PROPERTIES EXPORT_NAME io VERSION ${PROJECT_VERSION}
+  set_target_properties(trailbvh_io PROPERTIES POSITION_INDEPENDENT_CODE ON EXPORT_NAME io VERSION ${PROJECT_VERSION}
                         SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR})
   list(APPEND _trailbvh_targets trailbvh_io)
 endif()
@@ -122,6 +129,12 @@ endif()
 if(TRAILBVH_FUZZ)
   add_subdirectory(tests/fuzz)
 endif()
+if(TRAILBVH_PYTHON)
+  if(NOT TRAILBVH_WITH_OPENMESH)
+    message(FATAL_ERROR "the Python module needs the file readers (TRAILBVH_WITH_OPENMESH, libopenmesh-dev)")
+  endif()
+  add_subdirectory(python)
+endif()
 
 # ---- install and package --------------------------------------------------------------------
 install(TARGETS ${_trailbvh_targets} EXPORT trailbvhTargets
@@ -135,7 +148,7 @@ configure_package_config_file(cmake/trailbvhConfig.cmake.in
   ${CMAKE_CURRENT_BINARY_DIR}/trailbvhConfig.cmake
   INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/trailbvh)
 write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/trailbvhConfigVersion.cmake
-  COMPATIBILITY SameMinorVersion)
+  COMPATIBILITY SameMajorVersion)
 # pkg-config, as nanoflann ships one: `pkg-config --cflags --libs trailbvh`.
 # Relocatable: the prefix is found from where the .pc file lies.
 file(RELATIVE_PATH _pc_up "/p/${CMAKE_INSTALL_LIBDIR}/pkgconfig" "/p")

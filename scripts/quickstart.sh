@@ -4,11 +4,15 @@
 #   scripts/quickstart.sh test   installs what is missing, builds, runs the whole test suite,
 #                                then again under AddressSanitizer and UndefinedBehaviorSanitizer,
 #                                then the core tests built for this CPU (its SIMD lanes), the
-#                                multithreaded tests under ThreadSanitizer, every fuzz target
+#                                multithreaded tests under ThreadSanitizer, the Python package
+#                                (pip install . into the virtual environment build-venv/, then
+#                                its pytest suite against scipy and numpy), every fuzz target
 #                                for 30 s, and the benchmark's --quick smoke run
 #   scripts/quickstart.sh fuzz [seconds]  builds the libFuzzer targets of every file reader (clang,
 #                                AddressSanitizer, UndefinedBehaviorSanitizer) in build-fuzz/ and
 #                                runs each for the given time (default 600 s); a finding fails
+#   scripts/quickstart.sh python builds and installs the Python package into build-venv/ and runs
+#                                its tests (a part of test)
 #   scripts/quickstart.sh bench  the full benchmark as docs/RESULTS.md was made: a build for this
 #                                CPU (-march=native, as the peers' figures in PEERS.md), report
 #                                into build-bench/report (about 20 minutes on 2 cores)
@@ -22,7 +26,7 @@ jobs=${JOBS:-2}
 packages=(build-essential cmake ninja-build pkg-config libeigen3-dev libopenmesh-dev libcli11-dev
           libfmt-dev libpng-dev libgtest-dev libboost-dev libpcl-dev libflann-dev liblz4-dev
           libcgal-dev libembree-dev libnanoflann-dev gnuplot-nox clang-format doxygen
-          clang-14 libfuzzer-14-dev libclang-rt-14-dev python3)
+          clang-14 libfuzzer-14-dev libclang-rt-14-dev python3 python3-dev python3-venv)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
@@ -53,7 +57,19 @@ data_dir() {
 }
 
 # The tests ThreadSanitizer runs: everything that queries on several threads.
-tsan_tests='Concurrency|Batch|Thread|Api\.'
+tsan_tests='Concurrency|Batch|Thread|Api\.|Interleave'
+
+# The Python package, as a user installs it: `pip install .` from this clone (scikit-build-core
+# and nanobind from PyPI build the extension against the Debian packages above, incrementally in
+# build-python/), into a virtual environment of its own (Debian's Python refuses system-wide
+# installs); then its tests, against scipy's cKDTree and numpy brute force.
+python_tests() {
+  [ -x build-venv/bin/python ] || python3 -m venv build-venv
+  local py=build-venv/bin/python
+  "$py" -m pip install -q --disable-pip-version-check numpy scipy pytest "scikit-build-core>=0.10" "nanobind>=2.0"
+  "$py" -m pip install -q --disable-pip-version-check --no-build-isolation .
+  (cd build && "../$py" -m pytest -q ../python/tests)
+}
 
 # The fuzz targets (tests/fuzz): built with clang and the sanitizers, the readers only.
 fuzz_build() {
@@ -103,6 +119,7 @@ case "$mode" in
     build build-tsan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DTRAILBVH_SANITIZE=thread -DTRAILBVH_BUILD_APPS=OFF \
           -DTRAILBVH_WITH_OPENMESH=OFF
     (cd build-tsan && ctest -j "$jobs" --output-on-failure -R "$tsan_tests")
+    python_tests
     fuzz_build
     fuzz_run 30
     ./build/apps/trailbench --quick --data "$(data_dir)" --out build/bench-quick
@@ -111,12 +128,15 @@ case "$mode" in
     fuzz_build
     fuzz_run "${2:-600}"
     ;;
+  python)
+    python_tests
+    ;;
   bench)
     build build-bench -DCMAKE_BUILD_TYPE=Release -DTRAILBVH_NATIVE=ON -DTRAILBVH_BUILD_TESTS=OFF
     ./build-bench/apps/trailbench --data "$(data_dir)" --out build-bench/report
     ;;
   *)
-    echo "usage: $0 demo|test|fuzz [seconds]|bench" >&2
+    echo "usage: $0 demo|test|python|fuzz [seconds]|bench" >&2
     exit 2
     ;;
 esac

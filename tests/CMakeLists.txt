@@ -26,7 +26,7 @@ find_program(TRAILBVH_CLANG_FORMAT NAMES clang-format clang-format-14)
 if(TRAILBVH_CLANG_FORMAT)
   file(GLOB_RECURSE _formatted CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/include/*.hpp ${PROJECT_SOURCE_DIR}/src/*.cpp
        ${PROJECT_SOURCE_DIR}/src/*.hpp ${PROJECT_SOURCE_DIR}/apps/*.cpp ${PROJECT_SOURCE_DIR}/apps/*.hpp
-       ${PROJECT_SOURCE_DIR}/tests/*.cpp ${PROJECT_SOURCE_DIR}/tests/*.hpp)
+       ${PROJECT_SOURCE_DIR}/tests/*.cpp ${PROJECT_SOURCE_DIR}/tests/*.hpp ${PROJECT_SOURCE_DIR}/python/src/*.cpp)
   add_test(NAME code_follows_clang_format
     COMMAND ${TRAILBVH_CLANG_FORMAT} --dry-run --Werror --style=file ${_formatted}
     WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})

@@ -1,0 +1,362 @@
+// The compiled core of the Python package: the two indexes over float32 numpy arrays, their batch
+// calls with the GIL released, and the file readers. Shapes, dtypes and scipy's conventions are
+// handled in python/trailbvh/__init__.py; this layer takes contiguous float32 (N, 3) arrays.
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/string.h>
+#include <nanobind/stl/tuple.h>
+
+#include <cstdint>
+#include <limits>
+#include <memory>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "trailbvh/error.hpp"
+#include "trailbvh/io/mesh_io.hpp"
+#include "trailbvh/io/point_io.hpp"
+#include "trailbvh/mesh_bvh.hpp"
+#include "trailbvh/parallel.hpp"
+#include "trailbvh/point_bvh.hpp"
+
+namespace nb = nanobind;
+namespace tb = trailbvh;
+
+namespace {
+
+template <class T, long... Shape>
+using In = nb::ndarray<const T, nb::numpy, nb::shape<Shape...>, nb::c_contig, nb::device::cpu>;
+using Points = nb::ndarray<const float, nb::numpy, nb::shape<-1, 3>, nb::c_contig, nb::device::cpu>;
+
+// A new numpy array of `n` elements of T with the given shape, owning its memory.
+template <class T>
+struct Out {
+  T* data;
+  nb::capsule owner;
+  explicit Out(std::size_t n)
+      : data(new T[n > 0 ? n : 1]), owner(data, [](void* p) noexcept { delete[] static_cast<T*>(p); }) {}
+  template <std::size_t D>
+  nb::ndarray<nb::numpy, T> array(const std::size_t (&shape)[D]) {
+    return nb::ndarray<nb::numpy, T>(data, D, shape, owner);
+  }
+};
+
+std::span<const tb::Vec3> as_points(const Points& a) {
+  static_assert(sizeof(tb::Vec3) == 3 * sizeof(float));
+  return {reinterpret_cast<const tb::Vec3*>(a.data()), a.shape(0)};
+}
+
+nb::dict stats_dict(const tb::TraversalStats& s) {
+  nb::dict d;
+  d["queries"] = s.queries;
+  d["nodes_visited"] = s.nodes_visited;
+  d["box_tests"] = s.box_tests;
+  d["leaves_visited"] = s.leaves_visited;
+  d["prim_tests"] = s.prim_tests;
+  d["restarts"] = s.restarts;
+  d["stack_pushes"] = s.stack_pushes;
+  d["stack_pops"] = s.stack_pops;
+  d["max_stack_depth"] = s.max_stack_depth;
+  return d;
+}
+
+// The run options every query takes: traversal by name, worker threads (0: every core), queries
+// in flight per thread (0: automatic), counters into `stats` when asked for.
+template <class Options>
+Options run_options(const std::string& traversal, int threads, int interleave, tb::TraversalStats* stats) {
+  Options o;
+  o.traversal = tb::parse_traversal(traversal);
+  o.threads = threads;
+  o.interleave = interleave;
+  o.stats = stats;
+  return o;
+}
+
+tb::BuildOptions build_options(tb::BuildOptions b, int arity, int leaf_size, int threads, bool points) {
+  b.arity = arity;
+  if (leaf_size > 0) {
+    b.max_leaf_size = leaf_size;
+    // Points: the SAH never splits a node that fits a leaf (full leaves, PointBvh's default).
+    if (points) b.traversal_cost = static_cast<float>(leaf_size);
+  } else if (leaf_size < 0) {
+    throw tb::InvalidInput("leaf_size must be >= 1 (got " + std::to_string(leaf_size) + ")");
+  }
+  b.threads = threads;
+  return b;
+}
+
+class PointIndex {
+ public:
+  PointIndex(const Points& points, int arity, int leaf_size, int threads) {
+    const std::span<const tb::Vec3> p = as_points(points);
+    const tb::BuildOptions b = build_options(tb::PointBvh::default_build_options(), arity, leaf_size, threads, true);
+    nb::gil_scoped_release release;
+    index_ = std::make_unique<tb::PointBvh>(p, b);
+  }
+
+  [[nodiscard]] std::size_t size() const { return index_->size(); }
+  [[nodiscard]] int arity() const { return index_->arity(); }
+  [[nodiscard]] std::size_t memory_bytes() const { return index_->memory_bytes(); }
+
+  // (d2 (Q, k) float32, index (Q, k) int64, stats or None): a Q x k table, missing = (inf, n).
+  nb::tuple knn(const Points& queries, std::size_t k, float max_radius, const std::string& traversal, int threads,
+                int interleave, bool want_stats) const {
+    const std::span<const tb::Vec3> q = as_points(queries);
+    tb::TraversalStats stats;
+    auto o = run_options<tb::KnnOptions>(traversal, threads, interleave, want_stats ? &stats : nullptr);
+    o.max_radius = max_radius;
+    if (k == 0) throw tb::InvalidInput("k must be >= 1 (got 0)");
+    if (q.size() > std::numeric_limits<std::size_t>::max() / k) throw tb::InvalidInput("queries x k overflows");
+    Out<float> d2(q.size() * k);
+    Out<std::int64_t> idx(q.size() * k);
+    {
+      nb::gil_scoped_release release;
+      std::vector<tb::Neighbor> table(q.size() * k);
+      index_->knn_batch(q, k, table, o);
+      for (std::size_t i = 0; i < table.size(); ++i) {
+        d2.data[i] = table[i].distance_squared;
+        idx.data[i] = table[i].index;
+      }
+    }
+    const std::size_t shape[2] = {q.size(), k};
+    return nb::make_tuple(d2.array(shape), idx.array(shape), want_stats ? nb::object(stats_dict(stats)) : nb::none());
+  }
+
+  // (offsets (Q + 1) int64, index (M) int64, d2 (M) float32, stats or None): compressed rows
+  // sorted by distance then index. r is one radius, or one per query (r_each).
+  nb::tuple radius(const Points& queries, float r, const In<float, -1>& r_each, bool per_query,
+                   const std::string& traversal, int threads, int interleave, bool want_stats) const {
+    const std::span<const tb::Vec3> q = as_points(queries);
+    tb::TraversalStats stats;
+    const auto o = run_options<tb::RadiusOptions>(traversal, threads, interleave, want_stats ? &stats : nullptr);
+    if (per_query && r_each.shape(0) != q.size())
+      throw tb::InvalidInput("r has " + std::to_string(r_each.shape(0)) + " radii for " + std::to_string(q.size()) +
+                             " query points");
+    tb::NeighborLists lists;
+    {
+      nb::gil_scoped_release release;
+      if (!per_query) {
+        index_->radius_batch(q, r, lists, o);
+      } else {
+        // One radius a query: single queries on the workers, each into its own list.
+        std::vector<std::vector<tb::Neighbor>> each(q.size());
+        const float* radii = r_each.data();
+        for (std::size_t i = 0; i < q.size(); ++i)
+          if (!(radii[i] >= 0.0f))
+            throw tb::InvalidInput("radius search: r must be >= 0 (query " + std::to_string(i) + ")");
+        std::vector<tb::TraversalStats> per(static_cast<std::size_t>(tb::resolve_threads(threads)));
+        tb::parallel_for(q.size(), threads, [&](std::size_t b, std::size_t e, int worker) {
+          tb::RadiusOptions one = o;
+          one.stats = want_stats ? &per[static_cast<std::size_t>(worker)] : nullptr;
+          for (std::size_t i = b; i < e; ++i) index_->radius(q[i], radii[i], each[i], one);
+        });
+        for (const auto& s : per) stats += s;
+        lists.offsets.assign(1, 0);
+        for (const auto& l : each) {
+          lists.neighbors.insert(lists.neighbors.end(), l.begin(), l.end());
+          lists.offsets.push_back(lists.neighbors.size());
+        }
+      }
+    }
+    Out<std::int64_t> offsets(lists.offsets.size());
+    Out<std::int64_t> idx(lists.neighbors.size());
+    Out<float> d2(lists.neighbors.size());
+    for (std::size_t i = 0; i < lists.offsets.size(); ++i)
+      offsets.data[i] = static_cast<std::int64_t>(lists.offsets[i]);
+    for (std::size_t i = 0; i < lists.neighbors.size(); ++i) {
+      idx.data[i] = lists.neighbors[i].index;
+      d2.data[i] = lists.neighbors[i].distance_squared;
+    }
+    const std::size_t so[1] = {lists.offsets.size()}, sn[1] = {lists.neighbors.size()};
+    return nb::make_tuple(offsets.array(so), idx.array(sn), d2.array(sn),
+                          want_stats ? nb::object(stats_dict(stats)) : nb::none());
+  }
+
+ private:
+  std::unique_ptr<tb::PointBvh> index_;
+};
+
+class MeshIndex {
+ public:
+  MeshIndex(const Points& vertices, const In<std::int64_t, -1, 3>& faces, int arity, int leaf_size, int threads) {
+    tb::TriangleMesh mesh;
+    const std::span<const tb::Vec3> v = as_points(vertices);
+    mesh.vertices.assign(v.begin(), v.end());
+    const std::int64_t* f = faces.data();
+    mesh.triangles.resize(faces.shape(0));
+    for (std::size_t t = 0; t < faces.shape(0); ++t)
+      for (std::size_t c = 0; c < 3; ++c) {
+        const std::int64_t x = f[t * 3 + c];
+        if (x < 0 || static_cast<std::uint64_t>(x) >= mesh.vertices.size())
+          throw tb::InvalidInput("face " + std::to_string(t) + " refers to vertex " + std::to_string(x) +
+                                 " but there are " + std::to_string(mesh.vertices.size()) + " vertices");
+        mesh.triangles[t][c] = static_cast<std::uint32_t>(x);
+      }
+    const tb::BuildOptions b = build_options(tb::MeshBvh::default_build_options(), arity, leaf_size, threads, false);
+    nb::gil_scoped_release release;
+    index_ = std::make_unique<tb::MeshBvh>(mesh, b);
+  }
+
+  [[nodiscard]] std::size_t size() const { return index_->size(); }
+  [[nodiscard]] int arity() const { return index_->arity(); }
+  [[nodiscard]] std::size_t memory_bytes() const { return index_->memory_bytes(); }
+
+  // (points (Q, 3) float32, d2 (Q) float64, face (Q) int64, uv (Q, 2) float32, stats or None).
+  nb::tuple closest_point(const Points& queries, double max_distance, const std::string& traversal, int threads,
+                          int interleave, bool want_stats) const {
+    const std::span<const tb::Vec3> q = as_points(queries);
+    tb::TraversalStats stats;
+    auto o = run_options<tb::ClosestPointOptions>(traversal, threads, interleave, want_stats ? &stats : nullptr);
+    o.max_distance = max_distance;
+    Out<float> pts(q.size() * 3), uv(q.size() * 2);
+    Out<double> d2(q.size());
+    Out<std::int64_t> face(q.size());
+    {
+      nb::gil_scoped_release release;
+      std::vector<tb::ClosestPoint> out(q.size());
+      index_->closest_point_batch(q, out, o);
+      for (std::size_t i = 0; i < q.size(); ++i) {
+        for (int c = 0; c < 3; ++c)
+          pts.data[i * 3 + static_cast<std::size_t>(c)] =
+              out[i] ? out[i].point[c] : std::numeric_limits<float>::quiet_NaN();
+        d2.data[i] = out[i] ? out[i].distance_squared : std::numeric_limits<double>::infinity();
+        face.data[i] = out[i].prim;
+        uv.data[i * 2] = out[i].u;
+        uv.data[i * 2 + 1] = out[i].v;
+      }
+    }
+    const std::size_t s3[2] = {q.size(), 3}, s1[1] = {q.size()}, s2[2] = {q.size(), 2};
+    return nb::make_tuple(pts.array(s3), d2.array(s1), face.array(s1), uv.array(s2),
+                          want_stats ? nb::object(stats_dict(stats)) : nb::none());
+  }
+
+  // (t (Q) float32, face (Q) int64, u (Q), v (Q), stats or None); a miss is t = inf, face = -1.
+  nb::tuple intersect(const Points& origins, const Points& directions, const In<float, -1>& tmax,
+                      const std::string& traversal, int threads, int interleave, bool want_stats) const {
+    const std::vector<tb::Ray> rays = make_rays(origins, directions, tmax);
+    tb::TraversalStats stats;
+    const auto o = run_options<tb::RayOptions>(traversal, threads, interleave, want_stats ? &stats : nullptr);
+    Out<float> t(rays.size()), u(rays.size()), v(rays.size());
+    Out<std::int64_t> face(rays.size());
+    {
+      nb::gil_scoped_release release;
+      std::vector<tb::Hit> hits(rays.size());
+      index_->intersect_batch(rays, hits, o);
+      for (std::size_t i = 0; i < rays.size(); ++i) {
+        const bool hit = static_cast<bool>(hits[i]);
+        t.data[i] = hit ? hits[i].t : std::numeric_limits<float>::infinity();
+        face.data[i] = hits[i].prim;
+        u.data[i] = hit ? hits[i].u : 0.0f;
+        v.data[i] = hit ? hits[i].v : 0.0f;
+      }
+    }
+    const std::size_t s[1] = {rays.size()};
+    return nb::make_tuple(t.array(s), face.array(s), u.array(s), v.array(s),
+                          want_stats ? nb::object(stats_dict(stats)) : nb::none());
+  }
+
+  // (blocked (Q) bool, stats or None).
+  nb::tuple occluded(const Points& origins, const Points& directions, const In<float, -1>& tmax,
+                     const std::string& traversal, int threads, int interleave, bool want_stats) const {
+    const std::vector<tb::Ray> rays = make_rays(origins, directions, tmax);
+    tb::TraversalStats stats;
+    const auto o = run_options<tb::RayOptions>(traversal, threads, interleave, want_stats ? &stats : nullptr);
+    Out<bool> blocked(rays.size());
+    {
+      nb::gil_scoped_release release;
+      std::vector<std::uint8_t> out(rays.size());
+      index_->occluded_batch(rays, out, o);
+      for (std::size_t i = 0; i < rays.size(); ++i) blocked.data[i] = out[i] != 0;
+    }
+    const std::size_t s[1] = {rays.size()};
+    return nb::make_tuple(blocked.array(s), want_stats ? nb::object(stats_dict(stats)) : nb::none());
+  }
+
+ private:
+  static std::vector<tb::Ray> make_rays(const Points& origins, const Points& directions, const In<float, -1>& tmax) {
+    const std::size_t n = origins.shape(0);
+    if (directions.shape(0) != n || tmax.shape(0) != n)
+      throw tb::InvalidInput("origins, directions and tmax must have the same length (got " + std::to_string(n) + ", " +
+                             std::to_string(directions.shape(0)) + ", " + std::to_string(tmax.shape(0)) + ")");
+    const auto o = as_points(origins), d = as_points(directions);
+    std::vector<tb::Ray> rays;
+    rays.reserve(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      try {
+        rays.emplace_back(o[i], d[i], 0.0f, tmax.data()[i]);
+      } catch (const tb::InvalidInput& e) {
+        throw tb::InvalidInput("ray " + std::to_string(i) + ": " + e.what());
+      }
+    }
+    return rays;
+  }
+
+  std::unique_ptr<tb::MeshBvh> index_;
+};
+
+nb::tuple load_mesh(const std::string& path) {
+  tb::TriangleMesh m;
+  {
+    nb::gil_scoped_release release;
+    m = tb::io::load_mesh(path);
+  }
+  Out<float> v(m.vertices.size() * 3);
+  Out<std::int64_t> f(m.triangles.size() * 3);
+  for (std::size_t i = 0; i < m.vertices.size(); ++i)
+    for (int c = 0; c < 3; ++c) v.data[i * 3 + static_cast<std::size_t>(c)] = m.vertices[i][c];
+  for (std::size_t i = 0; i < m.triangles.size(); ++i)
+    for (std::size_t c = 0; c < 3; ++c) f.data[i * 3 + c] = m.triangles[i][c];
+  const std::size_t sv[2] = {m.vertices.size(), 3}, sf[2] = {m.triangles.size(), 3};
+  return nb::make_tuple(v.array(sv), f.array(sf));
+}
+
+nb::ndarray<nb::numpy, float> load_points(const std::string& path, bool drop_non_finite) {
+  std::vector<tb::Vec3> p;
+  {
+    nb::gil_scoped_release release;
+    tb::io::PointLoadOptions o;
+    o.drop_non_finite = drop_non_finite;
+    p = tb::io::load_points(path, o);
+  }
+  Out<float> out(p.size() * 3);
+  for (std::size_t i = 0; i < p.size(); ++i)
+    for (int c = 0; c < 3; ++c) out.data[i * 3 + static_cast<std::size_t>(c)] = p[i][c];
+  const std::size_t s[2] = {p.size(), 3};
+  return out.array(s);
+}
+
+}  // namespace
+
+NB_MODULE(_trailbvh, m) {
+  m.doc() = "trailbvh's compiled core; use the trailbvh package.";
+  nb::register_exception_translator([](const std::exception_ptr& p, void*) {
+    try {
+      std::rethrow_exception(p);
+    } catch (const tb::IoError& e) {
+      PyErr_SetString(PyExc_OSError, e.what());
+    } catch (const tb::InvalidInput& e) {
+      PyErr_SetString(PyExc_ValueError, e.what());
+    }
+  });
+  m.attr("max_interleave") = tb::kMaxInterleave;
+  nb::class_<PointIndex>(m, "PointIndex")
+      .def(nb::init<const Points&, int, int, int>(), nb::arg("points"), nb::arg("arity"), nb::arg("leaf_size"),
+           nb::arg("threads"))
+      .def_prop_ro("size", &PointIndex::size)
+      .def_prop_ro("arity", &PointIndex::arity)
+      .def_prop_ro("memory_bytes", &PointIndex::memory_bytes)
+      .def("knn", &PointIndex::knn)
+      .def("radius", &PointIndex::radius);
+  nb::class_<MeshIndex>(m, "MeshIndex")
+      .def(nb::init<const Points&, const In<std::int64_t, -1, 3>&, int, int, int>(), nb::arg("vertices"),
+           nb::arg("faces"), nb::arg("arity"), nb::arg("leaf_size"), nb::arg("threads"))
+      .def_prop_ro("size", &MeshIndex::size)
+      .def_prop_ro("arity", &MeshIndex::arity)
+      .def_prop_ro("memory_bytes", &MeshIndex::memory_bytes)
+      .def("closest_point", &MeshIndex::closest_point)
+      .def("intersect", &MeshIndex::intersect)
+      .def("occluded", &MeshIndex::occluded);
+  m.def("load_mesh", &load_mesh, nb::arg("path"));
+  m.def("load_points", &load_points, nb::arg("path"), nb::arg("drop_non_finite"));
+}
