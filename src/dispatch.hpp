@@ -57,6 +57,33 @@ inline BatchLanes batch_lanes(std::size_t n, int threads, int interleave) {
   return {resolve_threads(threads), static_cast<int>(g)};
 }
 
+/// The batches' observer: counts into a Stats when `on`, else nothing. One observer type for
+/// batches with and without counters halves what the batch calls instantiate (a Stats and a
+/// NoStats copy of every policy x visitor x arity took minutes to compile); the branch per event
+/// is always taken the same way.
+struct CountIf {
+  bool on = false;  ///< count?
+  Stats counts;     ///< the counts, when on
+  void enter(std::uint32_t node, bool leaf) {
+    if (on) counts.enter(node, leaf);
+  }
+  void box_tests(std::uint64_t n) {
+    if (on) counts.box_tests(n);
+  }
+  void prim_tests(std::uint64_t n) {
+    if (on) counts.prim_tests(n);
+  }
+  void restart() {
+    if (on) counts.restart();
+  }
+  void push(std::uint64_t size) {
+    if (on) counts.push(size);
+  }
+  void pop() {
+    if (on) counts.pop();
+  }
+};
+
 /// Runs a batch of n independent queries on the built arity's tree under traversal t:
 /// `threads` workers each keep `interleave` (1 to kMaxInterleave, see resolve_interleave())
 /// queries in flight (traverse_interleaved). start(i,
@@ -74,30 +101,25 @@ void run_batch(const Trees& trees, Traversal t, std::size_t n, int threads, int 
     return with_policy<Tree::arity>(t, [&](auto& prototype) {
       using P = std::remove_cvref_t<decltype(prototype)>;
       using Slot = InterleavedSlot<Tree, V, P>;
-      auto go = [&]<class O>() {
-        // Default-initialised: a full stack is not cleared (begin() resets what it reads).
-        const auto slots = std::make_unique_for_overwrite<Slot[]>(lanes.count());
-        struct alignas(64) Counter {  // one cache line (or more) per worker: no false sharing
-          O o;
-        };
-        std::vector<Counter> observers(static_cast<std::size_t>(lanes.threads));
-        parallel_for(n, lanes.threads, [&](std::size_t b, std::size_t e, int worker) {
-          const std::size_t base = static_cast<std::size_t>(worker) * static_cast<std::size_t>(lanes.group);
-          const std::span<Slot> mine(slots.get() + base, static_cast<std::size_t>(lanes.group));
-          traverse_interleaved(
-              tree, mine, b, e, observers[static_cast<std::size_t>(worker)].o,
-              [&](std::size_t i, std::size_t slot) { return start(i, base + slot); },
-              [&](std::size_t i, std::size_t slot, V& v) { finish(i, base + slot, v); });
-        });
-        if constexpr (O::enabled) {
-          for (const auto& c : observers) *stats += c.o.s;
-          stats->queries += n;
-        }
+      // Default-initialised: a full stack is not cleared (begin() resets what it reads).
+      const auto slots = std::make_unique_for_overwrite<Slot[]>(lanes.count());
+      struct alignas(64) Counter {  // one cache line (or more) per worker: no false sharing
+        CountIf o;
       };
-      if (stats)
-        go.template operator()<Stats>();
-      else
-        go.template operator()<NoStats>();
+      std::vector<Counter> observers(static_cast<std::size_t>(lanes.threads));
+      for (auto& c : observers) c.o.on = stats != nullptr;
+      parallel_for(n, lanes.threads, [&](std::size_t b, std::size_t e, int worker) {
+        const std::size_t base = static_cast<std::size_t>(worker) * static_cast<std::size_t>(lanes.group);
+        const std::span<Slot> mine(slots.get() + base, static_cast<std::size_t>(lanes.group));
+        traverse_interleaved(
+            tree, mine, b, e, observers[static_cast<std::size_t>(worker)].o,
+            [&](std::size_t i, std::size_t slot) { return start(i, base + slot); },
+            [&](std::size_t i, std::size_t slot, V& v) { finish(i, base + slot, v); });
+      });
+      if (stats) {
+        for (const auto& c : observers) *stats += c.o.counts.s;
+        stats->queries += n;
+      }
       return 0;
     });
   });
