@@ -89,6 +89,24 @@ def main():
                     f"| {kind} | kNN k={k} | {name} | {pb:.2f} | {pr[1] / 1e6:.3f} | {pr[-1] / 1e6:.3f} |"
                     f" {rate[1] / pr[1]:.2f} |"
                 )
+        # Radius search with about 30 neighbours a query, as lists (scipy's default output).
+        from scipy.spatial import cKDTree
+
+        d30, _ = index.query(qs[:1000], k=30)
+        r = float(np.median(d30[:, -1]))
+        tree = cKDTree(pts)
+        mine = index.query_ball_point(qs[:2000], r)
+        theirs = tree.query_ball_point(qs[:2000], r)
+        if any(sorted(a) != sorted(b) for a, b in zip(mine, theirs)):
+            raise SystemExit(f"MISMATCH: scipy radius {kind}")
+        for mode, kw in (("lists", {}), ("counts", {"return_length": True})):
+            ours = {w: len(qs) / median_seconds(lambda: index.query_ball_point(qs, r, workers=w, **kw), a.repeats) for w in (1, -1)}
+            sp = {w: len(qs) / median_seconds(lambda: tree.query_ball_point(qs, r, workers=w, **kw), a.repeats) for w in (1, -1)}
+            print(f"| {kind} | radius r={r:.4g} ({mode}) | trailbvh | {build:.2f} | {ours[1] / 1e6:.3f} | {ours[-1] / 1e6:.3f} | |")
+            print(
+                f"| {kind} | radius r={r:.4g} ({mode}) | scipy cKDTree | | {sp[1] / 1e6:.3f} | {sp[-1] / 1e6:.3f} |"
+                f" {ours[1] / sp[1]:.2f} |"
+            )
 
 
 if __name__ == "__main__":
