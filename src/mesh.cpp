@@ -83,9 +83,7 @@ void MeshBvh::intersect_batch(std::span<const Ray> rays, std::span<Hit> out, con
   const int g = detail::resolve_interleave(o.interleave, memory_bytes(), /*rays=*/true);
   detail::run_batch(
       trees_, o.traversal, rays.size(), o.threads, g, o.stats,
-      [&](std::size_t i, std::size_t) {
-        return ClosestHitVisitor(RayData(rays[i]), tris_.data(), bvh().prim_index.data());
-      },
+      [&](std::size_t i, std::size_t) { return hit_visitor(rays[i]); },
       [&](std::size_t i, std::size_t, const ClosestHitVisitor& v) { out[i] = v.hit(); });
 }
 
@@ -95,7 +93,7 @@ void MeshBvh::occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t> 
   const int g = detail::resolve_interleave(o.interleave, memory_bytes(), /*rays=*/true);
   detail::run_batch(
       trees_, o.traversal, rays.size(), o.threads, g, o.stats,
-      [&](std::size_t i, std::size_t) { return AnyHitVisitor(RayData(rays[i]), tris_.data()); },
+      [&](std::size_t i, std::size_t) { return any_hit_visitor(rays[i]); },
       [&](std::size_t i, std::size_t, const AnyHitVisitor& v) { out[i] = static_cast<std::uint8_t>(v.found()); });
 }
 
@@ -106,12 +104,9 @@ void MeshBvh::closest_point_batch(std::span<const Vec3> queries, std::span<Close
   detail::check_traversal(o.traversal, arity());
   const int g = detail::resolve_interleave(o.interleave, memory_bytes());
   detail::check_query_points(queries);
-  const double max_d2 = o.max_distance * o.max_distance;
   detail::run_batch(
       trees_, o.traversal, queries.size(), o.threads, g, o.stats,
-      [&](std::size_t i, std::size_t) {
-        return ClosestPointVisitor(queries[i], max_d2, tris_.data(), bvh().prim_index.data());
-      },
+      [&](std::size_t i, std::size_t) { return closest_point_visitor(queries[i], o.max_distance); },
       [&](std::size_t i, std::size_t, const ClosestPointVisitor& v) { out[i] = v.result(); });
 }
 

@@ -106,21 +106,15 @@ void PointBvh::knn_batch(std::span<const Vec3> queries, std::size_t k, std::span
     return;
   }
   const float max_d2 = o.max_radius * o.max_radius;
-  auto run = [&]<class C>() {
+  with_candidates(kk, o.candidates, [&]<class C>() {
     detail::run_batch(
         trees_, o.traversal, queries.size(), o.threads, g, o.stats,
-        [&](std::size_t i, std::size_t) {
-          return KnnVisitor<C>(queries[i], out.subspan(i * k, k), kk, max_d2, points_.data(), bvh().prim_index.data());
-        },
+        [&](std::size_t i, std::size_t) { return knn_visitor<C>(queries[i], out.subspan(i * k, k), kk, max_d2); },
         [&](std::size_t i, std::size_t, KnnVisitor<C>& v) {
           const std::span<Neighbor> row = out.subspan(i * k, k);
           std::fill(row.begin() + static_cast<std::ptrdiff_t>(v.finish()), row.end(), missing);
         });
-  };
-  if (uses_heap(kk, o.candidates))
-    run.template operator()<HeapCandidates>();
-  else
-    run.template operator()<SortedCandidates>();
+  });
 }
 
 void PointBvh::radius_batch(std::span<const Vec3> queries, float r, NeighborLists& out, const RadiusOptions& o) const {
@@ -148,24 +142,20 @@ void PointBvh::radius_batch(std::span<const Vec3> queries, float r, NeighborList
         trees_, o.traversal, queries.size(), o.threads, g, o.stats,
         [&](std::size_t i, std::size_t lane) {
           lists[lane].clear();
-          return RadiusVisitor(queries[i], r2, lists[lane], points_.data(), bvh().prim_index.data());
+          return radius_visitor(queries[i], r2, lists[lane]);
         },
         [&](std::size_t i, std::size_t lane, RadiusVisitor& v) { keep(i, lane, v.finish()); });
   } else if (kk > 0) {
-    // The nearest max_count within r: a kNN bounded by the radius.
-    auto run = [&]<class C>() {
+    // The nearest max_count within r: a kNN bounded by the radius (as radius_on).
+    with_candidates(kk, Candidates::automatic, [&]<class C>() {
       detail::run_batch(
           trees_, o.traversal, queries.size(), o.threads, g, o.stats,
           [&](std::size_t i, std::size_t lane) {
             lists[lane].resize(kk);
-            return KnnVisitor<C>(queries[i], lists[lane], kk, r2, points_.data(), bvh().prim_index.data());
+            return knn_visitor<C>(queries[i], lists[lane], kk, r2);
           },
           [&](std::size_t i, std::size_t lane, KnnVisitor<C>& v) { keep(i, lane, v.finish()); });
-    };
-    if (uses_heap(kk, Candidates::automatic))
-      run.template operator()<HeapCandidates>();
-    else
-      run.template operator()<SortedCandidates>();
+    });
   }
   out.offsets.resize(queries.size() + 1);
   out.offsets[0] = 0;

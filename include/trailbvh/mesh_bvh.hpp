@@ -99,22 +99,31 @@ class MeshBvh : public IndexTrees {
  private:
   static void check_closest_point(const Vec3& q, const ClosestPointOptions& options);
 
+  // The visitors of every mesh query, for single queries and batches alike.
+  ClosestHitVisitor hit_visitor(const Ray& ray) const {
+    return ClosestHitVisitor(RayData(ray), tris_.data(), bvh().prim_index.data());
+  }
+  AnyHitVisitor any_hit_visitor(const Ray& ray) const { return AnyHitVisitor(RayData(ray), tris_.data()); }
+  ClosestPointVisitor closest_point_visitor(const Vec3& q, double max_distance) const {
+    return ClosestPointVisitor(q, max_distance * max_distance, tris_.data(), bvh().prim_index.data());
+  }
+
   template <class Tree, class Policy, class Observer>
   Hit intersect_on(const Tree& tree, const Ray& ray, Policy& policy, Observer& obs) const {
-    ClosestHitVisitor v(RayData(ray), tris_.data(), bvh().prim_index.data());
+    auto v = hit_visitor(ray);
     traverse(tree, v, policy, obs);
     return v.hit();
   }
   template <class Tree, class Policy, class Observer>
   bool occluded_on(const Tree& tree, const Ray& ray, Policy& policy, Observer& obs) const {
-    AnyHitVisitor v(RayData(ray), tris_.data());
+    auto v = any_hit_visitor(ray);
     traverse(tree, v, policy, obs);
     return v.found();
   }
   template <class Tree, class Policy, class Observer>
   ClosestPoint closest_point_on(const Tree& tree, const Vec3& q, const ClosestPointOptions& options, Policy& policy,
                                 Observer& obs) const {
-    ClosestPointVisitor v(q, options.max_distance * options.max_distance, tris_.data(), bvh().prim_index.data());
+    auto v = closest_point_visitor(q, options.max_distance);
     traverse(tree, v, policy, obs);
     return v.result();
   }

@@ -131,21 +131,31 @@ class PointBvh : public IndexTrees {
   static bool uses_heap(std::size_t k, Candidates c) {
     return c == Candidates::heap || (c == Candidates::automatic && k > kSortedCandidatesMaxK);
   }
+  // f.template operator()<C>() with C the candidate list a kNN of k keeps under choice c.
+  template <class F>
+  static decltype(auto) with_candidates(std::size_t k, Candidates c, F&& f) {
+    if (uses_heap(k, c)) return f.template operator()<HeapCandidates>();
+    return f.template operator()<SortedCandidates>();
+  }
+  // The visitors of every point query, for single queries and batches alike.
+  template <class C>
+  KnnVisitor<C> knn_visitor(const Vec3& q, std::span<Neighbor> out, std::size_t k, float max_d2) const {
+    return KnnVisitor<C>(q, out, k, max_d2, points_.data(), bvh().prim_index.data());
+  }
+  RadiusVisitor radius_visitor(const Vec3& q, float r2, std::vector<Neighbor>& out) const {
+    return RadiusVisitor(q, r2, out, points_.data(), bvh().prim_index.data());
+  }
   // kNN into out (min(k, size()) entries at least), without checks; returns the count found.
   template <class Tree, class Policy, class Observer>
   std::size_t knn_on(const Tree& tree, const Vec3& q, std::size_t k, std::span<Neighbor> out, const KnnOptions& o,
                      Policy& policy, Observer& obs) const {
     k = std::min(k, points_.size());
     if (k == 0) return 0;
-    const float max_d2 = o.max_radius * o.max_radius;
-    if (uses_heap(k, o.candidates)) {
-      KnnVisitor<HeapCandidates> v(q, out, k, max_d2, points_.data(), bvh().prim_index.data());
+    return with_candidates(k, o.candidates, [&]<class C>() {
+      auto v = knn_visitor<C>(q, out, k, o.max_radius * o.max_radius);
       traverse(tree, v, policy, obs);
       return v.finish();
-    }
-    KnnVisitor<SortedCandidates> v(q, out, k, max_d2, points_.data(), bvh().prim_index.data());
-    traverse(tree, v, policy, obs);
-    return v.finish();
+    });
   }
   // Radius search appended to out (the nearest max_count when it is > 0), without checks.
   template <class Tree, class Policy, class Observer>
@@ -161,7 +171,7 @@ class PointBvh : public IndexTrees {
       out.resize(first + n);
       return;
     }
-    RadiusVisitor v(q, r * r, out, points_.data(), bvh().prim_index.data());
+    auto v = radius_visitor(q, r * r, out);
     traverse(tree, v, policy, obs);
     v.finish();
   }
