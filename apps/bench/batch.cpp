@@ -147,13 +147,7 @@ std::vector<Table> batch_tables(const Options& o, const std::vector<MeshScene>& 
   auto point_peer_list = point_peers();
   for (const auto& set : sets) {
     if (!o.batch_data.empty() && o.batch_data.find(set.name) == std::string::npos) continue;
-    std::vector<std::unique_ptr<PointBvh>> trees;
-    for (int arity : {2, 4, 8}) {
-      BuildOptions b = PointBvh::default_build_options();
-      b.arity = arity;
-      trees.push_back(std::make_unique<PointBvh>(set.points, b));
-    }
-    auto tree_of = [&](int arity) -> const PointBvh& { return *trees[arity == 2 ? 0 : arity == 4 ? 1 : 2]; };
+    const IndexByArity<PointBvh> tree_of(set.points);
     for (auto& p : point_peer_list) (void)p->build(set.points);
     const auto& qs = set.queries;
     const float r = radius_for_30(tree_of(2), qs);
@@ -197,13 +191,7 @@ std::vector<Table> batch_tables(const Options& o, const std::vector<MeshScene>& 
   const std::size_t ncp = o.quick ? 20000 : 100000;
   for (const auto& s : scenes) {
     if (!o.batch_data.empty() && o.batch_data.find(s.name) == std::string::npos) continue;
-    std::vector<std::unique_ptr<MeshBvh>> trees;
-    for (int arity : {2, 4, 8}) {
-      BuildOptions b;
-      b.arity = arity;
-      trees.push_back(std::make_unique<MeshBvh>(s.mesh, b));
-    }
-    auto tree_of = [&](int arity) -> const MeshBvh& { return *trees[arity == 2 ? 0 : arity == 4 ? 1 : 2]; };
+    const IndexByArity<MeshBvh> tree_of(s.mesh);
     const auto rays = primary_rays(s, o.speed_width, o.speed_height);
     const auto reference = tree_of(2).intersect_batch(rays, {.threads = o.threads});
     const auto secondary = secondary_rays(s, rays, reference);

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <filesystem>
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -56,6 +57,26 @@ std::vector<Vec3> near_surface_queries(const TriangleMesh& m, std::size_t n, std
 
 /// Median wall time of `repeats` runs of f.
 double median_seconds(int repeats, const std::function<void()>& f);
+
+/// One index of type Index (PointBvh or MeshBvh) for each arity 2, 4 and 8 over the same input,
+/// built with the index's default options, and each build's wall time.
+template <class Index>
+struct IndexByArity {
+  std::unique_ptr<Index> trees[3];
+  double build_seconds[3] = {0, 0, 0};
+  template <class Input>
+  explicit IndexByArity(const Input& input) {
+    for (int a = 0; a < 3; ++a) {
+      BuildOptions b = Index::default_build_options();
+      b.arity = 2 << a;
+      build_seconds[a] = median_seconds(1, [&] { trees[a] = std::make_unique<Index>(input, b); });
+    }
+  }
+  /// Slot of an arity (2, 4 or 8) in trees and build_seconds.
+  static int slot(int arity) { return arity == 2 ? 0 : arity == 4 ? 1 : 2; }
+  /// The index of this arity.
+  const Index& operator()(int arity) const { return *trees[slot(arity)]; }
+};
 
 /// Throughput of `per_item` over n items on `threads` threads (parallel_for): items per second,
 /// the median of o.repeats runs.

@@ -243,16 +243,7 @@ Table point_speed(const Options& o, const std::vector<PointSet>& sets, bool& mis
           ""};
   auto peers = point_peers();
   for (const auto& set : sets) {
-    std::vector<std::unique_ptr<PointBvh>> trees;
-    std::vector<double> builds;
-    for (int arity : {2, 4, 8}) {
-      BuildOptions b = PointBvh::default_build_options();
-      b.arity = arity;
-      std::unique_ptr<PointBvh> bvh;
-      builds.push_back(median_seconds(1, [&] { bvh = std::make_unique<PointBvh>(set.points, b); }));
-      trees.push_back(std::move(bvh));
-    }
-    auto tree_of = [&](int arity) -> const PointBvh& { return *trees[arity == 2 ? 0 : arity == 4 ? 1 : 2]; };
+    const IndexByArity<PointBvh> tree_of(set.points);
     std::vector<double> peer_builds;
     for (auto& p : peers) peer_builds.push_back(p->build(set.points));
     const auto& qs = set.queries;
@@ -267,7 +258,7 @@ Table point_speed(const Options& o, const std::vector<PointSet>& sets, bool& mis
       for (const Config& c : kConfigs) {
         progress(fmt::format("speed: {} {}, {}", set.name, q.name, c.name()));
         const PointBvh& bvh = tree_of(c.arity);
-        Speeds sp{c.name(), 0, 0, builds[c.arity == 2 ? 0 : c.arity == 4 ? 1 : 2]};
+        Speeds sp{c.name(), 0, 0, tree_of.build_seconds[tree_of.slot(c.arity)]};
         KnnOptions ko;
         ko.traversal = c.traversal;
         RadiusOptions ro;
