@@ -123,7 +123,7 @@ class PointIndex {
     return nb::make_tuple(d2.array(shape), idx.array(shape), want_stats ? nb::object(stats_dict(stats)) : nb::none());
   }
 
-  // (offsets (Q + 1) int64, index (M) int64, d2 (M) float32, stats or None): compressed rows
+  // (offsets (Q + 1) int64, index (M) int64, stats or None): compressed rows
   // sorted by distance then index. r is one radius, or one per query (r_each).
   nb::tuple radius(const Points& queries, float r, const In<float, -1>& r_each, bool per_query,
                    const std::string& traversal, int threads, int interleave, bool want_stats) const {
@@ -161,16 +161,11 @@ class PointIndex {
     }
     Out<std::int64_t> offsets(lists.offsets.size());
     Out<std::int64_t> idx(lists.neighbors.size());
-    Out<float> d2(lists.neighbors.size());
     for (std::size_t i = 0; i < lists.offsets.size(); ++i)
       offsets.data[i] = static_cast<std::int64_t>(lists.offsets[i]);
-    for (std::size_t i = 0; i < lists.neighbors.size(); ++i) {
-      idx.data[i] = lists.neighbors[i].index;
-      d2.data[i] = lists.neighbors[i].distance_squared;
-    }
+    for (std::size_t i = 0; i < lists.neighbors.size(); ++i) idx.data[i] = lists.neighbors[i].index;
     const std::size_t so[1] = {lists.offsets.size()}, sn[1] = {lists.neighbors.size()};
-    return nb::make_tuple(offsets.array(so), idx.array(sn), d2.array(sn),
-                          want_stats ? nb::object(stats_dict(stats)) : nb::none());
+    return nb::make_tuple(offsets.array(so), idx.array(sn), want_stats ? nb::object(stats_dict(stats)) : nb::none());
   }
 
  private:

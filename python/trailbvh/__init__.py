@@ -277,7 +277,7 @@ class PointIndex:
                 raise ValueError("r must be >= 0 (and not NaN)")
             rv = 0.0
             per_query = True
-        offsets, idx, _d2, s = self._core.radius(
+        offsets, idx, s = self._core.radius(
             flat,
             rv,
             each,

@@ -34,7 +34,7 @@ class PointIndex:
         threads: int,
         interleave: int,
         stats: bool,
-    ) -> Tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.float32], Optional[dict]]: ...
+    ) -> Tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], Optional[dict]]: ...
 
 class MeshIndex:
     def __init__(
