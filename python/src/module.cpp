@@ -6,6 +6,8 @@
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/tuple.h>
 
+#include <algorithm>
+#include <chrono>
 #include <cstdint>
 #include <limits>
 #include <memory>
@@ -47,8 +49,13 @@ std::span<const tb::Vec3> as_points(const Points& a) {
   return {reinterpret_cast<const tb::Vec3*>(a.data()), a.shape(0)};
 }
 
-nb::dict stats_dict(const tb::TraversalStats& s) {
+// What a query reports: "seconds", the wall time of the library's own batch call (the part a C++
+// caller of the same batch would time: no conversions, no Python), and the traversal counters
+// when they were asked for.
+nb::dict report(const tb::TraversalStats& s, double seconds, bool counters) {
   nb::dict d;
+  d["seconds"] = seconds;
+  if (!counters) return d;
   d["queries"] = s.queries;
   d["nodes_visited"] = s.nodes_visited;
   d["box_tests"] = s.box_tests;
@@ -59,6 +66,14 @@ nb::dict stats_dict(const tb::TraversalStats& s) {
   d["stack_pops"] = s.stack_pops;
   d["max_stack_depth"] = s.max_stack_depth;
   return d;
+}
+
+// Wall seconds of f().
+template <class F>
+double timed(F&& f) {
+  const auto t0 = std::chrono::steady_clock::now();
+  f();
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
 // The run options every query takes: traversal by name, worker threads (0: every core), queries
@@ -110,65 +125,122 @@ class PointIndex {
     if (q.size() > std::numeric_limits<std::size_t>::max() / k) throw tb::InvalidInput("queries x k overflows");
     Out<float> d2(q.size() * k);
     Out<std::int64_t> idx(q.size() * k);
+    double seconds = 0;
     {
       nb::gil_scoped_release release;
       std::vector<tb::Neighbor> table(q.size() * k);
-      index_->knn_batch(q, k, table, o);
-      for (std::size_t i = 0; i < table.size(); ++i) {
-        d2.data[i] = table[i].distance_squared;
-        idx.data[i] = table[i].index;
-      }
+      seconds = timed([&] { index_->knn_batch(q, k, table, o); });
+      tb::parallel_for(q.size(), threads, [&](std::size_t b, std::size_t e, int) {
+        for (std::size_t i = b * k; i < e * k; ++i) {
+          d2.data[i] = table[i].distance_squared;
+          idx.data[i] = table[i].index;
+        }
+      });
     }
     const std::size_t shape[2] = {q.size(), k};
-    return nb::make_tuple(d2.array(shape), idx.array(shape), want_stats ? nb::object(stats_dict(stats)) : nb::none());
+    return nb::make_tuple(d2.array(shape), idx.array(shape), report(stats, seconds, want_stats));
   }
 
   // (offsets (Q + 1) int64, index (M) int64, stats or None): compressed rows
   // sorted by distance then index. r is one radius, or one per query (r_each).
   nb::tuple radius(const Points& queries, float r, const In<float, -1>& r_each, bool per_query,
                    const std::string& traversal, int threads, int interleave, bool want_stats) const {
-    const std::span<const tb::Vec3> q = as_points(queries);
     tb::TraversalStats stats;
-    const auto o = run_options<tb::RadiusOptions>(traversal, threads, interleave, want_stats ? &stats : nullptr);
-    if (per_query && r_each.shape(0) != q.size())
-      throw tb::InvalidInput("r has " + std::to_string(r_each.shape(0)) + " radii for " + std::to_string(q.size()) +
-                             " query points");
-    tb::NeighborLists lists;
-    {
-      nb::gil_scoped_release release;
-      if (!per_query) {
-        index_->radius_batch(q, r, lists, o);
-      } else {
-        // One radius a query: single queries on the workers, each into its own list.
-        std::vector<std::vector<tb::Neighbor>> each(q.size());
-        const float* radii = r_each.data();
-        for (std::size_t i = 0; i < q.size(); ++i)
-          if (!(radii[i] >= 0.0f))
-            throw tb::InvalidInput("radius search: r must be >= 0 (query " + std::to_string(i) + ")");
-        std::vector<tb::TraversalStats> per(static_cast<std::size_t>(tb::resolve_threads(threads)));
-        tb::parallel_for(q.size(), threads, [&](std::size_t b, std::size_t e, int worker) {
-          tb::RadiusOptions one = o;
-          one.stats = want_stats ? &per[static_cast<std::size_t>(worker)] : nullptr;
-          for (std::size_t i = b; i < e; ++i) index_->radius(q[i], radii[i], each[i], one);
-        });
-        for (const auto& s : per) stats += s;
-        lists.offsets.assign(1, 0);
-        for (const auto& l : each) {
-          lists.neighbors.insert(lists.neighbors.end(), l.begin(), l.end());
-          lists.offsets.push_back(lists.neighbors.size());
-        }
-      }
-    }
+    double seconds = 0;
+    const tb::NeighborLists lists =
+        search(queries, r, r_each, per_query, traversal, threads, interleave, want_stats ? &stats : nullptr, seconds);
     Out<std::int64_t> offsets(lists.offsets.size());
     Out<std::int64_t> idx(lists.neighbors.size());
     for (std::size_t i = 0; i < lists.offsets.size(); ++i)
       offsets.data[i] = static_cast<std::int64_t>(lists.offsets[i]);
     for (std::size_t i = 0; i < lists.neighbors.size(); ++i) idx.data[i] = lists.neighbors[i].index;
     const std::size_t so[1] = {lists.offsets.size()}, sn[1] = {lists.neighbors.size()};
-    return nb::make_tuple(offsets.array(so), idx.array(sn), want_stats ? nb::object(stats_dict(stats)) : nb::none());
+    return nb::make_tuple(offsets.array(so), idx.array(sn), report(stats, seconds, want_stats));
+  }
+
+  // scipy's output: row q of the answer as a Python list of ints stored into out[q], `out` being a
+  // numpy object array of Q elements. Rows are sorted by index (sort_by_index, on the workers
+  // with the GIL released) or left in distance order. Returns the stats dict or None.
+  nb::object radius_lists(const Points& queries, float r, const In<float, -1>& r_each, bool per_query,
+                          const std::string& traversal, int threads, int interleave, bool want_stats,
+                          bool sort_by_index, nb::object out) const {
+    tb::TraversalStats stats;
+    double seconds = 0;
+    tb::NeighborLists lists =
+        search(queries, r, r_each, per_query, traversal, threads, interleave, want_stats ? &stats : nullptr, seconds);
+    const std::size_t nq = lists.offsets.size() - 1;
+    if (nb::len(out) != nq)
+      throw tb::InvalidInput("radius_lists: out has " + std::to_string(nb::len(out)) + " elements for " +
+                             std::to_string(nq) + " queries");
+    if (sort_by_index) {
+      nb::gil_scoped_release release;
+      tb::parallel_for(nq, threads, [&](std::size_t b, std::size_t e, int) {
+        for (std::size_t q = b; q < e; ++q)
+          std::sort(lists.neighbors.begin() + static_cast<std::ptrdiff_t>(lists.offsets[q]),
+                    lists.neighbors.begin() + static_cast<std::ptrdiff_t>(lists.offsets[q + 1]),
+                    [](const tb::Neighbor& a, const tb::Neighbor& c) { return a.index < c.index; });
+      });
+    }
+    for (std::size_t q = 0; q < nq; ++q) {
+      const std::size_t b = lists.offsets[q], n = lists.offsets[q + 1] - b;
+      PyObject* row = PyList_New(static_cast<Py_ssize_t>(n));
+      if (row == nullptr) throw nb::python_error();
+      for (std::size_t j = 0; j < n; ++j) {
+        PyObject* v = PyLong_FromUnsignedLong(lists.neighbors[b + j].index);
+        if (v == nullptr) {
+          Py_DECREF(row);
+          throw nb::python_error();
+        }
+        PyList_SET_ITEM(row, static_cast<Py_ssize_t>(j), v);
+      }
+      // SetItem takes its own reference to the row; ours is dropped.
+      const int rc = PySequence_SetItem(out.ptr(), static_cast<Py_ssize_t>(q), row);
+      Py_DECREF(row);
+      if (rc != 0) throw nb::python_error();
+    }
+    return report(stats, seconds, want_stats);
   }
 
  private:
+  // The radius search itself, with the GIL released: one radius for all queries (a batch) or one
+  // a query (r_each, single queries on the workers).
+  tb::NeighborLists search(const Points& queries, float r, const In<float, -1>& r_each, bool per_query,
+                           const std::string& traversal, int threads, int interleave, tb::TraversalStats* want,
+                           double& seconds) const {
+    const std::span<const tb::Vec3> q = as_points(queries);
+    const auto o = run_options<tb::RadiusOptions>(traversal, threads, interleave, want);
+    if (per_query && r_each.shape(0) != q.size())
+      throw tb::InvalidInput("r has " + std::to_string(r_each.shape(0)) + " radii for " + std::to_string(q.size()) +
+                             " query points");
+    tb::NeighborLists lists;
+    nb::gil_scoped_release release;
+    if (!per_query) {
+      seconds = timed([&] { index_->radius_batch(q, r, lists, o); });
+      return lists;
+    }
+    std::vector<std::vector<tb::Neighbor>> each(q.size());
+    const float* radii = r_each.data();
+    for (std::size_t i = 0; i < q.size(); ++i)
+      if (!(radii[i] >= 0.0f))
+        throw tb::InvalidInput("radius search: r must be >= 0 (query " + std::to_string(i) + ")");
+    std::vector<tb::TraversalStats> per(static_cast<std::size_t>(tb::resolve_threads(threads)));
+    seconds = timed([&] {
+      tb::parallel_for(q.size(), threads, [&](std::size_t b, std::size_t e, int worker) {
+        tb::RadiusOptions one = o;
+        one.stats = want != nullptr ? &per[static_cast<std::size_t>(worker)] : nullptr;
+        for (std::size_t i = b; i < e; ++i) index_->radius(q[i], radii[i], each[i], one);
+      });
+    });
+    if (want != nullptr)
+      for (const auto& s : per) *want += s;
+    lists.offsets.assign(1, 0);
+    for (const auto& l : each) {
+      lists.neighbors.insert(lists.neighbors.end(), l.begin(), l.end());
+      lists.offsets.push_back(lists.neighbors.size());
+    }
+    return lists;
+  }
+
   std::unique_ptr<tb::PointBvh> index_;
 };
 
@@ -207,83 +279,102 @@ class MeshIndex {
     Out<float> pts(q.size() * 3), uv(q.size() * 2);
     Out<double> d2(q.size());
     Out<std::int64_t> face(q.size());
+    double seconds = 0;
     {
       nb::gil_scoped_release release;
       std::vector<tb::ClosestPoint> out(q.size());
-      index_->closest_point_batch(q, out, o);
-      for (std::size_t i = 0; i < q.size(); ++i) {
-        for (int c = 0; c < 3; ++c)
-          pts.data[i * 3 + static_cast<std::size_t>(c)] =
-              out[i] ? out[i].point[c] : std::numeric_limits<float>::quiet_NaN();
-        d2.data[i] = out[i] ? out[i].distance_squared : std::numeric_limits<double>::infinity();
-        face.data[i] = out[i].prim;
-        uv.data[i * 2] = out[i].u;
-        uv.data[i * 2 + 1] = out[i].v;
-      }
+      seconds = timed([&] { index_->closest_point_batch(q, out, o); });
+      tb::parallel_for(q.size(), threads, [&](std::size_t b, std::size_t e, int) {
+        for (std::size_t i = b; i < e; ++i) {
+          for (int c = 0; c < 3; ++c)
+            pts.data[i * 3 + static_cast<std::size_t>(c)] =
+                out[i] ? out[i].point[c] : std::numeric_limits<float>::quiet_NaN();
+          d2.data[i] = out[i] ? out[i].distance_squared : std::numeric_limits<double>::infinity();
+          face.data[i] = out[i].prim;
+          uv.data[i * 2] = out[i].u;
+          uv.data[i * 2 + 1] = out[i].v;
+        }
+      });
     }
     const std::size_t s3[2] = {q.size(), 3}, s1[1] = {q.size()}, s2[2] = {q.size(), 2};
     return nb::make_tuple(pts.array(s3), d2.array(s1), face.array(s1), uv.array(s2),
-                          want_stats ? nb::object(stats_dict(stats)) : nb::none());
+                          report(stats, seconds, want_stats));
   }
 
   // (t (Q) float32, face (Q) int64, u (Q), v (Q), stats or None); a miss is t = inf, face = -1.
   nb::tuple intersect(const Points& origins, const Points& directions, const In<float, -1>& tmax,
                       const std::string& traversal, int threads, int interleave, bool want_stats) const {
-    const std::vector<tb::Ray> rays = make_rays(origins, directions, tmax);
     tb::TraversalStats stats;
     const auto o = run_options<tb::RayOptions>(traversal, threads, interleave, want_stats ? &stats : nullptr);
-    Out<float> t(rays.size()), u(rays.size()), v(rays.size());
-    Out<std::int64_t> face(rays.size());
+    const std::size_t n = origins.shape(0);
+    Out<float> t(n), u(n), v(n);
+    Out<std::int64_t> face(n);
+    double seconds = 0;
     {
       nb::gil_scoped_release release;
+      const std::vector<tb::Ray> rays = make_rays(origins, directions, tmax, threads);
       std::vector<tb::Hit> hits(rays.size());
-      index_->intersect_batch(rays, hits, o);
-      for (std::size_t i = 0; i < rays.size(); ++i) {
-        const bool hit = static_cast<bool>(hits[i]);
-        t.data[i] = hit ? hits[i].t : std::numeric_limits<float>::infinity();
-        face.data[i] = hits[i].prim;
-        u.data[i] = hit ? hits[i].u : 0.0f;
-        v.data[i] = hit ? hits[i].v : 0.0f;
-      }
+      seconds = timed([&] { index_->intersect_batch(rays, hits, o); });
+      tb::parallel_for(n, threads, [&](std::size_t b, std::size_t e, int) {
+        for (std::size_t i = b; i < e; ++i) {
+          const bool hit = static_cast<bool>(hits[i]);
+          t.data[i] = hit ? hits[i].t : std::numeric_limits<float>::infinity();
+          face.data[i] = hits[i].prim;
+          u.data[i] = hit ? hits[i].u : 0.0f;
+          v.data[i] = hit ? hits[i].v : 0.0f;
+        }
+      });
     }
-    const std::size_t s[1] = {rays.size()};
-    return nb::make_tuple(t.array(s), face.array(s), u.array(s), v.array(s),
-                          want_stats ? nb::object(stats_dict(stats)) : nb::none());
+    const std::size_t s[1] = {n};
+    return nb::make_tuple(t.array(s), face.array(s), u.array(s), v.array(s), report(stats, seconds, want_stats));
   }
 
   // (blocked (Q) bool, stats or None).
   nb::tuple occluded(const Points& origins, const Points& directions, const In<float, -1>& tmax,
                      const std::string& traversal, int threads, int interleave, bool want_stats) const {
-    const std::vector<tb::Ray> rays = make_rays(origins, directions, tmax);
     tb::TraversalStats stats;
     const auto o = run_options<tb::RayOptions>(traversal, threads, interleave, want_stats ? &stats : nullptr);
-    Out<bool> blocked(rays.size());
+    const std::size_t n = origins.shape(0);
+    Out<bool> blocked(n);
+    double seconds = 0;
     {
       nb::gil_scoped_release release;
+      const std::vector<tb::Ray> rays = make_rays(origins, directions, tmax, threads);
       std::vector<std::uint8_t> out(rays.size());
-      index_->occluded_batch(rays, out, o);
-      for (std::size_t i = 0; i < rays.size(); ++i) blocked.data[i] = out[i] != 0;
+      seconds = timed([&] { index_->occluded_batch(rays, out, o); });
+      for (std::size_t i = 0; i < n; ++i) blocked.data[i] = out[i] != 0;
     }
-    const std::size_t s[1] = {rays.size()};
-    return nb::make_tuple(blocked.array(s), want_stats ? nb::object(stats_dict(stats)) : nb::none());
+    const std::size_t s[1] = {n};
+    return nb::make_tuple(blocked.array(s), report(stats, seconds, want_stats));
   }
 
  private:
-  static std::vector<tb::Ray> make_rays(const Points& origins, const Points& directions, const In<float, -1>& tmax) {
+  // The rays, built and checked on the workers (with the GIL released by the caller); the first
+  // bad ray's error names its index.
+  static std::vector<tb::Ray> make_rays(const Points& origins, const Points& directions, const In<float, -1>& tmax,
+                                        int threads) {
     const std::size_t n = origins.shape(0);
     if (directions.shape(0) != n || tmax.shape(0) != n)
       throw tb::InvalidInput("origins, directions and tmax must have the same length (got " + std::to_string(n) + ", " +
                              std::to_string(directions.shape(0)) + ", " + std::to_string(tmax.shape(0)) + ")");
     const auto o = as_points(origins), d = as_points(directions);
-    std::vector<tb::Ray> rays;
-    rays.reserve(n);
-    for (std::size_t i = 0; i < n; ++i) {
-      try {
-        rays.emplace_back(o[i], d[i], 0.0f, tmax.data()[i]);
-      } catch (const tb::InvalidInput& e) {
-        throw tb::InvalidInput("ray " + std::to_string(i) + ": " + e.what());
+    const float* t1 = tmax.data();
+    std::vector<tb::Ray> rays(n, tb::Ray(tb::Vec3::Zero(), tb::Vec3::UnitX()));
+    std::vector<std::pair<std::size_t, std::string>> bad(static_cast<std::size_t>(tb::resolve_threads(threads)),
+                                                         {n, std::string()});
+    tb::parallel_for(n, threads, [&](std::size_t b, std::size_t e, int worker) {
+      for (std::size_t i = b; i < e; ++i) {
+        try {
+          rays[i] = tb::Ray(o[i], d[i], 0.0f, t1[i]);
+        } catch (const tb::InvalidInput& err) {
+          bad[static_cast<std::size_t>(worker)] = {i, err.what()};
+          return;
+        }
       }
-    }
+    });
+    const auto first =
+        std::min_element(bad.begin(), bad.end(), [](const auto& a, const auto& c) { return a.first < c.first; });
+    if (first->first < n) throw tb::InvalidInput("ray " + std::to_string(first->first) + ": " + first->second);
     return rays;
   }
 
@@ -342,7 +433,8 @@ NB_MODULE(_trailbvh, m) {
       .def_prop_ro("arity", &PointIndex::arity)
       .def_prop_ro("memory_bytes", &PointIndex::memory_bytes)
       .def("knn", &PointIndex::knn)
-      .def("radius", &PointIndex::radius);
+      .def("radius", &PointIndex::radius)
+      .def("radius_lists", &PointIndex::radius_lists);
   nb::class_<MeshIndex>(m, "MeshIndex")
       .def(nb::init<const Points&, const In<std::int64_t, -1, 3>&, int, int, int>(), nb::arg("vertices"),
            nb::arg("faces"), nb::arg("arity"), nb::arg("leaf_size"), nb::arg("threads"))

@@ -127,6 +127,16 @@ def test_query_ball_point_matches_scipy(points, queries):
     assert np.all(np.diff(d) >= -1e-7)
     assert index.query_ball_point(queries[0], 0.15, return_sorted=True) == sorted(tree.query_ball_point(queries[0], 0.15))
     assert index.query_ball_point(queries[0], 0.15, return_length=True) == len(one)
+    # Several points, return_sorted=False: each row in order of (distance, index), Python ints,
+    # the same rows on every worker count (the rows are built and sorted in the compiled core).
+    rows = index.query_ball_point(queries, 0.1, return_sorted=False, workers=2)
+    for q, row, w in zip(queries, rows, tree.query_ball_point(queries, 0.1)):
+        assert sorted(row) == sorted(w) and all(type(j) is int for j in row)
+        d2 = np.sum((points[row].astype(np.float64) - q) ** 2, axis=1)
+        assert all((d2[a], row[a]) <= (d2[a + 1], row[a + 1]) or abs(d2[a] - d2[a + 1]) < 1e-6 for a in range(len(row) - 1))
+    assert [list(r) for r in index.query_ball_point(queries, 0.1, workers=-1)] == [
+        list(r) for r in index.query_ball_point(queries, 0.1, workers=1)
+    ]
     # Leading dimensions are kept.
     shaped = index.query_ball_point(queries[:12].reshape(3, 4, 3), 0.1)
     assert shaped.shape == (3, 4)
@@ -139,7 +149,9 @@ def test_stats_and_read_only_input(queries):
     q = queries.astype(np.float32)
     q.flags.writeable = False
     index = trailbvh.PointIndex(pts)
-    assert index.last_stats is None
+    assert index.last_stats is None and index.last_seconds is None
+    index.query(q, k=3)
+    assert index.last_stats is None and 0 < index.last_seconds < 60  # the library call's own time
     index.query(q, k=3, stats=True)
     s = index.last_stats
     assert s["queries"] == len(q) and s["nodes_visited"] >= len(q) and s["restarts"] == 0

@@ -66,8 +66,10 @@ def _points(x: ArrayLike, what: str) -> Tuple[np.ndarray, Tuple[int, ...]]:
     return flat, lead
 
 
-def _stats(index: Any, s: Optional[dict]) -> None:
-    if s is not None:
+def _stats(index: Any, s: dict) -> None:
+    # The core reports {"seconds": ...} always, and the counters too when they were asked for.
+    index.last_seconds = s["seconds"]
+    if len(s) > 1:
         index.last_stats = s
 
 
@@ -92,7 +94,11 @@ class PointIndex:
     n : int
         Number of points. ``m`` is 3.
     last_stats : dict or None
-        Traversal counters of the last query made with ``stats=True``.
+        Traversal counters of the last query made with ``stats=True``, and its ``seconds``.
+    last_seconds : float or None
+        Wall time of the last query's call into the compiled library (the traversal itself,
+        without the conversions to and from numpy): what a C++ caller of the same batch would
+        time. The query's own wall time minus this is the binding's overhead.
     """
 
     def __init__(self, points: ArrayLike, arity: int = 4, leaf_size: int = 16, workers: int = -1):
@@ -106,6 +112,7 @@ class PointIndex:
         self.m = 3
         self.arity = int(arity)
         self.last_stats: Optional[dict] = None
+        self.last_seconds: Optional[float] = None
 
     @property
     def size(self) -> int:
@@ -277,27 +284,16 @@ class PointIndex:
                 raise ValueError("r must be >= 0 (and not NaN)")
             rv = 0.0
             per_query = True
-        offsets, idx, s = self._core.radius(
-            flat,
-            rv,
-            each,
-            per_query,
-            _traversal(traversal),
-            _threads(workers),
-            _interleave(interleave),
-            bool(stats),
-        )
-        _stats(self, s)
-        counts = np.diff(offsets)
+        args = (flat, rv, each, per_query, _traversal(traversal), _threads(workers), _interleave(interleave), bool(stats))
         if return_length:
-            c = counts.astype(np.intp)
+            offsets, _, s = self._core.radius(*args)
+            _stats(self, s)
+            c = np.diff(offsets).astype(np.intp)
             return int(c[0]) if lead == () else c.reshape(lead)
         sort = (lead != ()) if return_sorted is None else bool(return_sorted)
-        ids = idx.astype(np.intp, copy=False)
-        out = np.empty(len(counts), dtype=object)
-        for q in range(len(counts)):
-            row = ids[offsets[q] : offsets[q + 1]]
-            out[q] = (np.sort(row) if sort else row).tolist()
+        # The lists are built in the compiled core (rows sorted there on the workers).
+        out = np.empty(flat.shape[0], dtype=object)
+        _stats(self, self._core.radius_lists(*args, sort, out))
         if lead == ():
             return out[0]
         return out.reshape(lead)
@@ -319,6 +315,11 @@ class MeshIndex:
         Triangles per leaf at most (default 4).
     workers : int
         Threads for the build (-1: every core).
+
+    Attributes
+    ----------
+    last_stats, last_seconds :
+        As for ``PointIndex``.
     """
 
     def __init__(
@@ -336,6 +337,7 @@ class MeshIndex:
         self._core = _trailbvh.MeshIndex(v, f, int(arity), int(leaf_size), _threads(workers))
         self.arity = int(arity)
         self.last_stats: Optional[dict] = None
+        self.last_seconds: Optional[float] = None
 
     @property
     def size(self) -> int:

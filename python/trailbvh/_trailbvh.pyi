@@ -1,5 +1,5 @@
 """Type stubs of trailbvh's compiled core (python/src/module.cpp). Use the trailbvh package."""
-from typing import Optional, Tuple
+from typing import Tuple
 
 import numpy as np
 import numpy.typing as npt
@@ -23,7 +23,7 @@ class PointIndex:
         threads: int,
         interleave: int,
         stats: bool,
-    ) -> Tuple[npt.NDArray[np.float32], npt.NDArray[np.int64], Optional[dict]]: ...
+    ) -> Tuple[npt.NDArray[np.float32], npt.NDArray[np.int64], dict]: ...
     def radius(
         self,
         queries: npt.NDArray[np.float32],
@@ -34,7 +34,20 @@ class PointIndex:
         threads: int,
         interleave: int,
         stats: bool,
-    ) -> Tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], Optional[dict]]: ...
+    ) -> Tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], dict]: ...
+    def radius_lists(
+        self,
+        queries: npt.NDArray[np.float32],
+        r: float,
+        r_each: npt.NDArray[np.float32],
+        per_query: bool,
+        traversal: str,
+        threads: int,
+        interleave: int,
+        stats: bool,
+        sort_by_index: bool,
+        out: npt.NDArray[np.object_],
+    ) -> dict: ...
 
 class MeshIndex:
     def __init__(
@@ -49,7 +62,7 @@ class MeshIndex:
     def closest_point(
         self, queries: npt.NDArray[np.float32], max_distance: float, traversal: str, threads: int, interleave: int, stats: bool
     ) -> Tuple[
-        npt.NDArray[np.float32], npt.NDArray[np.float64], npt.NDArray[np.int64], npt.NDArray[np.float32], Optional[dict]
+        npt.NDArray[np.float32], npt.NDArray[np.float64], npt.NDArray[np.int64], npt.NDArray[np.float32], dict
     ]: ...
     def intersect(
         self,
@@ -61,7 +74,7 @@ class MeshIndex:
         interleave: int,
         stats: bool,
     ) -> Tuple[
-        npt.NDArray[np.float32], npt.NDArray[np.int64], npt.NDArray[np.float32], npt.NDArray[np.float32], Optional[dict]
+        npt.NDArray[np.float32], npt.NDArray[np.int64], npt.NDArray[np.float32], npt.NDArray[np.float32], dict
     ]: ...
     def occluded(
         self,
@@ -72,7 +85,7 @@ class MeshIndex:
         threads: int,
         interleave: int,
         stats: bool,
-    ) -> Tuple[npt.NDArray[np.bool_], Optional[dict]]: ...
+    ) -> Tuple[npt.NDArray[np.bool_], dict]: ...
 
 def load_mesh(path: str) -> Tuple[npt.NDArray[np.float32], npt.NDArray[np.int64]]: ...
 def load_points(path: str, drop_non_finite: bool) -> npt.NDArray[np.float32]: ...
