@@ -16,6 +16,10 @@
 #   scripts/quickstart.sh bench  the full benchmark as docs/RESULTS.md was made: a build for this
 #                                CPU (-march=native, as the peers' figures in PEERS.md), report
 #                                into build-bench/report (about 20 minutes on 2 cores)
+#   scripts/quickstart.sh pybench the Python benchmarks (python/benchmarks) against scipy, pykdtree,
+#                                scikit-learn, Open3D, trimesh with embreex and point-cloud-utils,
+#                                installed from PyPI into build-venv-bench/; tables, CSVs and plots
+#                                into build-venv-bench/report (about 15 minutes on 2 cores)
 # Running either twice does no needless work: packages are installed only when missing, build
 # folders are configured once and rebuilt incrementally.
 set -euo pipefail
@@ -66,7 +70,8 @@ tsan_tests='Concurrency|Batch|Thread|Api\.|Interleave'
 python_tests() {
   [ -x build-venv/bin/python ] || python3 -m venv build-venv
   local py=build-venv/bin/python
-  "$py" -m pip install -q --disable-pip-version-check numpy scipy pytest "scikit-build-core>=0.10" "nanobind>=2.0"
+  "$py" -m pip install -q --disable-pip-version-check numpy scipy pytest dask distributed zarr \
+    "scikit-build-core>=0.10" "nanobind>=2.0"
   "$py" -m pip install -q --disable-pip-version-check --no-build-isolation .
   (cd build && "../$py" -m pytest -q ../python/tests)
 }
@@ -131,12 +136,23 @@ case "$mode" in
   python)
     python_tests
     ;;
+  pybench)
+    [ -x build-venv-bench/bin/python ] || python3 -m venv build-venv-bench
+    build-venv-bench/bin/python -m pip install -q --disable-pip-version-check numpy scipy pykdtree \
+      scikit-learn open3d trimesh embreex rtree point-cloud-utils matplotlib "scikit-build-core>=0.10" "nanobind>=2.0"
+    build-venv-bench/bin/python -m pip install -q --disable-pip-version-check --no-build-isolation .
+    mkdir -p build-venv-bench/report
+    build-venv-bench/bin/python python/benchmarks/bench_points.py --out build-venv-bench/report |
+      tee build-venv-bench/report/points.md
+    build-venv-bench/bin/python python/benchmarks/bench_mesh.py --data "$(data_dir)" --out build-venv-bench/report |
+      tee build-venv-bench/report/mesh.md
+    ;;
   bench)
     build build-bench -DCMAKE_BUILD_TYPE=Release -DTRAILBVH_NATIVE=ON -DTRAILBVH_BUILD_TESTS=OFF
     ./build-bench/apps/trailbench --data "$(data_dir)" --out build-bench/report
     ;;
   *)
-    echo "usage: $0 demo|test|python|fuzz [seconds]|bench" >&2
+    echo "usage: $0 demo|test|python|fuzz [seconds]|bench|pybench" >&2
     exit 2
     ;;
 esac
