@@ -255,21 +255,9 @@ def rates(data_dir, name, nq, repeats, one):
                 want = want[:TRIMESH_QUERIES]
             frac, worse = agree(lib, kind, fn[kind](m, x), want, diag, v, f, x if kind != "closest" else None)
             row = {"data": name, "query": kind, "library": lib, "queries": n, "agree": frac, "peer_worse": worse}
-            row.update(timing(m, lambda: fn[kind](m, x), n, 1 if lib == "trimesh" else repeats, lib == "trailbvh"))
+            row.update(common.timing(m, lambda: fn[kind](m, x), n, 1 if lib == "trimesh" else repeats, lib == "trailbvh"))
             rows.append(row)
     return rows
-
-
-def timing(index, f, n, repeats, ours):
-    if not ours:
-        return {"rate": n / common.median_seconds(f, repeats)}
-    wall, ratio = [], []
-    for _ in range(repeats):
-        a = common.time.perf_counter()
-        f()
-        wall.append(common.time.perf_counter() - a)
-        ratio.append(wall[-1] / index.last_seconds)
-    return {"rate": n / sorted(wall)[len(wall) // 2], "overhead": sorted(ratio)[len(ratio) // 2]}
 
 
 def memory(data_dir, name, lib):
@@ -335,15 +323,7 @@ def main():
             f" {r['one_thread'] / 1e6:.4f} | {r['all_threads'] / 1e6:.4f} | {ratio} |"
             f" {100 * (1 - r['agree']):.2f} % ({100 * r['peer_worse']:.2f} %) |"
         )
-    print("\nBinding overhead (trailbvh's Python call over the compiled library's time for the same batch):\n")
-    print("| scene | query | 1 thread | all threads |")
-    print("|---|---|---:|---:|")
-    for r in ours.values():
-        print(f"| {r['data']} | {r['query']} | {r['overhead_one']:.2f} | {r['overhead_all']:.2f} |")
-    common.write_csv(rows, os.path.join(a.out, "python_mesh.csv"))
-    groups = list(dict.fromkeys((r["data"], r["query"]) for r in rows))
-    common.plot(rows, os.path.join(a.out, "python_mesh.png"), "Closest point and rays from Python", groups)
-
+    common.finish(rows, ours, a.out, "python_mesh", "Closest point and rays from Python", "scene")
 
 if __name__ == "__main__":
     main()

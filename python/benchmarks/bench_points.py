@@ -108,20 +108,6 @@ def libraries(one):
     return libs
 
 
-def timing(tree, f, nq, repeats, ours):
-    """{"rate": queries/s (median)}, and for trailbvh "overhead": the median over the same calls of
-    the call's wall time over the compiled library's own time for the batch (last_seconds)."""
-    if not ours:
-        return {"rate": nq / common.median_seconds(f, repeats)}
-    wall, ratio = [], []
-    for _ in range(repeats):
-        a = common.time.perf_counter()
-        f()
-        wall.append(common.time.perf_counter() - a)
-        ratio.append(wall[-1] / tree.last_seconds)
-    return {"rate": nq / sorted(wall)[len(wall) // 2], "overhead": sorted(ratio)[len(ratio) // 2]}
-
-
 def rates(kind, n, nq, repeats, one):
     pts, qs = data(kind, n, nq)
     libs = libraries(one)
@@ -137,7 +123,7 @@ def rates(kind, n, nq, repeats, one):
             d = np.asarray(knn(tree, qs, k), dtype=np.float64).reshape(len(qs), k)
             common.check(np.allclose(d, ref[k], rtol=1e-5, atol=1e-6), f"{name} {kind} k={k}")
             row = {"data": kind, "query": f"kNN k={k}", "library": name}
-            row.update(timing(tree, lambda: knn(tree, qs, k), nq, repeats, name == "trailbvh"))
+            row.update(common.timing(tree, lambda: knn(tree, qs, k), nq, repeats, name == "trailbvh"))
             rows.append(row)
         if radius is None:
             continue
@@ -152,7 +138,7 @@ def rates(kind, n, nq, repeats, one):
                 continue  # one output form only
             mode = "counts" if counts else ("CSR arrays" if name == "Open3D NNS" else "lists")
             row = {"data": kind, "query": f"radius ({'counts' if counts else 'lists'})", "library": name, "form": mode}
-            row.update(timing(tree, lambda: radius(tree, qs, r, counts), nq, repeats, name == "trailbvh"))
+            row.update(common.timing(tree, lambda: radius(tree, qs, r, counts), nq, repeats, name == "trailbvh"))
             row["r"] = r
             rows.append(row)
     return rows
@@ -214,15 +200,7 @@ def main():
             f"| {r['data']} | {q} | {r['library']} | {r['build_s']:.2f} | {r['peak_mib']:.0f} |"
             f" {r['one_thread'] / 1e6:.3f} | {r['all_threads'] / 1e6:.3f} | {ratio or ' |'} |"
         )
-    print("\nBinding overhead (trailbvh's Python call over the compiled library's time for the same batch):\n")
-    print("| data | query | 1 thread | all threads |")
-    print("|---|---|---:|---:|")
-    for r in ours.values():
-        print(f"| {r['data']} | {r['query']} | {r['overhead_one']:.2f} | {r['overhead_all']:.2f} |")
-    common.write_csv(rows, os.path.join(a.out, "python_points.csv"))
-    groups = list(dict.fromkeys((r["data"], r["query"]) for r in rows))
-    common.plot(rows, os.path.join(a.out, "python_points.png"), "kNN and radius search from Python", groups)
-
+    common.finish(rows, ours, a.out, "python_points", "kNN and radius search from Python", "data")
 
 if __name__ == "__main__":
     main()

@@ -31,6 +31,33 @@ def median_seconds(f, repeats):
     return sorted(t)[len(t) // 2]
 
 
+def timing(index, f, n, repeats, ours):
+    """{"rate": queries/s (median of `repeats` calls of f)}, and for trailbvh (ours) "overhead":
+    the median over the same calls of each call's wall time over the compiled library's own time
+    for its batch (index.last_seconds)."""
+    if not ours:
+        return {"rate": n / median_seconds(f, repeats)}
+    wall, ratio = [], []
+    for _ in range(repeats):
+        a = time.perf_counter()
+        f()
+        wall.append(time.perf_counter() - a)
+        ratio.append(wall[-1] / index.last_seconds)
+    return {"rate": n / sorted(wall)[len(wall) // 2], "overhead": sorted(ratio)[len(ratio) // 2]}
+
+
+def finish(rows, ours, out, stem, title, first_column):
+    """The binding-overhead table of trailbvh's rows (`ours`), then OUT/STEM.csv and OUT/STEM.png."""
+    print("\nBinding overhead (trailbvh's Python call over the compiled library's time for the same batch):\n")
+    print(f"| {first_column} | query | 1 thread | all threads |")
+    print("|---|---|---:|---:|")
+    for r in ours.values():
+        print(f"| {r['data']} | {r['query']} | {r['overhead_one']:.2f} | {r['overhead_all']:.2f} |")
+    write_csv(rows, os.path.join(out, stem + ".csv"))
+    groups = list(dict.fromkeys((r["data"], r["query"]) for r in rows))
+    plot(rows, os.path.join(out, stem + ".png"), title, groups)
+
+
 def status_kib(field):
     with open("/proc/self/status") as f:
         for line in f:
