@@ -48,6 +48,12 @@ def test_knn_equals_one_machine(client, make, partitions):
     pts = make(20_000, 3)
     index = tbd.PointIndex(da.from_array(pts, chunks=3_000), partitions=partitions)
     assert index.n == len(pts) and index.counts.sum() == len(pts) and len(index.counts) == partitions
+    if make is clustered_with_duplicates and partitions > 1:
+        # The split planes go through sample points: duplicated points lie on the boundaries.
+        cells = index._cells
+        inner = cells.leaf_a < 0
+        on_plane = [np.sum(pts[:, a] == v) for a, v in zip(cells.axis_a[inner], cells.value_a[inner])]
+        assert max(on_plane) > 1
     local = trailbvh.PointIndex(pts)
     # Queries inside, on the points themselves (exact duplicates) and outside every partition.
     q = np.concatenate([uniform(1500, 4), pts[::40], uniform(500, 5) * 5 - 2]).astype(np.float32)
@@ -86,8 +92,12 @@ def test_radius_crossing_partitions(client):
     index = tbd.PointIndex(da.from_array(pts, chunks=4_000), partitions=8)
     local = trailbvh.PointIndex(pts)
     q = np.concatenate([uniform(800, 14), uniform(100, 15) * 3 - 1]).astype(np.float32)
+    home = index._cells.assign(q)
     for r in (0.0, 0.05, 0.3):
         got = index.query_ball_point(da.from_array(q, chunks=300), r).compute()
+        if r == 0.3:  # many lists join points of several partitions
+            crossing = sum(len(set(index._cells.assign(pts[g]).tolist()) - {h}) > 0 for g, h in zip(got, home) if g)
+            assert crossing > len(q) // 4
         want = local.query_ball_point(q, r)
         assert got.shape == want.shape and all(g == w for g, w in zip(got, want))
         counts = index.query_ball_point(q, r, return_length=True).compute()
