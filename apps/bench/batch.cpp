@@ -99,21 +99,6 @@ void compare(const Options& o, const BatchQuery& q, const Best& best, const Best
   }
 }
 
-// The stream peer's answers against trailbvh's; false (and a report) when any differ.
-bool same_hits(const std::string& scene, const std::string& peer, const std::vector<Hit>& ours,
-               const std::vector<std::int32_t>& prim, const std::vector<float>& t) {
-  std::size_t bad = 0;
-  for (std::size_t i = 0; i < ours.size(); ++i) {
-    const bool same = (prim[i] < 0) == (ours[i].prim < 0) &&
-                      (prim[i] < 0 || std::abs(t[i] - ours[i].t) <= 1e-4f * std::max(1.0f, ours[i].t));
-    if (!same && bad++ < 5)
-      std::cerr << fmt::format("MISMATCH {} ray {}: trailbvh prim {} t {} / {} prim {} t {}\n", scene, i, ours[i].prim,
-                               ours[i].t, peer, prim[i], t[i]);
-  }
-  if (bad) std::cerr << fmt::format("MISMATCH {}: {} of {} rays differ from {}\n", scene, bad, ours.size(), peer);
-  return bad == 0;
-}
-
 // Rays in chunks of 256 per stream call, the chunks spread over the threads.
 template <class F>
 double stream_rate(const Options& o, std::size_t n, int threads, F&& chunk) {
@@ -219,7 +204,7 @@ std::vector<Table> batch_tables(const Options& o, const std::vector<MeshScene>& 
       std::vector<std::int32_t> prim(rays.size());
       std::vector<float> tt(rays.size());
       p->intersect_stream(rays, prim, tt);
-      if (!same_hits(s.name, p->stream_name, reference, prim, tt)) mismatch = true;
+      if (!hits_agree(s.name, p->stream_name, reference, prim, tt, p->allowed_mismatch)) mismatch = true;
       hit_peers.push_back({p->stream_name, [&o, &rays, &p](int threads) {
                              thread_local std::vector<std::int32_t> pr;
                              thread_local std::vector<float> t;

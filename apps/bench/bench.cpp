@@ -117,6 +117,24 @@ std::vector<Vec3> near_surface_queries(const TriangleMesh& m, std::size_t n, std
   return q;
 }
 
+bool hits_agree(const std::string& scene, const std::string& peer, const std::vector<Hit>& ours,
+                const std::vector<std::int32_t>& prim, const std::vector<float>& t, double allowed) {
+  std::size_t bad = 0;
+  for (std::size_t i = 0; i < ours.size(); ++i) {
+    const bool same = (prim[i] < 0) == (ours[i].prim < 0) &&
+                      (prim[i] < 0 || std::abs(t[i] - ours[i].t) <= 1e-4f * std::max(1.0f, ours[i].t));
+    if (!same && bad++ < 5)
+      std::cerr << fmt::format("{} {} ray {}: trailbvh prim {} t {} / {} prim {} t {}\n",
+                               allowed > 0 ? "differs:" : "MISMATCH", scene, i, ours[i].prim, ours[i].t, peer, prim[i],
+                               t[i]);
+  }
+  const bool ok = static_cast<double>(bad) <= allowed * static_cast<double>(ours.size());
+  if (bad)
+    std::cerr << fmt::format("{} {}: {} of {} rays differ from {} (allowed: {:.2f} %)\n", ok ? "differs:" : "MISMATCH",
+                             scene, bad, ours.size(), peer, 100.0 * allowed);
+  return ok;
+}
+
 double median_seconds(int repeats, const std::function<void()>& f) {
   std::vector<double> t;
   for (int i = 0; i < std::max(1, repeats); ++i) {

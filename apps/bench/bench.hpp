@@ -55,6 +55,12 @@ std::vector<Ray> secondary_rays(const MeshScene& s, const std::vector<Ray>& prim
 /// box diagonal in a random direction.
 std::vector<Vec3> near_surface_queries(const TriangleMesh& m, std::size_t n, std::uint64_t seed);
 
+/// Whether a peer's closest hits (prim, -1 for a miss, and t) agree with trailbvh's: every ray,
+/// or all but a fraction `allowed` of them (a peer without a watertight triangle test may hit or
+/// miss an edge shared by two triangles). The first differing rays and the count go to stderr.
+bool hits_agree(const std::string& scene, const std::string& peer, const std::vector<Hit>& ours,
+                const std::vector<std::int32_t>& prim, const std::vector<float>& t, double allowed = 0.0);
+
 /// Median wall time of `repeats` runs of f.
 double median_seconds(int repeats, const std::function<void()>& f);
 

@@ -1,5 +1,7 @@
-// Embree 3: rtcIntersect1 / rtcOccluded1 (robust mode, high build quality) and rtcPointQuery
-// with a closest-point callback (the same double-precision triangle routine trailbvh uses).
+// Embree 3: rtcIntersect1 / rtcOccluded1 and rtcPointQuery with a closest-point callback (the
+// same double-precision triangle routine trailbvh uses), in three configurations (EmbreeConfig).
+#include <fmt/format.h>
+
 #include <atomic>
 #include <embree3/rtcore.h>
 
@@ -13,6 +15,7 @@ namespace trailbvh::bench {
 namespace {
 
 struct EmbreeScene {
+  EmbreeConfig config = EmbreeConfig::robust;
   RTCDevice device = nullptr;
   RTCScene scene = nullptr;
   const TriangleMesh* mesh = nullptr;
@@ -43,8 +46,10 @@ struct EmbreeScene {
     peak.store(before);
     const double seconds = median_seconds(1, [&] {
       scene = rtcNewScene(device);
-      rtcSetSceneFlags(scene, RTC_SCENE_FLAG_ROBUST);
-      rtcSetSceneBuildQuality(scene, RTC_BUILD_QUALITY_HIGH);
+      if (config == EmbreeConfig::robust) rtcSetSceneFlags(scene, RTC_SCENE_FLAG_ROBUST);
+      // Asked for in robust mode too, as earlier reports did; Embree 3.13 then builds no spatial
+      // splits (a robust HIGH build takes as long as a MEDIUM one).
+      if (config != EmbreeConfig::medium) rtcSetSceneBuildQuality(scene, RTC_BUILD_QUALITY_HIGH);
       RTCGeometry g = rtcNewGeometry(device, RTC_GEOMETRY_TYPE_TRIANGLE);
       auto* v = static_cast<float*>(rtcSetNewGeometryBuffer(g, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
                                                             3 * sizeof(float), m.vertices.size()));
@@ -99,12 +104,18 @@ bool closest_callback(RTCPointQueryFunctionArguments* args) {
   return false;
 }
 
+const char* config_name(EmbreeConfig c) {
+  return c == EmbreeConfig::robust ? "robust" : c == EmbreeConfig::medium ? "default MEDIUM" : "HIGH";
+}
+
 }  // namespace
 
-std::unique_ptr<RayPeer> make_embree_rays() {
+std::unique_ptr<RayPeer> make_embree_rays(EmbreeConfig config) {
   auto e = std::make_shared<EmbreeScene>();
+  e->config = config;
   auto p = std::make_unique<RayPeer>();
-  p->name = "Embree 3 rtcIntersect1/rtcOccluded1 (robust)";
+  p->name = fmt::format("Embree 3 rtcIntersect1/rtcOccluded1 ({})", config_name(config));
+  p->allowed_mismatch = config == EmbreeConfig::robust ? 0.0 : 1e-3;
   p->build = [e](const TriangleMesh& m) { return e->build(m); };
   p->memory = [e] { return e->memory(); };
   p->intersect = [e](const Ray& r, std::int32_t& prim, float& t) {
@@ -126,7 +137,7 @@ std::unique_ptr<RayPeer> make_embree_rays() {
     return ray.tfar < 0.0f;
   };
   // Streams of incoherent rays (the context's default), from a reused per-thread buffer.
-  p->stream_name = "Embree 3 rtcIntersect1M/rtcOccluded1M stream (robust)";
+  p->stream_name = fmt::format("Embree 3 rtcIntersect1M/rtcOccluded1M stream ({})", config_name(config));
   p->intersect_stream = [e](std::span<const Ray> rays, std::span<std::int32_t> prim, std::span<float> t) {
     thread_local std::vector<RTCRayHit> buf;
     buf.resize(rays.size());
@@ -155,10 +166,11 @@ std::unique_ptr<RayPeer> make_embree_rays() {
   return p;
 }
 
-std::unique_ptr<ClosestPointPeer> make_embree_closest() {
+std::unique_ptr<ClosestPointPeer> make_embree_closest(EmbreeConfig config) {
   auto e = std::make_shared<EmbreeScene>();
+  e->config = config;
   auto p = std::make_unique<ClosestPointPeer>();
-  p->name = "Embree 3 rtcPointQuery";
+  p->name = fmt::format("Embree 3 rtcPointQuery ({})", config_name(config));
   p->build = [e](const TriangleMesh& m) { return e->build(m); };
   p->distance_squared = [e](const Vec3& q) {
     RTCPointQuery query{};

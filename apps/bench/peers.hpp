@@ -44,6 +44,9 @@ struct RayPeer {
   std::function<void(const Ray&, std::int32_t& prim, float& t)> intersect;
   std::function<bool(const Ray&)> occluded;
   std::function<MemoryUse()> memory;  ///< of the last build; empty when not known
+  /// Fraction of rays whose closest hit may differ from trailbvh's (0: none): a peer run without a
+  /// watertight triangle test may miss or hit an edge shared by two triangles.
+  double allowed_mismatch = 0.0;
   /// The stream forms, over many rays in one call (Embree's rtcIntersect1M / rtcOccluded1M);
   /// empty when the peer has none.
   std::string stream_name;
@@ -66,6 +69,11 @@ struct PointPeer {
   std::function<void(const Vec3&, float r, std::vector<float>& d2)> radius;
   std::function<MemoryUse()> memory;  ///< of the last build (the caller's points not counted); empty when not known
 };
+
+/// How trailbench runs Embree: robust (RTC_SCENE_FLAG_ROBUST, watertight like trailbvh; HIGH is
+/// asked for but not built, see peer_embree.cpp), medium (Embree's defaults) or high
+/// (RTC_BUILD_QUALITY_HIGH: spatial splits; not robust).
+enum class EmbreeConfig { robust, medium, high };
 
 std::vector<std::unique_ptr<RayPeer>> ray_peers();
 std::vector<std::unique_ptr<ClosestPointPeer>> closest_point_peers();

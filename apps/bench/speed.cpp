@@ -14,8 +14,8 @@
 namespace trailbvh::bench {
 
 #if defined(TRAILBVH_BENCH_EMBREE)
-std::unique_ptr<RayPeer> make_embree_rays();
-std::unique_ptr<ClosestPointPeer> make_embree_closest();
+std::unique_ptr<RayPeer> make_embree_rays(EmbreeConfig config);
+std::unique_ptr<ClosestPointPeer> make_embree_closest(EmbreeConfig config);
 #endif
 #if defined(TRAILBVH_BENCH_NANOFLANN)
 std::unique_ptr<PointPeer> make_nanoflann();
@@ -34,14 +34,17 @@ std::unique_ptr<PointPeer> make_pcl();
 std::vector<std::unique_ptr<RayPeer>> ray_peers() {
   std::vector<std::unique_ptr<RayPeer>> v;
 #if defined(TRAILBVH_BENCH_EMBREE)
-  v.push_back(make_embree_rays());
+  // Embree robust (as this benchmark always ran it), at its defaults, and at HIGH quality.
+  for (const auto c : {EmbreeConfig::robust, EmbreeConfig::medium, EmbreeConfig::high})
+    v.push_back(make_embree_rays(c));
 #endif
   return v;
 }
 std::vector<std::unique_ptr<ClosestPointPeer>> closest_point_peers() {
   std::vector<std::unique_ptr<ClosestPointPeer>> v;
 #if defined(TRAILBVH_BENCH_EMBREE)
-  v.push_back(make_embree_closest());
+  for (const auto c : {EmbreeConfig::robust, EmbreeConfig::medium, EmbreeConfig::high})
+    v.push_back(make_embree_closest(c));
 #endif
 #if defined(TRAILBVH_BENCH_CGAL)
   v.push_back(make_cgal_closest());
@@ -136,21 +139,10 @@ Table ray_speed(const Options& o, const std::vector<MeshScene>& scenes, bool& mi
     for (auto& p : peers) {
       progress(fmt::format("speed: {} rays, {}", s.name, p->name));
       const double build = p->build(s.mesh);
-      std::size_t bad = 0;
-      for (std::size_t i = 0; i < rays.size(); ++i) {
-        std::int32_t prim;
-        float tt;
-        p->intersect(rays[i], prim, tt);
-        const bool same = (prim < 0) == (reference[i].prim < 0) &&
-                          (prim < 0 || std::abs(tt - reference[i].t) <= 1e-4f * std::max(1.0f, reference[i].t));
-        if (!same && bad++ < 5)
-          std::cerr << fmt::format("MISMATCH {} ray {}: trailbvh prim {} t {} / {} prim {} t {}\n", s.name, i,
-                                   reference[i].prim, reference[i].t, p->name, prim, tt);
-      }
-      if (bad) {
-        std::cerr << fmt::format("MISMATCH {}: {} of {} rays differ from {}\n", s.name, bad, rays.size(), p->name);
-        mismatch = true;
-      }
+      std::vector<std::int32_t> prim(rays.size());
+      std::vector<float> tt(rays.size());
+      for (std::size_t i = 0; i < rays.size(); ++i) p->intersect(rays[i], prim[i], tt[i]);
+      if (!hits_agree(s.name, p->name, reference, prim, tt, p->allowed_mismatch)) mismatch = true;
       Speeds h{p->name, 0, 0, build}, a{p->name, 0, 0, -1};
       for (int threads : {1, o.threads}) {
         (threads == 1 ? h.one : h.all) = throughput(o, rays.size(), threads, [&](std::size_t i) {
@@ -169,8 +161,10 @@ Table ray_speed(const Options& o, const std::vector<MeshScene>& scenes, bool& mi
   }
   t.note = fmt::format(
       "{}x{} primary rays and one diffuse secondary ray per hit (any hit). Build times: "
-      "trailbvh's binned SAH (and collapse) on all threads; Embree HIGH quality, robust, its own "
-      "threads. Ratios above 1: trailbvh faster.",
+      "trailbvh's binned SAH (and collapse) on all threads; Embree on its own threads, robust (watertight, as "
+      "earlier reports ran it; it builds no spatial splits then), at its defaults (MEDIUM) and at HIGH quality "
+      "(spatial splits); the last two are not robust, and up to 0.1 % of their hits may differ on shared edges. "
+      "Ratios above 1: trailbvh faster.",
       o.speed_width, o.speed_height);
   return t;
 }
