@@ -17,6 +17,9 @@ namespace trailbvh::bench {
 std::unique_ptr<RayPeer> make_embree_rays(EmbreeConfig config);
 std::unique_ptr<ClosestPointPeer> make_embree_closest(EmbreeConfig config);
 #endif
+#if defined(TRAILBVH_BENCH_PICOTREE)
+std::unique_ptr<PointPeer> make_picotree();
+#endif
 #if defined(TRAILBVH_BENCH_NANOFLANN)
 std::unique_ptr<PointPeer> make_nanoflann();
 #endif
@@ -53,6 +56,9 @@ std::vector<std::unique_ptr<ClosestPointPeer>> closest_point_peers() {
 }
 std::vector<std::unique_ptr<PointPeer>> point_peers() {
   std::vector<std::unique_ptr<PointPeer>> v;
+#if defined(TRAILBVH_BENCH_PICOTREE)
+  v.push_back(make_picotree());
+#endif
 #if defined(TRAILBVH_BENCH_NANOFLANN)
   v.push_back(make_nanoflann());
 #endif
