@@ -190,13 +190,38 @@ def _slack(qscale: np.ndarray, box: np.ndarray, bound: np.ndarray) -> np.ndarray
     return 8.0 * _F32_EPS * (scale + np.where(np.isfinite(bound), bound, 0.0))
 
 
-def _route_home(queries: np.ndarray, cells: _Cells, parts: int) -> tuple:
-    """The queries of one chunk, cut by home partition: per partition (rows, coordinates)."""
+def _check_queries(queries: np.ndarray) -> np.ndarray:
+    """One chunk of queries as contiguous float32 (Q, 3); ValueError when bad."""
     q = np.ascontiguousarray(queries, dtype=np.float32)
     if q.ndim != 2 or q.shape[1] != 3:
         raise ValueError(f"queries must have shape (Q, 3) (a chunk has shape {q.shape})")
     if not np.isfinite(q).all():
         raise ValueError("queries must be finite (a chunk holds NaN or infinity)")
+    return q
+
+
+def _reaching(q: np.ndarray, boxes, counts, bound: np.ndarray, home: Optional[np.ndarray] = None) -> tuple:
+    """Per partition, the (rows, coordinates) of the queries whose ball (radius `bound`, with
+    the float32 margin of _slack) reaches its box; empty partitions get none, and neither does
+    a query's own home partition when `home` is given."""
+    qd = q.astype(np.float64)
+    qscale = np.abs(qd).max(axis=1)
+    out = []
+    for p in range(len(counts)):
+        if counts[p] == 0:
+            out.append((np.zeros(0, np.int64), np.zeros((0, 3), np.float32)))
+            continue
+        go = _box_distance(qd, boxes[p]) <= bound + _slack(qscale, boxes[p], bound)
+        if home is not None:
+            go &= home != p
+        rows = np.flatnonzero(go)
+        out.append((rows, q[rows]))
+    return tuple(out)
+
+
+def _route_home(queries: np.ndarray, cells: _Cells, parts: int) -> tuple:
+    """The queries of one chunk, cut by home partition: per partition (rows, coordinates)."""
+    q = _check_queries(queries)
     home = cells.assign(q)
     out = []
     for p in range(parts):
@@ -232,18 +257,7 @@ def _route_more(queries, first, boxes, counts, k: int, dub: float) -> tuple:
     home = np.full(n, -1, np.int64)
     for p, (rows, dp, gp) in enumerate(first):
         d[rows], g[rows], home[rows] = dp, gp, p
-    bound = np.minimum(d[:, -1], dub)
-    qd = q.astype(np.float64)
-    qscale = np.abs(qd).max(axis=1)
-    out = []
-    for p in range(len(first)):
-        if counts[p] == 0:
-            out.append((np.zeros(0, np.int64), np.zeros((0, 3), np.float32)))
-            continue
-        go = (home != p) & (_box_distance(qd, boxes[p]) <= bound + _slack(qscale, boxes[p], bound))
-        rows = np.flatnonzero(go)
-        out.append((rows, q[rows]))
-    return (d, g) + tuple(out)
+    return (d, g) + _reaching(q, boxes, counts, np.minimum(d[:, -1], dub), home)
 
 
 def _merge_knn(home_d, home_g, k: int, n_total: int, squeeze: bool, *more):
@@ -285,23 +299,9 @@ def _merge_knn(home_d, home_g, k: int, n_total: int, squeeze: bool, *more):
 
 
 def _route_radius(queries, boxes, counts, r: float) -> tuple:
-    q = np.ascontiguousarray(queries, dtype=np.float32)
-    if q.ndim != 2 or q.shape[1] != 3:
-        raise ValueError(f"queries must have shape (Q, 3) (a chunk has shape {q.shape})")
-    if not np.isfinite(q).all():
-        raise ValueError("queries must be finite (a chunk holds NaN or infinity)")
-    out = []
-    rr = np.full(len(q), r)
-    qd = q.astype(np.float64)
-    qscale = np.abs(qd).max(axis=1)
-    for p in range(len(counts)):
-        if counts[p] == 0:
-            out.append((np.zeros(0, np.int64), np.zeros((0, 3), np.float32)))
-            continue
-        go = _box_distance(qd, boxes[p]) <= rr + _slack(qscale, boxes[p], rr)
-        rows = np.flatnonzero(go)
-        out.append((rows, q[rows]))
-    return tuple(out)
+    """The queries of one chunk, per partition within r of them: (rows, coordinates)."""
+    q = _check_queries(queries)
+    return _reaching(q, boxes, counts, np.full(len(q), r))
 
 
 def _radius_piece(part: _Partition, piece, r: float):
