@@ -47,6 +47,34 @@ if(EXISTS "${TRAILBVH_PICOTREE_DIR}/pico_tree/kd_tree.hpp")
   set_source_files_properties(bench/peer_picotree.cpp PROPERTIES INCLUDE_DIRECTORIES "${TRAILBVH_PICOTREE_DIR}")
   target_compile_definitions(trailbench PRIVATE TRAILBVH_BENCH_PICOTREE)
 endif()
+# tinybvh: the pinned single header beside the project. Its BVH8_CPU / BVH4_CPU need AVX2 and
+# FMA, given to that one file only (trailbench checks the CPU before it runs them); the header is
+# included as a system header, so its warnings stay out of our -Werror build.
+set(TRAILBVH_TINYBVH_DIR "${PROJECT_SOURCE_DIR}/../shared/peers/tinybvh"
+    CACHE PATH "folder holding tinybvh's tiny_bvh.h (benchmark peer)")
+include(CheckCXXCompilerFlag)
+check_cxx_compiler_flag("-mavx2 -mfma" TRAILBVH_CXX_HAS_AVX2)
+if(EXISTS "${TRAILBVH_TINYBVH_DIR}/tiny_bvh.h" AND TRAILBVH_CXX_HAS_AVX2
+   AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
+  target_sources(trailbench PRIVATE bench/peer_tinybvh.cpp)
+  set_source_files_properties(bench/peer_tinybvh.cpp PROPERTIES COMPILE_OPTIONS
+                              "-isystem;${TRAILBVH_TINYBVH_DIR};-mavx2;-mfma")
+  target_compile_definitions(trailbench PRIVATE TRAILBVH_BENCH_TINYBVH)
+endif()
+# Mantis (closest point): its two sources compiled into trailbench (its own CMakeLists wants CMake
+# 3.26): mantis.cpp with -march=native, geogram's Delaunay_psm.cpp without FMA contraction (its
+# exact predicates need it) and without fast-math; third-party code, so no warnings.
+set(TRAILBVH_MANTIS_DIR "${PROJECT_SOURCE_DIR}/../shared/peers/mantis"
+    CACHE PATH "folder holding Mantis's mantis.h, mantis.cpp and Delaunay_psm.* (benchmark peer)")
+if(EXISTS "${TRAILBVH_MANTIS_DIR}/mantis.cpp" AND EXISTS "${TRAILBVH_MANTIS_DIR}/Delaunay_psm.cpp")
+  target_sources(trailbench PRIVATE bench/peer_mantis.cpp "${TRAILBVH_MANTIS_DIR}/mantis.cpp"
+                                    "${TRAILBVH_MANTIS_DIR}/Delaunay_psm.cpp")
+  set_source_files_properties(bench/peer_mantis.cpp PROPERTIES COMPILE_OPTIONS "-isystem;${TRAILBVH_MANTIS_DIR}")
+  set_source_files_properties("${TRAILBVH_MANTIS_DIR}/mantis.cpp" PROPERTIES COMPILE_OPTIONS "-w;-march=native")
+  set_source_files_properties("${TRAILBVH_MANTIS_DIR}/Delaunay_psm.cpp" PROPERTIES COMPILE_OPTIONS
+                              "-w;-ffp-contract=off;-fno-fast-math")
+  target_compile_definitions(trailbench PRIVATE TRAILBVH_BENCH_MANTIS)
+endif()
 find_package(PkgConfig QUIET)
 if(PkgConfig_FOUND)
   pkg_check_modules(TRAILBVH_FLANN QUIET IMPORTED_TARGET flann)

@@ -173,6 +173,7 @@ std::vector<Table> batch_tables(const Options& o, const std::vector<MeshScene>& 
   // Meshes: closest hit (primary rays), any hit (secondary rays), closest point near the surface.
   auto ray_peer_list = ray_peers();
   auto cp_peer_list = closest_point_peers();
+  std::erase_if(cp_peer_list, [](const auto& p) { return p->slow_build; });  // Mantis: in the speed table only
   const std::size_t ncp = o.quick ? 20000 : 100000;
   for (const auto& s : scenes) {
     if (!o.batch_data.empty() && o.batch_data.find(s.name) == std::string::npos) continue;

@@ -49,16 +49,14 @@ std::vector<MeshScene> load_scenes(const Options& o) {
   return scenes;
 }
 
-namespace {
-Box bounds(const TriangleMesh& m) {
+Box mesh_bounds(const TriangleMesh& m) {
   Box b;
   for (const auto& v : m.vertices) b.extend(v);
   return b;
 }
-}  // namespace
 
 std::vector<Ray> primary_rays(const MeshScene& s, int width, int height) {
-  const Box b = bounds(s.mesh);
+  const Box b = mesh_bounds(s.mesh);
   const Vec3 eye = b.min + b.extent().cwiseProduct(s.eye);
   const Vec3 target = b.min + b.extent().cwiseProduct(s.target);
   const scene::PinholeCamera camera(eye, target, 60.0f, width, height);
@@ -71,7 +69,7 @@ std::vector<Ray> primary_rays(const MeshScene& s, int width, int height) {
 
 std::vector<Ray> secondary_rays(const MeshScene& s, const std::vector<Ray>& primary, const std::vector<Hit>& hits,
                                 std::size_t stride) {
-  const float eps = 1e-5f * bounds(s.mesh).extent().norm();
+  const float eps = 1e-5f * mesh_bounds(s.mesh).extent().norm();
   std::vector<Ray> rays;
   for (std::size_t i = 0; i < primary.size(); i += stride) {
     if (!hits[i]) continue;
@@ -100,7 +98,7 @@ std::vector<Vec3> near_surface_queries(const TriangleMesh& m, std::size_t n, std
     total += 0.5 * (m.vertices[f[1]] - m.vertices[f[0]]).cross(m.vertices[f[2]] - m.vertices[f[0]]).norm();
     cdf[i] = total;
   }
-  const float spread = 0.01f * bounds(m).extent().norm();
+  const float spread = 0.01f * mesh_bounds(m).extent().norm();
   Rng rng(seed);
   std::vector<Vec3> q;
   q.reserve(n);
@@ -113,6 +111,18 @@ std::vector<Vec3> near_surface_queries(const TriangleMesh& m, std::size_t n, std
     const Vec3 p = (1 - u - v) * m.vertices[f[0]] + u * m.vertices[f[1]] + v * m.vertices[f[2]];
     q.push_back(p +
                 spread * rng.uniform() * Vec3(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1)).normalized());
+  }
+  return q;
+}
+
+std::vector<Vec3> far_queries(const TriangleMesh& m, std::size_t n, std::uint64_t seed) {
+  const Box b = mesh_bounds(m);
+  const Vec3 lo = b.center() - 5.0f * b.extent();
+  Rng rng(seed);
+  std::vector<Vec3> q(n);
+  for (auto& p : q) {
+    const float x = rng.uniform(), y = rng.uniform(), z = rng.uniform();
+    p = lo + 10.0f * b.extent().cwiseProduct(Vec3(x, y, z));
   }
   return q;
 }

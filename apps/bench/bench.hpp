@@ -24,6 +24,8 @@ struct Options {
   int speed_width = 512, speed_height = 512;  ///< primary rays of the speed table
   std::size_t secondary_stride = 4;           ///< secondary rays from every 4th primary hit
   std::size_t points = 1000000, queries = 100000;
+  std::string speed_tables = "rays,closest,points,memory";  ///< which tables the speed section writes
+  std::size_t slow_build_triangles = 400000;                ///< largest mesh a slow-to-build peer (Mantis) is built on
   std::string batch_data;  ///< the batch section's data sets and scenes by name (comma-separated; empty: all)
 };
 
@@ -54,6 +56,13 @@ std::vector<Ray> secondary_rays(const MeshScene& s, const std::vector<Ray>& prim
 /// Query points near the surface: uniform on the triangles (by area), moved by up to 1 % of the
 /// box diagonal in a random direction.
 std::vector<Vec3> near_surface_queries(const TriangleMesh& m, std::size_t n, std::uint64_t seed);
+
+/// Query points uniform in a box 10x the mesh's bounding box, about the same centre (Mantis's own
+/// benchmark: most of them far from the surface).
+std::vector<Vec3> far_queries(const TriangleMesh& m, std::size_t n, std::uint64_t seed);
+
+/// The mesh's bounding box (of all its vertices).
+Box mesh_bounds(const TriangleMesh& m);
 
 /// Whether a peer's closest hits (prim, -1 for a miss, and t) agree with trailbvh's: every ray,
 /// or all but a fraction `allowed` of them (a peer without a watertight triangle test may hit or

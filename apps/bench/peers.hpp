@@ -1,7 +1,8 @@
 #pragma once
 // The peers trailbench measures against, each behind the same small interface, compiled in when
-// its library was found: Embree 3 (rays, closest point), nanoflann, FLANN, CGAL and PCL (kNN,
-// radius, closest point). Every peer's answers are checked against trailbvh's in the same run.
+// its library was found: Embree 3 and tinybvh (rays), nanoflann, PicoTree, FLANN, CGAL and PCL
+// (kNN, radius), Embree, CGAL and Mantis (closest point). Every peer's answers are checked against
+// trailbvh's in the same run.
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -58,6 +59,12 @@ struct ClosestPointPeer {
   std::string name;
   std::function<double(const TriangleMesh&)> build;
   std::function<double(const Vec3&)> distance_squared;  ///< to the closest point of the mesh
+  /// How far its distances may be from trailbvh's, as a fraction of the mesh's box diagonal (for a
+  /// peer computing in float); 0: squared distances equal up to close_d2.
+  double tolerance = 0.0;
+  /// Preprocessing of minutes on large meshes (Mantis): built only on meshes of at most
+  /// Options::slow_build_triangles, and left out of the batch section.
+  bool slow_build = false;
 };
 
 struct PointPeer {

@@ -17,6 +17,12 @@ namespace trailbvh::bench {
 std::unique_ptr<RayPeer> make_embree_rays(EmbreeConfig config);
 std::unique_ptr<ClosestPointPeer> make_embree_closest(EmbreeConfig config);
 #endif
+#if defined(TRAILBVH_BENCH_TINYBVH)
+std::unique_ptr<RayPeer> make_tinybvh_rays(int width);
+#endif
+#if defined(TRAILBVH_BENCH_MANTIS)
+std::unique_ptr<ClosestPointPeer> make_mantis();
+#endif
 #if defined(TRAILBVH_BENCH_PICOTREE)
 std::unique_ptr<PointPeer> make_picotree();
 #endif
@@ -41,6 +47,13 @@ std::vector<std::unique_ptr<RayPeer>> ray_peers() {
   for (const auto c : {EmbreeConfig::robust, EmbreeConfig::medium, EmbreeConfig::high})
     v.push_back(make_embree_rays(c));
 #endif
+#if defined(TRAILBVH_BENCH_TINYBVH)
+  // Compiled for AVX2 and FMA: left out on a CPU without them.
+  if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma"))
+    for (const int width : {8, 4}) v.push_back(make_tinybvh_rays(width));
+  else
+    progress("tinybvh left out: this CPU has no AVX2 and FMA");
+#endif
   return v;
 }
 std::vector<std::unique_ptr<ClosestPointPeer>> closest_point_peers() {
@@ -51,6 +64,9 @@ std::vector<std::unique_ptr<ClosestPointPeer>> closest_point_peers() {
 #endif
 #if defined(TRAILBVH_BENCH_CGAL)
   v.push_back(make_cgal_closest());
+#endif
+#if defined(TRAILBVH_BENCH_MANTIS)
+  v.push_back(make_mantis());
 #endif
   return v;
 }
@@ -108,7 +124,7 @@ void speed_rows(Table& t, const std::string& data, const std::string& query, con
 }
 
 Table ray_speed(const Options& o, const std::vector<MeshScene>& scenes, bool& mismatch) {
-  Table t{"Ray casting speed (closest hit, any hit) against Embree",
+  Table t{"Ray casting speed (closest hit, any hit) against Embree and tinybvh",
           "rays_speed",
           {"scene", "query", "library", "1 thread", "all threads", "build ms", "best trailbvh / peer (1 thread)",
            "best trailbvh / peer (all)"},
@@ -170,6 +186,8 @@ Table ray_speed(const Options& o, const std::vector<MeshScene>& scenes, bool& mi
       "trailbvh's binned SAH (and collapse) on all threads; Embree on its own threads, robust (watertight, as "
       "earlier reports ran it; it builds no spatial splits then), at its defaults (MEDIUM) and at HIGH quality "
       "(spatial splits); the last two are not robust, and up to 0.1 % of their hits may differ on shared edges. "
+      "tinybvh: BVH8_CPU and BVH4_CPU converted from its BuildHQ (SBVH) tree, one thread; not watertight either "
+      "(0.1 % allowed). "
       "Ratios above 1: trailbvh faster.",
       o.speed_width, o.speed_height);
   return t;
@@ -185,9 +203,12 @@ Table closest_speed(const Options& o, const std::vector<MeshScene>& scenes, bool
   auto peers = closest_point_peers();
   const std::size_t nq = o.quick ? 20000 : 100000;
   for (const auto& s : scenes) {
-    const auto qs = near_surface_queries(s.mesh, nq, 11);
-    std::vector<Speeds> ours;
-    std::vector<double> reference;
+    // Near the surface, and uniform in a box 10x the mesh's (far from it, Mantis's benchmark).
+    const std::vector<Vec3> sets[2] = {near_surface_queries(s.mesh, nq, 11), far_queries(s.mesh, nq, 13)};
+    const char* names[2] = {"closest point (near)", "closest point (far)"};
+    const double diagonal = mesh_bounds(s.mesh).extent().norm();
+    std::vector<Speeds> ours[2];
+    std::vector<double> reference[2];
     for (const Config& c : kConfigs) {
       BuildOptions b;
       b.arity = c.arity;
@@ -196,41 +217,59 @@ Table closest_speed(const Options& o, const std::vector<MeshScene>& scenes, bool
       const double build = median_seconds(1, [&] { bvh = std::make_unique<MeshBvh>(s.mesh, b); });
       ClosestPointOptions co;
       co.traversal = c.traversal;
-      if (reference.empty())
-        for (const auto& q : qs) reference.push_back(bvh->closest_point(q, co).distance_squared);
-      Speeds sp{c.name(), 0, 0, build};
-      for (int threads : {1, o.threads})
-        (threads == 1 ? sp.one : sp.all) =
-            throughput(o, qs.size(), threads, [&](std::size_t i) { (void)bvh->closest_point(qs[i], co); });
-      ours.push_back(sp);
+      for (int k = 0; k < 2; ++k) {
+        const auto& qs = sets[k];
+        if (reference[k].empty())
+          for (const auto& q : qs) reference[k].push_back(bvh->closest_point(q, co).distance_squared);
+        Speeds sp{c.name(), 0, 0, build};
+        for (int threads : {1, o.threads})
+          (threads == 1 ? sp.one : sp.all) =
+              throughput(o, qs.size(), threads, [&](std::size_t i) { (void)bvh->closest_point(qs[i], co); });
+        ours[k].push_back(sp);
+      }
     }
-    std::vector<Speeds> theirs;
+    std::vector<Speeds> theirs[2];
     for (auto& p : peers) {
+      if (p->slow_build && s.mesh.size() > o.slow_build_triangles) {
+        progress(fmt::format("speed: {} closest point, {} left out: {} triangles, over --slow-build-triangles {}",
+                             s.name, p->name, s.mesh.size(), o.slow_build_triangles));
+        continue;
+      }
       progress(fmt::format("speed: {} closest point, {}", s.name, p->name));
       const double build = p->build(s.mesh);
-      std::size_t bad = 0;
-      for (std::size_t i = 0; i < qs.size(); ++i) {
-        const double d2 = p->distance_squared(qs[i]);
-        if (!close_d2(d2, reference[i]) && bad++ < 5)
-          std::cerr << fmt::format("MISMATCH {} closest point {}: trailbvh {} / {} {}\n", s.name, i, reference[i],
-                                   p->name, d2);
+      if (p->slow_build) progress(fmt::format("speed: {}: {} built in {:.1f} s", s.name, p->name, build));
+      for (int k = 0; k < 2; ++k) {
+        const auto& qs = sets[k];
+        std::size_t bad = 0;
+        for (std::size_t i = 0; i < qs.size(); ++i) {
+          const double d2 = p->distance_squared(qs[i]);
+          const bool same = close_d2(d2, reference[k][i]) ||
+                            std::abs(std::sqrt(d2) - std::sqrt(reference[k][i])) <= p->tolerance * diagonal;
+          if (!same && bad++ < 5)
+            std::cerr << fmt::format("MISMATCH {} {} {}: trailbvh {} / {} {}\n", s.name, names[k], i, reference[k][i],
+                                     p->name, d2);
+        }
+        if (bad) {
+          std::cerr << fmt::format("MISMATCH {} {}: {} of {} differ from {}\n", s.name, names[k], bad, qs.size(),
+                                   p->name);
+          mismatch = true;
+        }
+        Speeds sp{p->name, 0, 0, build};
+        for (int threads : {1, o.threads})
+          (threads == 1 ? sp.one : sp.all) =
+              throughput(o, qs.size(), threads, [&](std::size_t i) { (void)p->distance_squared(qs[i]); });
+        theirs[k].push_back(sp);
       }
-      if (bad) {
-        std::cerr << fmt::format("MISMATCH {}: {} closest points differ from {}\n", s.name, bad, p->name);
-        mismatch = true;
-      }
-      Speeds sp{p->name, 0, 0, build};
-      for (int threads : {1, o.threads})
-        (threads == 1 ? sp.one : sp.all) =
-            throughput(o, qs.size(), threads, [&](std::size_t i) { (void)p->distance_squared(qs[i]); });
-      theirs.push_back(sp);
     }
-    speed_rows(t, s.name, "closest point", ours, theirs, "Mq/s", 1e6);
+    for (int k = 0; k < 2; ++k) speed_rows(t, s.name, names[k], ours[k], theirs[k], "Mq/s", 1e6);
   }
   t.note = fmt::format(
-      "{} queries near the surface per scene. Every library computes the point on a triangle "
-      "with trailbvh's double-precision routine, so the comparison is of the traversal.",
-      nq);
+      "{} queries per scene and set: near the surface (within 1 % of the box diagonal), and far (uniform in a box "
+      "10x the mesh's, same centre). Embree and CGAL compute the point on a triangle with trailbvh's "
+      "double-precision routine, so that comparison is of the traversal; Mantis computes in float (its distances "
+      "are checked to 1e-6 of the box diagonal) and is built only on meshes of at most {} triangles; its build "
+      "time is its preprocessing, on all cores.",
+      nq, o.slow_build_triangles);
   return t;
 }
 
@@ -377,10 +416,11 @@ Table memory_table(const std::vector<MeshScene>& scenes, const std::vector<Point
 std::vector<Table> speed_tables(const Options& o, const std::vector<MeshScene>& scenes,
                                 const std::vector<PointSet>& sets, bool& mismatch) {
   std::vector<Table> t;
-  t.push_back(ray_speed(o, scenes, mismatch));
-  t.push_back(closest_speed(o, scenes, mismatch));
-  t.push_back(point_speed(o, sets, mismatch));
-  t.push_back(memory_table(scenes, sets));
+  auto wanted = [&](const char* table) { return o.speed_tables.find(table) != std::string::npos; };
+  if (wanted("rays")) t.push_back(ray_speed(o, scenes, mismatch));
+  if (wanted("closest")) t.push_back(closest_speed(o, scenes, mismatch));
+  if (wanted("points")) t.push_back(point_speed(o, sets, mismatch));
+  if (wanted("memory")) t.push_back(memory_table(scenes, sets));
   return t;
 }
 

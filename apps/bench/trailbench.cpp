@@ -280,6 +280,10 @@ void plot_ratios(const std::vector<Table>& tables, const std::filesystem::path& 
     progress("plot " + (dir / "speed_ratios.png").string());
 }
 
+// --quick's budget for Mantis: no mesh of the quick run (Sibenik 75K, Sponza 66K triangles) gets
+// it, as its preprocessing there takes minutes on two cores.
+constexpr std::size_t kQuickSlowBuildTriangles = 0;
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -293,6 +297,14 @@ int main(int argc, char** argv) {
   app.add_option("--threads", o.threads, "threads for the multi-threaded runs (0: all)")->capture_default_str();
   app.add_option("--repeats", o.repeats, "timed runs per measurement (the median is reported)")->capture_default_str();
   app.add_option("--sections", sections, "which parts: rays, points, speed, batch")->capture_default_str();
+  app.add_option("--speed-tables", o.speed_tables,
+                 "which tables the speed section writes: rays, closest, points, memory")
+      ->capture_default_str();
+  auto* slow =
+      app.add_option("--slow-build-triangles", o.slow_build_triangles,
+                     "largest mesh (triangles) a peer with slow preprocessing (Mantis) is built on (--quick: none "
+                     "unless given)")
+          ->capture_default_str();
   app.add_option("--batch-data", o.batch_data,
                  "the batch section's point sets and scenes by name, comma-separated (default: all)");
   try {
@@ -307,6 +319,7 @@ int main(int argc, char** argv) {
       o.points = 50000;
       o.queries = 10000;
       o.repeats = 1;
+      if (slow->count() == 0) o.slow_build_triangles = kQuickSlowBuildTriangles;
     }
     std::filesystem::create_directories(o.out);
     const auto scenes = load_scenes(o);
