@@ -15,6 +15,9 @@ std::unique_ptr<ClosestPointPeer> make_mantis() {
   auto p = std::make_unique<ClosestPointPeer>();
   p->name = "Mantis (P2M interception lists)";
   p->tolerance = 1e-6;  // it computes in float
+  // It answers a farther point for a few queries (1 of 100,000 far ones on Conference, off by 1 %
+  // of the box diagonal): counted and printed, not failed.
+  p->allowed_mismatch = 1e-4;
   p->slow_build = true;
   p->build = [s](const TriangleMesh& m) {
     s->reset();

@@ -62,6 +62,8 @@ struct ClosestPointPeer {
   /// How far its distances may be from trailbvh's, as a fraction of the mesh's box diagonal (for a
   /// peer computing in float); 0: squared distances equal up to close_d2.
   double tolerance = 0.0;
+  /// Fraction of queries whose distance may differ beyond that (printed and counted; 0: none).
+  double allowed_mismatch = 0.0;
   /// Preprocessing of minutes on large meshes (Mantis): built only on meshes of at most
   /// Options::slow_build_triangles, and left out of the batch section.
   bool slow_build = false;

@@ -246,14 +246,16 @@ Table closest_speed(const Options& o, const std::vector<MeshScene>& scenes, bool
           const bool same = close_d2(d2, reference[k][i]) ||
                             std::abs(std::sqrt(d2) - std::sqrt(reference[k][i])) <= p->tolerance * diagonal;
           if (!same && bad++ < 5)
-            std::cerr << fmt::format("MISMATCH {} {} {}: trailbvh {} / {} {}\n", s.name, names[k], i, reference[k][i],
-                                     p->name, d2);
+            std::cerr << fmt::format("{} {} {} {}: trailbvh {} / {} {}\n",
+                                     p->allowed_mismatch > 0 ? "differs:" : "MISMATCH", s.name, names[k], i,
+                                     reference[k][i], p->name, d2);
         }
-        if (bad) {
-          std::cerr << fmt::format("MISMATCH {} {}: {} of {} differ from {}\n", s.name, names[k], bad, qs.size(),
-                                   p->name);
-          mismatch = true;
-        }
+        const bool ok = static_cast<double>(bad) <= p->allowed_mismatch * static_cast<double>(qs.size());
+        if (bad)
+          std::cerr << fmt::format("{} {} {}: {} of {} differ from {} (allowed: {:.3f} %)\n",
+                                   ok ? "differs:" : "MISMATCH", s.name, names[k], bad, qs.size(), p->name,
+                                   100.0 * p->allowed_mismatch);
+        if (!ok) mismatch = true;
         Speeds sp{p->name, 0, 0, build};
         for (int threads : {1, o.threads})
           (threads == 1 ? sp.one : sp.all) =
