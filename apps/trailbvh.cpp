@@ -34,12 +34,9 @@ struct Common {
     o.threads = threads;
     return o;
   }
-  // The traversal, checked against the arity the index is built with (trail2: binary only).
-  [[nodiscard]] tb::Traversal checked_traversal(const tb::BuildOptions& o) const {
-    const tb::Traversal t = tb::parse_traversal(traversal);
-    if (!tb::applies(t, o.arity))
-      throw tb::InvalidInput("--traversal " + traversal + " (the 2-bit trail) applies to --arity 2 only");
-    return t;
+  // The traversal (every one runs at every arity).
+  [[nodiscard]] tb::Traversal checked_traversal(const tb::BuildOptions&) const {
+    return tb::parse_traversal(traversal);
   }
   // The run options of a query (every options struct has these four fields).
   template <class Options>
@@ -53,8 +50,7 @@ struct Common {
 };
 
 void add_common(CLI::App* cmd, Common& c) {
-  cmd->add_option("--traversal", c.traversal, "stack, short1 ... short8, trail or trail2 (binary only)")
-      ->capture_default_str();
+  cmd->add_option("--traversal", c.traversal, "stack, short1 ... short8, trail or trail2")->capture_default_str();
   cmd->add_option("--arity", c.arity, "children per node: 2, 4 or 8 (default: 8 for meshes, 4 for points)")
       ->check(CLI::IsMember({2, 4, 8}));
   cmd->add_option("--threads", c.threads, "worker threads (0: all cores)")

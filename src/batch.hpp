@@ -39,12 +39,4 @@ inline void check_output_size(std::size_t got, std::size_t expected, const char*
                        std::to_string(expected));
 }
 
-/// Throws InvalidInput when traversal t does not run on the index's arity (trail2 on a wide tree),
-/// so that a batch fails before it starts, empty or not.
-inline void check_traversal(Traversal t, int arity) {
-  if (!applies(t, arity))
-    throw InvalidInput("traversal '" + to_string(t) + "' (the 2-bit trail) applies to binary trees only, not arity " +
-                       std::to_string(arity));
-}
-
 }  // namespace trailbvh::detail

@@ -79,7 +79,6 @@ ClosestPoint MeshBvh::closest_point(const Vec3& q, const ClosestPointOptions& o)
 // runs interleaved (detail::run_batch): each thread keeps options.interleave queries in flight.
 void MeshBvh::intersect_batch(std::span<const Ray> rays, std::span<Hit> out, const RayOptions& o) const {
   detail::check_output_size(out.size(), rays.size(), "intersect_batch");
-  detail::check_traversal(o.traversal, arity());
   const int g = detail::resolve_interleave(o.interleave, memory_bytes(), /*rays=*/true);
   detail::run_batch(
       trees_, o.traversal, rays.size(), o.threads, g, o.stats,
@@ -89,7 +88,6 @@ void MeshBvh::intersect_batch(std::span<const Ray> rays, std::span<Hit> out, con
 
 void MeshBvh::occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t> out, const RayOptions& o) const {
   detail::check_output_size(out.size(), rays.size(), "occluded_batch");
-  detail::check_traversal(o.traversal, arity());
   const int g = detail::resolve_interleave(o.interleave, memory_bytes(), /*rays=*/true);
   detail::run_batch(
       trees_, o.traversal, rays.size(), o.threads, g, o.stats,
@@ -101,7 +99,6 @@ void MeshBvh::closest_point_batch(std::span<const Vec3> queries, std::span<Close
                                   const ClosestPointOptions& o) const {
   detail::check_output_size(out.size(), queries.size(), "closest_point_batch");
   check_max_distance(o.max_distance);
-  detail::check_traversal(o.traversal, arity());
   const int g = detail::resolve_interleave(o.interleave, memory_bytes());
   detail::check_query_points(queries);
   detail::run_batch(

@@ -96,7 +96,6 @@ void PointBvh::knn_batch(std::span<const Vec3> queries, std::size_t k, std::span
   if (queries.size() > std::numeric_limits<std::size_t>::max() / k)
     throw InvalidInput("kNN batch: queries.size() * k overflows");
   detail::check_output_size(out.size(), queries.size() * k, "knn_batch");
-  detail::check_traversal(o.traversal, arity());
   const int g = detail::resolve_interleave(o.interleave, memory_bytes());
   detail::check_query_points(queries);
   const Neighbor missing{static_cast<std::uint32_t>(size()), std::numeric_limits<float>::infinity()};
@@ -119,7 +118,6 @@ void PointBvh::knn_batch(std::span<const Vec3> queries, std::size_t k, std::span
 
 void PointBvh::radius_batch(std::span<const Vec3> queries, float r, NeighborLists& out, const RadiusOptions& o) const {
   check_radius_value(r);
-  detail::check_traversal(o.traversal, arity());
   const int g = detail::resolve_interleave(o.interleave, memory_bytes());
   detail::check_query_points(queries);
   // Each query collects into its lane's list, then appends it to its worker's buffer; the
@@ -170,7 +168,6 @@ void PointBvh::radius_batch(std::span<const Vec3> queries, float r, NeighborList
 
 NeighborLists PointBvh::knn_batch(std::span<const Vec3> queries, std::size_t k, const KnnOptions& o) const {
   check_knn_options(k, o);
-  detail::check_traversal(o.traversal, arity());
   const std::size_t kk = std::min(k, size());
   std::vector<Neighbor> table(queries.size() * kk);
   NeighborLists lists;

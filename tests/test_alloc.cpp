@@ -34,7 +34,6 @@ TEST(Alloc, WarmedUpSingleQueriesAllocateNothing) {
     const PointBvh points(pts, po);
     const MeshBvh meshes(mesh, mo);
     for (Traversal t : kSome) {
-      if (!applies(t, arity)) continue;
       TraversalStats stats;
       std::vector<Neighbor> out(64), found;
       found.reserve(points.size());

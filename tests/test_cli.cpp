@@ -285,8 +285,8 @@ TEST(Cli, ArityAndTrail2) {
     EXPECT_EQ(slurp(out), reference) << variant;
     EXPECT_EQ(slurp(kout), knn_reference) << variant;
   }
-  EXPECT_NE(run("raycast --mesh " + mesh + " --rays " + rays + " --arity 4 --traversal trail2 --out /dev/null"), 0);
-  EXPECT_NE(slurp(dir() / "log.txt").find("--arity 2 only"), std::string::npos) << slurp(dir() / "log.txt");
+  EXPECT_NE(run("raycast --mesh " + mesh + " --rays " + rays + " --traversal trail3 --out /dev/null"), 0);
+  EXPECT_NE(slurp(dir() / "log.txt").find("unknown traversal 'trail3'"), std::string::npos) << slurp(dir() / "log.txt");
   EXPECT_NE(run("closest --mesh " + mesh + " --queries " + qs + " --arity 3 --out /dev/null"), 0);
 }
 

@@ -85,7 +85,6 @@ TEST(Concurrency, ManyThreadsOnOneSharedIndexGiveTheSingleThreadedAnswers) {
     const PointBvh points(pts, po);
     const Answers reference = ask(mesh, points, rays, qs, Traversal::stack, nullptr);
     for (Traversal t : {Traversal::stack, Traversal::short3, Traversal::trail, Traversal::trail2}) {
-      if (!applies(t, arity)) continue;
       constexpr int kThreads = 8;
       std::vector<Answers> got(kThreads);
       std::vector<TraversalStats> stats(kThreads);

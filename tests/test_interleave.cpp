@@ -64,7 +64,6 @@ TEST(Interleave, PointBatchesEqualSingleQueries) {
       b.max_leaf_size = 8;  // deeper trees: more restarts and stack traffic
       const PointBvh bvh(pts, b);
       for (Traversal t : kAllTraversals) {
-        if (!applies(t, arity)) continue;
         // The single-query answers and counters, once per traversal.
         const std::size_t k = 10;
         const float r = 0.04f;
@@ -131,7 +130,6 @@ TEST(Interleave, MeshBatchesEqualSingleQueries) {
     b.arity = arity;
     const MeshBvh bvh(mesh, b);
     for (Traversal t : kAllTraversals) {
-      if (!applies(t, arity)) continue;
       std::vector<Hit> hit1;
       std::vector<std::uint8_t> any1;
       std::vector<ClosestPoint> cp1;
@@ -247,7 +245,8 @@ TEST(Interleave, NoLeafEnteredTwice) {
         check_no_leaf_twice<TrailPolicy<N, 0>>(tree, bvh, qs, g, label + " trail");
         check_no_leaf_twice<TrailPolicy<N, 1>>(tree, bvh, qs, g, label + " short1");
         check_no_leaf_twice<TrailPolicy<N, 3>>(tree, bvh, qs, g, label + " short3");
-        if constexpr (N == 2) check_no_leaf_twice<TwoBitTrail>(tree, bvh, qs, g, label + " trail2");
+        check_no_leaf_twice<PathTrail<N>>(tree, bvh, qs, g, label + " trail2");
+        check_no_leaf_twice<TrailPolicy<N, 3, std::uint32_t, true, true>>(tree, bvh, qs, g, label + " short3+path");
         return 0;
       });
     }

@@ -39,7 +39,6 @@ TEST(Photon, PictureIsBitIdenticalUnderEveryTraversalGroupSizeAndThreadCount) {
                                   Traversal::trail2};
   for (int arity : {2, 4, 8}) {
     for (Traversal t : traversals) {
-      if (!applies(t, arity)) continue;
       // Every batch call of the demo runs with `interleave` queries in flight per thread (0:
       // automatic, 1 for this small scene).
       for (auto [threads, interleave] : {std::pair{1, 0}, std::pair{2, 0}, std::pair{1, 5}, std::pair{2, 64}}) {
@@ -121,8 +120,8 @@ TEST(Photon, BadOptionsAreRejected) {
   EXPECT_THROW(o.validate(), InvalidInput);
   o = {};
   o.arity = 4;
-  o.traversal = Traversal::trail2;
-  EXPECT_THROW(o.validate(), InvalidInput);
+  o.traversal = Traversal::trail2;  // every traversal runs at every arity
+  EXPECT_NO_THROW(o.validate());
   EXPECT_THROW(photon::mesh_scene(TriangleMesh{}, Vec3(0, std::nanf(""), 0), 1.0f), InvalidInput);
   EXPECT_THROW(photon::mesh_scene(TriangleMesh{}, Vec3(0, 0, 0), -1.0f), InvalidInput);
 }

@@ -158,7 +158,6 @@ TEST(Knn, MaxRadiusIsInclusiveAndHonoured) {
     const PointBvh bvh(pts, test_util::with_arity(arity, PointBvh::default_build_options()));
     for (const Vec3& q : qs)
       for (Traversal t : kAllTraversals) {
-        if (!applies(t, arity)) continue;
         KnnOptions o;
         o.max_radius = 0.01f;
         o.traversal = t;
@@ -244,7 +243,6 @@ TEST(Radius, EveryPolicyMatchesBruteForce) {
       const PointBvh bvh(pts, test_util::with_arity(arity, PointBvh::default_build_options()));
       for (std::size_t i = 0; i < qs.size(); ++i)
         for (Traversal t : kAllTraversals) {
-          if (!applies(t, arity)) continue;
           RadiusOptions o;
           o.traversal = t;
           ASSERT_EQ(bvh.radius(qs[i], r, o), expected[i])
@@ -390,7 +388,6 @@ TEST(ClosestPoint, EveryPolicyMatchesBruteForce) {
       const ClosestPoint ref = brute_closest(m, qs[i]);
       for (const MeshBvh* bvh : by_arity)
         for (Traversal t : kAllTraversals) {
-          if (!applies(t, bvh->arity())) continue;
           ClosestPointOptions o;
           o.traversal = t;
           const ClosestPoint got = bvh->closest_point(qs[i], o);
@@ -638,17 +635,6 @@ TEST(Api, KnnAndRadiusIntoCallerMemoryEqualTheConvenienceForms) {
       ko.traversal = t;
       RadiusOptions ro;
       ro.traversal = t;
-      if (!applies(t, arity)) {
-        // Rejected before anything runs, batch or single.
-        std::vector<Neighbor> table(qs.size() * 5);
-        NeighborLists lists;
-        std::vector<Neighbor> one(5);
-        EXPECT_THROW(bvh.knn_batch(qs, 5, table, ko), InvalidInput) << what;
-        EXPECT_THROW(bvh.radius_batch(qs, r, lists, ro), InvalidInput) << what;
-        EXPECT_THROW(bvh.knn(qs[0], 5, one, ko), InvalidInput) << what;
-        EXPECT_THROW(bvh.radius(qs[0], r, one, ro), InvalidInput) << what;
-        continue;
-      }
       // kNN into a span: larger than needed, only the first n are written.
       for (std::size_t k : {1u, 7u, 40u}) {
         std::vector<Neighbor> out(k + 3, garbage);
@@ -814,14 +800,6 @@ TEST(Api, MeshBatchesIntoSpansEqualTheConvenienceForms) {
       std::vector<Hit> hit_out(rays.size());
       std::vector<std::uint8_t> occ_out(rays.size());
       std::vector<ClosestPoint> cp_out(qs.size());
-      if (!applies(t, arity)) {
-        EXPECT_THROW(bvh.intersect_batch(rays, hit_out, {.traversal = t}), InvalidInput) << what;
-        EXPECT_THROW(bvh.occluded_batch(rays, occ_out, {.traversal = t}), InvalidInput) << what;
-        ClosestPointOptions co;
-        co.traversal = t;
-        EXPECT_THROW(bvh.closest_point_batch(qs, cp_out, co), InvalidInput) << what;
-        continue;
-      }
       for (int threads : {1, 2}) {
         const std::string wt = what + " threads " + std::to_string(threads);
         TraversalStats batch_stats, single_stats;

@@ -184,7 +184,9 @@ TEST(RayCast, ShortenedRayFixIsNeeded) {
   EXPECT_EQ(h.prim, 0);
   EXPECT_FLOAT_EQ(h.t, 1.0f);
   EXPECT_EQ(with_fix.max_leaf_visits(), 1);
-  EXPECT_EQ(with_fix.s.restarts, 1u);
+  // The only survivor left behind (the far leaf) is culled by then: the query ends without the
+  // restart that would find the root finished.
+  EXPECT_EQ(with_fix.s.restarts, 0u);
 
   TrailPolicy<2, 0, std::uint32_t, /*FixShrunkBound=*/false> broken;
   RecordingStats without_fix;
@@ -244,7 +246,6 @@ TEST(RayCast, IntervalIsHonoured) {
   for (int arity : test_util::kArities) {
     const MeshBvh bvh(m, test_util::with_arity(arity));
     for (Traversal t : kAllTraversals) {
-      if (!applies(t, arity)) continue;
       const RayOptions ro{.traversal = t};
       const std::string what = "arity " + std::to_string(arity) + " " + to_string(t);
       EXPECT_TRUE(bvh.intersect(Ray(o, d, 0.0f, 2.0f), ro)) << what;  // tmax inclusive
@@ -276,7 +277,6 @@ TEST(RayCast, TiesGoToTheLowestPrimitiveIndex) {
       o.arity = arity;
       const MeshBvh bvh(m, o);
       for (Traversal t : kAllTraversals) {
-        if (!applies(t, arity)) continue;
         EXPECT_EQ(bvh.intersect(Ray({0, 0, 0}, {1, 0, 0}), {.traversal = t}).prim, 0)
             << "leaf " << leaf << " arity " << arity << " " << to_string(t);
       }
@@ -297,7 +297,6 @@ TEST(RayCast, EmptyMeshEveryRayMisses) {
     const MeshBvh bvh(TriangleMesh{}, test_util::with_arity(arity));
     EXPECT_TRUE(bvh.bvh().empty());
     for (Traversal t : kAllTraversals) {
-      if (!applies(t, arity)) continue;
       TraversalStats s;
       for (int i = 0; i < 10; ++i) {
         const Ray r(Vec3(rng.uniform(), rng.uniform(), rng.uniform()), random_dir(rng));

@@ -1,5 +1,5 @@
 // Wide trees (4 and 8 children) and the 2-bit trail: the SIMD node test against the scalar one,
-// collapsed trees, and the matrix {arity 2, 4, 8} x {stack, short 1, 3, 5, trail, trail2 (binary)}
+// collapsed trees, and the matrix {arity 2, 4, 8} x {stack, short 1, 3, 5, trail, trail2, short 1 and 3 with the recorded path}
 // x {closest hit, any hit, closest point, kNN, radius} against brute force, no leaf twice.
 #include <gtest/gtest.h>
 
@@ -139,7 +139,9 @@ void for_each_policy(F&& f) {
   f(TrailPolicy<A, 3>{}, "short3");
   f(TrailPolicy<A, 5>{}, "short5");
   f(TrailPolicy<A, 0>{}, "trail");
-  if constexpr (A == 2) f(TwoBitTrail{}, "trail2");
+  f(PathTrail<A>{}, "trail2");
+  f(TrailPolicy<A, 1, std::uint32_t, true, true>{}, "short1+path");
+  f(TrailPolicy<A, 3, std::uint32_t, true, true>{}, "short3+path");
 }
 
 template <int A>
@@ -337,8 +339,13 @@ TEST(Wide, TraversalOnTheDeepestTrees) {
       ASSERT_EQ(run(deep, TwoBitTrail{}, q, k), expect) << i;
       ASSERT_EQ(run(w4, TrailPolicy<4, 0>{}, q, k), expect) << i;
       ASSERT_EQ(run(w4, TrailPolicy<4, 2>{}, q, k), expect) << i;
+      ASSERT_EQ(run(w4, PathTrail<4>{}, q, k), expect) << i;
+      ASSERT_EQ(run(w4, TrailPolicy<4, 2, std::uint32_t, true, true>{}, q, k), expect) << i;
       ASSERT_EQ(run(w8, TrailPolicy<8, 0>{}, q, k), expect) << i;
       ASSERT_EQ(run(w8, TrailPolicy<8, 3>{}, q, k), expect) << i;
+      ASSERT_EQ(run(w8, PathTrail<8>{}, q, k), expect) << i;
+      ASSERT_EQ(run(w8, TrailPolicy<8, 3, std::uint32_t, true, true>{}, q, k), expect) << i;
+      ASSERT_EQ(run(deep, TrailPolicy<2, 3, std::uint32_t, true, true>{}, q, k), expect) << i;
     }
   }
 }
@@ -352,10 +359,6 @@ TEST(Wide, RuntimeArityAndTraversalSelection) {
     o.arity = arity;
     const MeshBvh bvh(m, o);
     for (Traversal t : kAllTraversals) {
-      if (!applies(t, arity)) {
-        EXPECT_THROW((void)bvh.intersect(rays[0], {.traversal = t}), InvalidInput);
-        continue;
-      }
       TraversalStats s;
       for (const Ray& r : rays)
         ASSERT_EQ(bvh.intersect(r, {.traversal = t, .stats = &s}).prim,
@@ -384,33 +387,68 @@ TEST(Wide, RuntimeArityAndTraversalSelection) {
   EXPECT_THROW((void)ref.intersect(rays[0], p4, none), InvalidInput);
 }
 
-TEST(Wide, TwoBitTrailSavesBoxTestsWithTheSameResults) {
+TEST(Wide, RecordedPathSavesBoxTestsWithTheSameResults) {
+  // trail2 (the stackless trail with the recorded path) against the 1-bit trail, at every arity:
+  // the same answers and leaves, fewer box tests, and (docs/TRAILS.md, "The recorded path") at
+  // least as many restarts: on the restart path it no longer sees that a sibling was culled
+  // since, which the 1-bit trail records at once.
   const auto pts = scene::points(scene::PointDistribution::clustered, 50000, 11);
-  auto po = PointBvh::default_build_options();
-  po.arity = 2;  // the 2-bit trail runs on binary trees only
-  const PointBvh bvh(pts, po);
   const auto qs = scene::points(scene::PointDistribution::uniform, 300, 12);
-  TraversalStats one, two;
-  for (const Vec3& q : qs) {
-    KnnOptions a, b;
-    a.traversal = Traversal::trail;
-    b.traversal = Traversal::trail2;
-    a.stats = &one;
-    b.stats = &two;
-    ASSERT_EQ(bvh.knn(q, 20, a), bvh.knn(q, 20, b));
-  }
-  EXPECT_LT(two.box_tests, one.box_tests);
-  EXPECT_EQ(two.leaves_visited, one.leaves_visited);
-  // It may restart more: on the restart path it no longer sees that a sibling was culled since,
-  // which the 1-bit trail records at once (docs/TRAILS.md, "Two bits per level").
-  EXPECT_GE(two.restarts, one.restarts);
   const TriangleMesh m = scene::demo_scene();
-  const MeshBvh mb(m, test_util::with_arity(2));
-  TraversalStats r1, r2;
-  for (const Ray& r : some_rays(m, 13, 500))
-    ASSERT_EQ(mb.intersect(r, {.traversal = Traversal::trail, .stats = &r1}).prim,
-              mb.intersect(r, {.traversal = Traversal::trail2, .stats = &r2}).prim);
-  EXPECT_LT(r2.box_tests, r1.box_tests);
-  std::printf("box tests, 2-bit / 1-bit trail: kNN %.3f, rays %.3f\n", double(two.box_tests) / double(one.box_tests),
-              double(r2.box_tests) / double(r1.box_tests));
+  const auto rays = some_rays(m, 13, 500);
+  for (int arity : test_util::kArities) {
+    auto po = PointBvh::default_build_options();
+    po.arity = arity;
+    const PointBvh bvh(pts, po);
+    TraversalStats one, two;
+    for (const Vec3& q : qs) {
+      KnnOptions a, b;
+      a.traversal = Traversal::trail;
+      b.traversal = Traversal::trail2;
+      a.stats = &one;
+      b.stats = &two;
+      ASSERT_EQ(bvh.knn(q, 20, a), bvh.knn(q, 20, b)) << arity;
+    }
+    EXPECT_LT(two.box_tests, one.box_tests) << arity;
+    EXPECT_EQ(two.leaves_visited, one.leaves_visited) << arity;
+    EXPECT_GE(two.restarts, one.restarts) << arity;
+    const MeshBvh mb(m, test_util::with_arity(arity));
+    TraversalStats r1, r2;
+    for (const Ray& r : rays)
+      ASSERT_EQ(mb.intersect(r, {.traversal = Traversal::trail, .stats = &r1}).prim,
+                mb.intersect(r, {.traversal = Traversal::trail2, .stats = &r2}).prim)
+          << arity;
+    EXPECT_LT(r2.box_tests, r1.box_tests) << arity;
+    std::printf("arity %d: box tests, recorded path / 1-bit trail: kNN %.3f, rays %.3f\n", arity,
+                double(two.box_tests) / double(one.box_tests), double(r2.box_tests) / double(r1.box_tests));
+  }
+}
+
+TEST(Wide, ShortStackWithTheRecordedPathRefillsOnRestarts) {
+  // A short stack with the recorded path steers its restarts only above the levels it refills:
+  // the same answers and leaves as without it, fewer box tests.
+  const auto pts = scene::points(scene::PointDistribution::clustered, 50000, 14);
+  const auto qs = scene::points(scene::PointDistribution::uniform, 300, 15);
+  auto run = [&]<int A, class P>(const PointBvh& bvh, P policy, TraversalStats& s, const Vec3& q) {
+    std::vector<Neighbor> out(20);
+    Stats obs;
+    out.resize(bvh.knn(q, 20, out, {}, policy, obs));
+    s += obs.s;
+    return out;
+  };
+  auto check = [&]<int A>() {
+    auto po = PointBvh::default_build_options();
+    po.arity = A;
+    const PointBvh bvh(pts, po);
+    TraversalStats plain, path;
+    for (const Vec3& q : qs)
+      ASSERT_EQ((run.template operator()<A>(bvh, TrailPolicy<A, 3>{}, plain, q)),
+                (run.template operator()<A>(bvh, TrailPolicy<A, 3, std::uint32_t, true, true>{}, path, q)))
+          << A;
+    EXPECT_EQ(path.leaves_visited, plain.leaves_visited) << A;
+    EXPECT_LT(path.box_tests, plain.box_tests) << A;
+  };
+  check.template operator()<2>();
+  check.template operator()<4>();
+  check.template operator()<8>();
 }

@@ -85,7 +85,6 @@ Table ray_overvisit(const Options& o, const std::vector<MeshScene>& scenes) {
         tb::TraversalStats full;
         bvh.intersect_batch(*rays, hits, {.traversal = tb::Traversal::stack, .stats = &full, .threads = o.threads});
         for (tb::Traversal tr : kRayTraversals) {
-          if (!tb::applies(tr, arity)) continue;
           progress(fmt::format("{}: {} rays, arity {}, {}", s.name, kind, arity, tb::to_string(tr)));
           tb::TraversalStats st;
           bvh.intersect_batch(*rays, hits, {.traversal = tr, .stats = &st, .threads = o.threads});
@@ -151,7 +150,6 @@ Table point_overvisit(const Options& o, const std::vector<MeshScene>& scenes, co
       fo.threads = o.threads;
       bvh.closest_point_batch(qs, out, fo);
       for (tb::Traversal tr : kPointTraversals) {
-        if (!tb::applies(tr, arity)) continue;
         progress(fmt::format("{}: closest point, arity {}, {}", s.name, arity, tb::to_string(tr)));
         tb::TraversalStats st;
         tb::ClosestPointOptions co;
@@ -181,7 +179,6 @@ Table point_overvisit(const Options& o, const std::vector<MeshScene>& scenes, co
         fo.threads = o.threads;
         bvh.knn_batch(qs, k, table, fo);
         for (tb::Traversal tr : kPointTraversals) {
-          if (!tb::applies(tr, arity)) continue;
           progress(fmt::format("{}: kNN k={}, arity {}, {}", set.name, k, arity, tb::to_string(tr)));
           tb::TraversalStats st;
           tb::KnnOptions ko;

@@ -122,7 +122,6 @@ void Options::validate() const {
                        std::to_string(interleave) + ")");
   if (arity != 2 && arity != 4 && arity != 8)
     throw InvalidInput("arity must be 2, 4 or 8 (got " + std::to_string(arity) + ")");
-  if (!applies(traversal, arity)) throw InvalidInput("traversal trail2 (the 2-bit trail) applies to arity 2 only");
   if (!(exposure > 0.0f) || !std::isfinite(exposure)) throw InvalidInput("exposure must be a positive number");
 }
 

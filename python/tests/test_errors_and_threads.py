@@ -40,8 +40,8 @@ def test_bad_points_and_queries(index):
         index.query(np.zeros(3), interleave=65)
     with pytest.raises(ValueError, match="last dimension|\\(\\.\\.\\., 3\\)"):
         index.query(np.zeros((4, 2)))
-    with pytest.raises(ValueError, match="binary"):
-        index.query(np.zeros(3), traversal="trail2")  # the index is 4-wide
+    with pytest.raises(ValueError, match="unknown traversal"):
+        index.query(np.zeros(3), traversal="trail3")
 
 
 def test_empty_index_and_empty_queries():

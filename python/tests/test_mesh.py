@@ -117,8 +117,6 @@ def test_rays_match_brute_force(arity):
     tmax = np.where(np.arange(400) % 2 == 0, np.inf, 0.5 * np.nan_to_num(best, posinf=1.0))
     want = np.isfinite(best) & (best <= tmax)
     for tr in trailbvh.TRAVERSALS:
-        if tr == "trail2" and arity != 2:
-            continue
         np.testing.assert_array_equal(index.occluded(o, d, tmax=tmax, traversal=tr, workers=2), want)
         t2, f2, _, _ = index.intersect(o, d, traversal=tr, workers=-1)
         np.testing.assert_array_equal(t2, t)

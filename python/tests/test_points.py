@@ -94,10 +94,6 @@ def test_every_traversal_arity_leaf_size_and_thread_count_agree(queries, arity):
     for leaf in (1, 5, 16):
         index = trailbvh.PointIndex(pts, arity=arity, leaf_size=leaf)
         for t in trailbvh.TRAVERSALS:
-            if t == "trail2" and arity != 2:
-                with pytest.raises(ValueError, match="binary"):
-                    index.query(queries, k=7, traversal=t)
-                continue
             for workers, interleave in ((1, 0), (2, 0), (-1, 16), (1, 64)):
                 d, i = index.query(queries, k=7, traversal=t, workers=workers, interleave=interleave)
                 np.testing.assert_array_equal(d, ref_d)

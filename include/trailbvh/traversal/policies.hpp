@@ -2,6 +2,7 @@
 /// @file
 /// Traversal policies: the full stack (the baseline), and the restart trail with a short stack of
 /// StackSize entries (StackSize = 0: stackless, exactly Laine's algorithm).
+#include <algorithm>
 #include <array>
 #include <bit>
 #include <cstdint>
@@ -72,7 +73,8 @@ class FullStackPolicy {
 /// At an entered inner node with m sorted survivors, let c be the node's trail field:
 ///  - at the pop level, c counts the finished children: enter survivor c if c < m; otherwise the
 ///    bound shrank and culled the rest, so the node is finished (the paper's fix for shortened
-///    rays; FixShrunkBound = false removes it, for the test that shows it is needed);
+///    rays; FixShrunkBound = false removes it and the early end below, for the test that shows
+///    the fix is needed);
 ///  - elsewhere the trail steers: survivor c, or the last survivor when c is "last" (on a fresh
 ///    level c is 0, so this is the nearest child);
 ///  - entering the last survivor sets the field to "last"; the survivors after the one entered
@@ -80,16 +82,18 @@ class FullStackPolicy {
 /// When a subtree is finished the trail advances; if the stack's top entry is at the new pop level
 /// it is the next sibling: a culled one ends its node (set "last", advance again), otherwise it is
 /// entered. An empty stack means a restart from the root: the stack only ever holds the top of
-/// what a full stack would hold, so when the next sibling is not on top, nothing is.
+/// what a full stack would hold, so when the next sibling is not on top, nothing is. Unless every
+/// survivor the stack could not keep (`lost`: the least key of those) is culled by now: then
+/// nothing is left to find and the query ends without the restart.
 ///
-/// TwoBit (binary, stackless: the paper's "two bits per level"): a second register records, per
-/// level, the slot (0 or 1) of the child the path went through. On a restart the levels above the
-/// pop level follow it without testing any box — the child we are inside is never culled — and
-/// only the pop level and below are tested as usual.
-template <int Arity, int StackSize, class NodeId = std::uint32_t, bool FixShrunkBound = true, bool TwoBit = false>
+/// RecordPath (the paper's "two bits per level", generalised to short stacks and every arity): a
+/// second register, `path`, laid out like the trail, holds per level the slot of the child the path
+/// went through (1 bit for a binary tree, 2 for 4 children, 3 for 8), written whenever a node is
+/// entered, from a descent or from the short stack. On a restart the levels above the pop level
+/// follow it without testing any box (the child we are inside is never culled: it is unfinished)
+/// and only the pop level and below are tested as usual.
+template <int Arity, int StackSize, class NodeId = std::uint32_t, bool FixShrunkBound = true, bool RecordPath = false>
 class TrailPolicy {
-  static_assert(!TwoBit || (Arity == 2 && StackSize == 0), "the 2-bit trail is for stackless binary traversal");
-
  public:
   using Code = TrailCode<kTrailBits<Arity>>;                           ///< the trail arithmetic for this arity
   using Word = typename Code::Word;                                    ///< the trail register type
@@ -98,7 +102,8 @@ class TrailPolicy {
   static constexpr int kStackSize = StackSize;                         ///< short-stack entries (0: stackless)
   /// Bytes of traversal state a query keeps: the registers, the short stack and its size.
   static constexpr std::size_t state_bytes() {
-    return (TwoBit ? 4 : 3) * sizeof(Word) + StackSize * sizeof(Entry) + (StackSize ? sizeof(std::uint32_t) : 0);
+    return (RecordPath ? 4 : 3) * sizeof(Word) + sizeof(float) + StackSize * sizeof(Entry) +
+           (StackSize ? 2 * sizeof(std::uint32_t) : 0);
   }
 
   /// Starts a query at `root`: an empty trail and stack.
@@ -108,16 +113,17 @@ class TrailPolicy {
     path_ = 0;
     level_ = Code::root_level();
     pop_ = Code::kSentinel;  // no pop level yet: nothing is steered, no node is at it
+    lost_ = std::numeric_limits<float>::infinity();
     if constexpr (StackSize > 0) size_ = 0;
   }
 
-  /// 2-bit trail only (SteeringPolicy): on the restart path (above the pop level) the recorded
+  /// RecordPath only (SteeringPolicy): on the restart path (above the pop level) the recorded
   /// slot; else -1.
-  int steer() requires TwoBit {
+  int steer() requires RecordPath {
     const Word cl = Code::child_level(level_);
-    if (cl > pop_) {
+    if (cl > pop_ && (cl > refill_ || Code::field(trail_, cl) == Code::kLast)) {
       level_ = cl;
-      return (path_ & cl) ? 1 : 0;
+      return static_cast<int>(Code::field(path_, cl));
     }
     return -1;
   }
@@ -139,10 +145,15 @@ class TrailPolicy {
     }
     if (pick < 0) return kNone;
     if (pick == m - 1) Code::set_last(trail_, cl);
-    if constexpr (TwoBit) path_ = (path_ & ~cl) | (ch.slot[pick] ? cl : Word{0});
+    if constexpr (RecordPath) record(cl, ch.slot[pick]);
+    // Pushing the m - 1 - pick survivors after `pick`, farthest first, would leave only the
+    // nearest StackSize of them on top: push just those; the others are lost (dropped at once).
+    const int farthest = std::min(m - 1, pick + StackSize);
+    for (int i = farthest + 1; i < m && i < Arity; ++i) lose(ch.key[i]);
     if constexpr (StackSize > 0) {
-      const auto bit = static_cast<std::uint32_t>(std::countr_zero(cl));
-      for (int i = m - 1; i > pick; --i) push(Entry{ch.id[i], ch.key[i], bit, i == m - 1}, obs);
+      const auto bit = static_cast<std::uint8_t>(std::countr_zero(cl));
+      for (int i = farthest; i > pick; --i)
+        push(Entry{ch.id[i], ch.key[i], bit, static_cast<std::uint8_t>(ch.slot[i]), i == m - 1}, obs);
     } else {
       (void)obs;
     }
@@ -159,13 +170,14 @@ class TrailPolicy {
       if (!Code::advance(trail_, lvl)) return false;
       pop_ = lvl;
       if constexpr (StackSize > 0) {
-        if (size_ > 0 && top().level() == lvl) {
+        const auto bit = static_cast<std::uint8_t>(std::countr_zero(lvl));
+        if (size_ > 0 && top().level_bit == bit) {
           const Entry e = top();
           drop_top();
           obs.pop();
           if (culled(e.key, bound)) {
             // Culling removes a suffix of the ordering: the siblings pushed with it go too.
-            while (size_ > 0 && top().level() == lvl) {
+            while (size_ > 0 && top().level_bit == bit) {
               drop_top();
               obs.pop();
             }
@@ -173,11 +185,29 @@ class TrailPolicy {
             continue;
           }
           if (e.last) Code::set_last(trail_, lvl);
+          if constexpr (RecordPath) record(lvl, e.slot);
           level_ = lvl;
           node = e.node;
           return true;
         }
         size_ = 0;  // never anything here: the short stack holds the top of the full stack
+      }
+      // Every unfinished subtree is now one that was lost: when the bound culls them all, a
+      // restart would only find that out. Else restart; without RecordPath the restart's descents
+      // push or lose every unfinished sibling again, so the record starts afresh.
+      if (FixShrunkBound && culled(lost_, bound)) return false;
+      if constexpr (!RecordPath) lost_ = std::numeric_limits<float>::infinity();
+      if constexpr (RecordPath && StackSize > 1) {
+        // The restart refills the short stack: of the levels above the pop level whose node has
+        // unfinished children, the deepest StackSize - 1 are tested (and their pending children
+        // pushed) as on the first descent; the levels above those are steered. The pop level
+        // below fills the remaining entry.
+        Word pending = Code::pending_levels(trail_) & ~((pop_ << 1) - 1);
+        refill_ = 0;
+        for (int i = 0; i < StackSize - 1 && pending; ++i) {
+          refill_ = pending & -pending;
+          pending &= pending - 1;
+        }
       }
       level_ = Code::root_level();
       node = root_;
@@ -193,39 +223,54 @@ class TrailPolicy {
   struct Entry {
     NodeId node;
     float key;
-    std::uint32_t level_bit;  // the level, as the index of its bit
-    bool last;                // the last (farthest) pushed sibling: entering it sets the field to "last"
-    [[nodiscard]] Word level() const { return Word{1} << level_bit; }
+    std::uint8_t level_bit;  // the level, as the index of its bit
+    std::uint8_t slot;       // its slot in its parent (RecordPath)
+    bool last;               // the last (farthest) survivor: entering it sets the field to "last"
   };
 
+  // A survivor left for a restart to find: the least key of those is kept.
+  void lose(float key) { lost_ = std::min(lost_, key); }
+
+  // Writes `slot` into the path's field at `level`.
+  void record(Word level, int slot) { path_ = (path_ & ~(level * Code::kLast)) | (level * static_cast<Word>(slot)); }
+
+  // The short stack is a ring of StackSize entries: `top_` is the newest, and a push onto a full
+  // ring overwrites the oldest, which a restart recovers later. Nothing is ever shifted.
   template <class O>
   void push(const Entry& e, O& obs) {
     if constexpr (StackSize > 0) {
-      if (size_ == StackSize) {
-        // Full: drop the oldest (bottom) entry; a restart recovers it later.
-        for (std::uint32_t i = 1; i < StackSize; ++i) short_[i - 1] = short_[i];
-        --size_;
-      }
-      short_[size_++] = e;
+      top_ = top_ + 1 == StackSize ? 0 : top_ + 1;
+      if (size_ == StackSize) lose(short_[top_].key);  // overwrites the oldest entry
+      short_[top_] = e;
+      if (size_ < StackSize) ++size_;
       obs.push(size_);
     }
   }
-  const Entry& top() const { return short_[size_ - 1]; }
-  void drop_top() { --size_; }
+  const Entry& top() const { return short_[top_]; }
+  void drop_top() {
+    top_ = top_ == 0 ? StackSize - 1 : top_ - 1;
+    --size_;
+  }
 
   NodeId root_{};
   Word trail_ = 0, path_ = 0, level_ = 0, pop_ = 0;
   struct Empty {};
   [[no_unique_address]] std::conditional_t<(StackSize > 0), std::array<Entry, (StackSize > 0 ? StackSize : 1)>, Empty>
       short_{};
-  std::uint32_t size_ = 0;
+  std::uint32_t size_ = 0, top_ = 0;
+  float lost_ = 0;   // the least key of the survivors lost since the last restart (+inf: none)
+  Word refill_ = 0;  // RecordPath with a short stack: levels at or below it are tested on a restart
 };
 
 /// The stackless restart trail: Laine's algorithm.
 template <int Arity>
 using StacklessTrail = TrailPolicy<Arity, 0>;
-/// The stackless binary trail with two bits per level (restarts follow the recorded path).
-using TwoBitTrail = TrailPolicy<2, 0, std::uint32_t, true, true>;
+/// The stackless trail with the recorded path (restarts follow it without box tests); for a binary
+/// tree this is the paper's 2-bit trail.
+template <int Arity = 2>
+using PathTrail = TrailPolicy<Arity, 0, std::uint32_t, true, true>;
+/// The paper's 2-bit trail: the stackless binary trail with the recorded path.
+using TwoBitTrail = PathTrail<2>;
 /// The restart trail with a short stack of N entries.
 template <int Arity, int N>
 using ShortStackTrail = TrailPolicy<Arity, N>;

@@ -12,7 +12,8 @@
 namespace trailbvh {
 
 /// How a query walks the tree: a full stack, the restart trail with a short stack of 1 to 8
-/// entries, the stackless restart trail, or the stackless 2-bit trail (binary trees only).
+/// entries, the stackless restart trail, or the stackless trail with the recorded path (trail2:
+/// restarts walk down without box tests; on a binary tree this is the paper's 2-bit trail).
 enum class Traversal { stack, short1, short2, short3, short4, short5, short6, short7, short8, trail, trail2 };
 
 /// Every traversal.
@@ -25,8 +26,9 @@ inline constexpr std::array<Traversal, 11> kAllTraversals = {
 /// policy returns the same answer; the trails and short stacks keep far less state per query.
 inline constexpr Traversal kDefaultTraversal = Traversal::stack;
 
-/// Whether traversal t runs on a tree of the given arity (trail2 is for binary trees only).
-inline bool applies(Traversal t, int arity) { return t != Traversal::trail2 || arity == 2; }
+/// Whether traversal t runs on a tree of the given arity: since 1.3 every traversal runs at every
+/// arity (trail2 was binary only before).
+inline bool applies(Traversal, int arity) { return arity == 2 || arity == 4 || arity == 8; }
 
 /// "stack", "short1" ... "short8", "trail" or "trail2".
 inline std::string to_string(Traversal t) {
@@ -45,7 +47,7 @@ inline Traversal parse_traversal(std::string_view s) {
 
 /// Calls f(policy) with a policy object of the chosen kind (an lvalue, default-initialised: its
 /// stack is not zeroed, and is not copied — a full stack is up to 3.5 KB, and clearing or copying
-/// it per query cost more than a short query). trail2 on a wide tree throws InvalidInput.
+/// it per query cost more than a short query).
 template <int Arity, class F>
 decltype(auto) with_policy(Traversal t, F&& f) {
   auto run = [&]<class P>() -> decltype(auto) {
@@ -54,12 +56,7 @@ decltype(auto) with_policy(Traversal t, F&& f) {
   };
   switch (t) {
     case Traversal::trail2:
-      if constexpr (Arity == 2) {
-        return run.template operator()<TwoBitTrail>();
-      } else {
-        throw InvalidInput("traversal 'trail2' (the 2-bit trail) applies to binary trees only, not arity " +
-                           std::to_string(Arity));
-      }
+      return run.template operator()<PathTrail<Arity>>();
     case Traversal::stack:
       return run.template operator()<FullStackPolicy<Arity>>();
     case Traversal::short1:
@@ -85,7 +82,7 @@ decltype(auto) with_policy(Traversal t, F&& f) {
 }
 
 /// Bytes of traversal state a query keeps under traversal t on a tree of the given arity (2, 4
-/// or 8; anything else, or trail2 on a wide tree, throws InvalidInput).
+/// or 8; anything else throws InvalidInput).
 inline std::size_t traversal_state_bytes(Traversal t, int arity) {
   auto bytes = [](auto& p) { return std::remove_cvref_t<decltype(p)>::state_bytes(); };
   if (arity == 2) return with_policy<2>(t, bytes);

@@ -50,6 +50,20 @@ struct TrailCode {
   /// Sets the field of `trail` at `level` to "last".
   static constexpr void set_last(Word& trail, Word level) { trail |= level * kLast; }
 
+  /// Every level's bit (the lowest bit of its field), the sentinel excluded.
+  static constexpr Word kLevelBits = [] {
+    Word m = 0;
+    for (int d = 0; d < kLevels; ++d) m |= decision_level(d);
+    return m;
+  }();
+  /// The levels whose field is not "last": the node there has children left to finish.
+  static constexpr Word pending_levels(Word trail) {
+    Word f = ~trail;
+    if constexpr (Bits >= 2) f |= f >> 1;
+    if constexpr (Bits == 3) f |= ~trail >> 2;
+    return f & kLevelBits;
+  }
+
   /// The subtree entered at `level` is finished: advance the trail. Returns false when the carry
   /// reached the sentinel (traversal over); else sets `level` to the level of the field that was
   /// incremented — the level of the next node to visit.
