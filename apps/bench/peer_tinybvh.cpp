@@ -1,6 +1,7 @@
 // tinybvh (pinned copy in ../shared/peers/tinybvh): BVH8_CPU and BVH4_CPU, its AVX2 / SSE
 // layouts for single rays on the CPU, each converted from a BuildHQ (SBVH: spatial splits) tree,
-// the build PEERS.md measured fastest for rays; Intersect and IsOccluded. This file is compiled
+// faster for rays than its Build on Sponza and the dragon and about as fast elsewhere
+// (docs/RESULTS.md); Intersect and IsOccluded. This file is compiled
 // with -mavx2 -mfma (apps/CMakeLists.txt); speed.cpp runs it only on a CPU with both.
 #define TINYBVH_IMPLEMENTATION
 #include <fmt/format.h>

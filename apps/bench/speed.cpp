@@ -106,7 +106,13 @@ struct Speeds {
   double one = 0, all = 0, build = -1;
 };
 
-// Rows: every trailbvh configuration, then every peer with its ratio to the best trailbvh one.
+// The thread counts each speed is measured on: one, and o.threads unless that is one too.
+std::vector<int> thread_counts(const Options& o) {
+  return o.threads == 1 ? std::vector<int>{1} : std::vector<int>{1, o.threads};
+}
+
+// Rows: every trailbvh configuration, then every peer with its ratio to the best trailbvh one
+// (the all-threads columns empty when only one thread was measured).
 void speed_rows(Table& t, const std::string& data, const std::string& query, const std::vector<Speeds>& ours,
                 const std::vector<Speeds>& peers, const char* unit, double scale) {
   double best_one = 0, best_all = 0;
@@ -115,9 +121,10 @@ void speed_rows(Table& t, const std::string& data, const std::string& query, con
     best_all = std::max(best_all, s.all);
   }
   auto row = [&](const Speeds& s, bool peer) {
-    t.add({data, query, s.name, fmt_num(s.one / scale, 3) + " " + unit, fmt_num(s.all / scale, 3) + " " + unit,
-           s.build >= 0 ? fmt_num(s.build * 1000.0, 1) : "", peer ? fmt_num(best_one / s.one, 2) : "",
-           peer ? fmt_num(best_all / s.all, 2) : ""});
+    const bool all = s.all > 0;
+    t.add({data, query, s.name, fmt_num(s.one / scale, 3) + " " + unit,
+           all ? fmt_num(s.all / scale, 3) + " " + unit : "", s.build >= 0 ? fmt_num(s.build * 1000.0, 1) : "",
+           peer ? fmt_num(best_one / s.one, 2) : "", peer && all ? fmt_num(best_all / s.all, 2) : ""});
   };
   for (const auto& s : ours) row(s, false);
   for (const auto& s : peers) row(s, true);
@@ -148,7 +155,7 @@ Table ray_speed(const Options& o, const std::vector<MeshScene>& scenes, bool& mi
       }
       Speeds h{c.name(), 0, 0, build}, a{c.name(), 0, 0, -1};
       const RayOptions ro{.traversal = c.traversal};
-      for (int threads : {1, o.threads}) {
+      for (int threads : thread_counts(o)) {
         (threads == 1 ? h.one : h.all) =
             throughput(o, rays.size(), threads, [&](std::size_t i) { (void)bvh->intersect(rays[i], ro); });
         (threads == 1 ? a.one : a.all) =
@@ -166,7 +173,7 @@ Table ray_speed(const Options& o, const std::vector<MeshScene>& scenes, bool& mi
       for (std::size_t i = 0; i < rays.size(); ++i) p->intersect(rays[i], prim[i], tt[i]);
       if (!hits_agree(s.name, p->name, reference, prim, tt, p->allowed_mismatch)) mismatch = true;
       Speeds h{p->name, 0, 0, build}, a{p->name, 0, 0, -1};
-      for (int threads : {1, o.threads}) {
+      for (int threads : thread_counts(o)) {
         (threads == 1 ? h.one : h.all) = throughput(o, rays.size(), threads, [&](std::size_t i) {
           std::int32_t prim;
           float tt;
@@ -186,7 +193,7 @@ Table ray_speed(const Options& o, const std::vector<MeshScene>& scenes, bool& mi
       "trailbvh's binned SAH (and collapse) on all threads; Embree on its own threads, robust (watertight, as "
       "earlier reports ran it; it builds no spatial splits then), at its defaults (MEDIUM) and at HIGH quality "
       "(spatial splits); the last two are not robust, and up to 0.1 % of their hits may differ on shared edges. "
-      "tinybvh: BVH8_CPU and BVH4_CPU converted from its BuildHQ (SBVH) tree, one thread; not watertight either "
+      "tinybvh: BVH8_CPU and BVH4_CPU converted from its BuildHQ (SBVH) tree; not watertight either "
       "(0.1 % allowed). "
       "Ratios above 1: trailbvh faster.",
       o.speed_width, o.speed_height);
@@ -222,7 +229,7 @@ Table closest_speed(const Options& o, const std::vector<MeshScene>& scenes, bool
         if (reference[k].empty())
           for (const auto& q : qs) reference[k].push_back(bvh->closest_point(q, co).distance_squared);
         Speeds sp{c.name(), 0, 0, build};
-        for (int threads : {1, o.threads})
+        for (int threads : thread_counts(o))
           (threads == 1 ? sp.one : sp.all) =
               throughput(o, qs.size(), threads, [&](std::size_t i) { (void)bvh->closest_point(qs[i], co); });
         ours[k].push_back(sp);
@@ -257,7 +264,7 @@ Table closest_speed(const Options& o, const std::vector<MeshScene>& scenes, bool
                                    100.0 * p->allowed_mismatch);
         if (!ok) mismatch = true;
         Speeds sp{p->name, 0, 0, build};
-        for (int threads : {1, o.threads})
+        for (int threads : thread_counts(o))
           (threads == 1 ? sp.one : sp.all) =
               throughput(o, qs.size(), threads, [&](std::size_t i) { (void)p->distance_squared(qs[i]); });
         theirs[k].push_back(sp);
@@ -305,7 +312,7 @@ Table point_speed(const Options& o, const std::vector<PointSet>& sets, bool& mis
         RadiusOptions ro;
         ro.traversal = c.traversal;
         // Results into reused per-thread buffers, as the peers' (no allocation per query).
-        for (int threads : {1, o.threads})
+        for (int threads : thread_counts(o))
           (threads == 1 ? sp.one : sp.all) = throughput(o, qs.size(), threads, [&](std::size_t i) {
             thread_local std::vector<Neighbor> out;
             if (q.k) {
@@ -341,7 +348,7 @@ Table point_speed(const Options& o, const std::vector<PointSet>& sets, bool& mis
           mismatch = true;
         }
         Speeds sp{p->name, 0, 0, peer_builds[pi]};
-        for (int threads : {1, o.threads})
+        for (int threads : thread_counts(o))
           (threads == 1 ? sp.one : sp.all) = throughput(o, qs.size(), threads, [&](std::size_t i) {
             thread_local std::vector<float> out;
             if (q.k)
