@@ -103,7 +103,7 @@ class TrailPolicy {
   /// Bytes of traversal state a query keeps: the registers, the short stack and its size.
   static constexpr std::size_t state_bytes() {
     return (RecordPath ? 4 : 3) * sizeof(Word) + sizeof(float) + StackSize * sizeof(Entry) +
-           (StackSize ? 2 * sizeof(std::uint32_t) : 0);
+           (StackSize ? sizeof(std::uint32_t) : 0);
   }
 
   /// Starts a query at `root`: an empty trail and stack.
@@ -151,7 +151,7 @@ class TrailPolicy {
     const int farthest = std::min(m - 1, pick + StackSize);
     for (int i = farthest + 1; i < m && i < Arity; ++i) lose(ch.key[i]);
     if constexpr (StackSize > 0) {
-      const auto bit = static_cast<std::uint8_t>(std::countr_zero(cl));
+      const auto bit = static_cast<std::uint32_t>(std::countr_zero(cl));
       for (int i = farthest; i > pick; --i)
         push(Entry{ch.id[i], ch.key[i], bit, static_cast<std::uint8_t>(ch.slot[i]), i == m - 1}, obs);
     } else {
@@ -170,7 +170,7 @@ class TrailPolicy {
       if (!Code::advance(trail_, lvl)) return false;
       pop_ = lvl;
       if constexpr (StackSize > 0) {
-        const auto bit = static_cast<std::uint8_t>(std::countr_zero(lvl));
+        const auto bit = static_cast<std::uint32_t>(std::countr_zero(lvl));
         if (size_ > 0 && top().level_bit == bit) {
           const Entry e = top();
           drop_top();
@@ -223,9 +223,9 @@ class TrailPolicy {
   struct Entry {
     NodeId node;
     float key;
-    std::uint8_t level_bit;  // the level, as the index of its bit
-    std::uint8_t slot;       // its slot in its parent (RecordPath)
-    bool last;               // the last (farthest) survivor: entering it sets the field to "last"
+    std::uint32_t level_bit;  // the level, as the index of its bit
+    std::uint8_t slot;        // its slot in its parent (RecordPath)
+    bool last;                // the last (farthest) survivor: entering it sets the field to "last"
   };
 
   // A survivor left for a restart to find: the least key of those is kept.
@@ -234,30 +234,29 @@ class TrailPolicy {
   // Writes `slot` into the path's field at `level`.
   void record(Word level, int slot) { path_ = (path_ & ~(level * Code::kLast)) | (level * static_cast<Word>(slot)); }
 
-  // The short stack is a ring of StackSize entries: `top_` is the newest, and a push onto a full
-  // ring overwrites the oldest, which a restart recovers later. Nothing is ever shifted.
+  // The short stack holds the newest StackSize entries, oldest first: a push onto a full stack
+  // drops the oldest (bottom) entry, which a restart recovers later.
   template <class O>
   void push(const Entry& e, O& obs) {
     if constexpr (StackSize > 0) {
-      top_ = top_ + 1 == StackSize ? 0 : top_ + 1;
-      if (size_ == StackSize) lose(short_[top_].key);  // overwrites the oldest entry
-      short_[top_] = e;
-      if (size_ < StackSize) ++size_;
+      if (size_ == StackSize) {
+        lose(short_[0].key);
+        for (std::uint32_t i = 1; i < StackSize; ++i) short_[i - 1] = short_[i];
+        --size_;
+      }
+      short_[size_++] = e;
       obs.push(size_);
     }
   }
-  const Entry& top() const { return short_[top_]; }
-  void drop_top() {
-    top_ = top_ == 0 ? StackSize - 1 : top_ - 1;
-    --size_;
-  }
+  const Entry& top() const { return short_[size_ - 1]; }
+  void drop_top() { --size_; }
 
   NodeId root_{};
   Word trail_ = 0, path_ = 0, level_ = 0, pop_ = 0;
   struct Empty {};
   [[no_unique_address]] std::conditional_t<(StackSize > 0), std::array<Entry, (StackSize > 0 ? StackSize : 1)>, Empty>
       short_{};
-  std::uint32_t size_ = 0, top_ = 0;
+  std::uint32_t size_ = 0;
   float lost_ = 0;   // the least key of the survivors lost since the last restart (+inf: none)
   Word refill_ = 0;  // RecordPath with a short stack: levels at or below it are tested on a restart
 };
