@@ -34,14 +34,10 @@ struct Common {
     o.threads = threads;
     return o;
   }
-  // The traversal (every one runs at every arity).
-  [[nodiscard]] tb::Traversal checked_traversal(const tb::BuildOptions&) const {
-    return tb::parse_traversal(traversal);
-  }
   // The run options of a query (every options struct has these four fields).
   template <class Options>
-  [[nodiscard]] Options run_options(const tb::BuildOptions& b, tb::TraversalStats& stats, Options o = {}) const {
-    o.traversal = checked_traversal(b);
+  [[nodiscard]] Options run_options(tb::TraversalStats& stats, Options o = {}) const {
+    o.traversal = tb::parse_traversal(traversal);
     o.stats = stats_json.empty() ? nullptr : &stats;
     o.threads = threads;
     o.interleave = interleave;
@@ -78,7 +74,7 @@ void write_stats(const Common& c, const tb::TraversalStats& stats, double build_
 int run_raycast(const std::string& mesh_path, const std::string& rays_path, const std::string& out, const Common& c) {
   const tb::BuildOptions bo = c.build_options(tb::MeshBvh::default_build_options());
   tb::TraversalStats stats;
-  const auto o = c.run_options<tb::RayOptions>(bo, stats);
+  const auto o = c.run_options<tb::RayOptions>(stats);
   const tb::TriangleMesh mesh = load_nonempty_mesh(mesh_path);
   const auto rays = tb::app::read_rays_csv(rays_path);
   tb::app::Timer build_timer;
@@ -124,8 +120,8 @@ int run_point_query(const PointArgs& a, const Common& c, const char* what, std::
                     const tb::KnnOptions& knn_options, float r, const tb::RadiusOptions& radius_options) {
   const tb::BuildOptions bo = c.build_options(tb::PointBvh::default_build_options());
   tb::TraversalStats stats;
-  const auto ko = c.run_options<tb::KnnOptions>(bo, stats, knn_options);
-  const auto ro = c.run_options<tb::RadiusOptions>(bo, stats, radius_options);
+  const auto ko = c.run_options<tb::KnnOptions>(stats, knn_options);
+  const auto ro = c.run_options<tb::RadiusOptions>(stats, radius_options);
   const auto points = tb::app::read_points(a.points, a.drop_non_finite);
   if (points.empty()) throw tb::IoError("point file '" + a.points + "' holds no points");
   const auto queries = tb::app::read_points(a.queries, a.drop_non_finite);
@@ -155,7 +151,7 @@ int run_point_query(const PointArgs& a, const Common& c, const char* what, std::
 int run_closest(const std::string& mesh_path, const PointArgs& a, double max_distance, const Common& c) {
   const tb::BuildOptions bo = c.build_options(tb::MeshBvh::default_build_options());
   tb::TraversalStats stats;
-  tb::ClosestPointOptions o = c.run_options<tb::ClosestPointOptions>(bo, stats);
+  tb::ClosestPointOptions o = c.run_options<tb::ClosestPointOptions>(stats);
   o.max_distance = max_distance;
   const tb::TriangleMesh mesh = load_nonempty_mesh(mesh_path);
   const auto queries = tb::app::read_points(a.queries, a.drop_non_finite);
@@ -186,7 +182,7 @@ int run_closest(const std::string& mesh_path, const PointArgs& a, double max_dis
 int run_render(const std::string& mesh_path, int width, int height, const std::string& out, const Common& c) {
   if (width <= 0 || height <= 0) throw tb::InvalidInput("--width and --height must be positive");
   const tb::BuildOptions bo = c.build_options(tb::MeshBvh::default_build_options());
-  const tb::Traversal traversal = c.checked_traversal(bo);
+  const tb::Traversal traversal = tb::parse_traversal(c.traversal);
   const tb::TriangleMesh mesh = mesh_path.empty() ? tb::scene::demo_scene() : tb::io::load_mesh(mesh_path);
   tb::app::Timer build_timer;
   const tb::MeshBvh bvh(mesh, bo);
@@ -210,7 +206,7 @@ int run_render(const std::string& mesh_path, int width, int height, const std::s
     rays.push_back(camera.ray(static_cast<int>(p % static_cast<std::size_t>(width)),
                               static_cast<int>(p / static_cast<std::size_t>(width))));
   tb::TraversalStats stats;
-  const auto ro = c.run_options<tb::RayOptions>(bo, stats);
+  const auto ro = c.run_options<tb::RayOptions>(stats);
   tb::app::Timer query_timer;
   std::vector<tb::Hit> hits(pixels);
   bvh.intersect_batch(rays, hits, ro);

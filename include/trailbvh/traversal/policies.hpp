@@ -100,9 +100,10 @@ class TrailPolicy {
   static constexpr NodeId kNone = std::numeric_limits<NodeId>::max();  ///< "no node": descend() found none
   static constexpr int kArity = Arity;                                 ///< the branching factor it is written for
   static constexpr int kStackSize = StackSize;                         ///< short-stack entries (0: stackless)
-  /// Bytes of traversal state a query keeps: the registers, the short stack and its size.
+  /// Bytes of traversal state a query keeps: the registers (the path and, with a short stack, the
+  /// refill level only under RecordPath), the least lost key, the short stack and its size.
   static constexpr std::size_t state_bytes() {
-    return (RecordPath ? 4 : 3) * sizeof(Word) + sizeof(float) + StackSize * sizeof(Entry) +
+    return (RecordPath ? (StackSize > 1 ? 5 : 4) : 3) * sizeof(Word) + sizeof(float) + StackSize * sizeof(Entry) +
            (StackSize ? sizeof(std::uint32_t) : 0);
   }
 
