@@ -2,6 +2,8 @@
 // trail's invariants, the shortened-ray case, and bad input.
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <limits>
 #include <map>
 
 #include "trailbvh/error.hpp"
@@ -236,6 +238,44 @@ TEST(RayCast, WatertightThroughSharedEdgesAndVertices) {
   }
   EXPECT_GT(tried, 1000);
   EXPECT_EQ(misses, 0);
+}
+
+TEST(RayCast, HitDistanceIsThePlanesRoundedOnce) {
+  // Large triangles seen from close by (the vertices hundreds of units from the hit, t about 1 to
+  // 20: Conference's floor and table tops). The paper's float t cancelled to 1e-5 short here, below
+  // the entry of the triangle's own box, and the BVH culled the box of a nearer hit. The hit's t
+  // must be the plane's t (long double) within one float rounding, and never below its own box's
+  // entry by more than widen_bound() allows.
+  Rng rng(31);
+  int hits = 0;
+  for (int trial = 0; trial < 20000; ++trial) {
+    const Vec3 centre(rng.uniform(-600, 600), rng.uniform(-600, 600), rng.uniform(-600, 600));
+    Vec3 v[3];
+    for (Vec3& x : v) x = centre + Vec3(rng.uniform(-500, 500), rng.uniform(-500, 500), rng.uniform(-500, 500));
+    if (trial % 2 == 0)
+      for (Vec3& x : v) x.z() = centre.z();  // axis-aligned, as floors are: a flat box
+    const float a = rng.uniform(), b = rng.uniform() * (1 - a);
+    const Vec3 target = (1 - a - b) * v[0] + a * v[1] + b * v[2];
+    const Vec3 origin = target + rng.uniform(1, 20) * Vec3(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1));
+    const Vec3 dir = target - origin;
+    if (dir.isZero()) continue;
+    const RayData r(Ray(origin, dir));
+    const auto h = intersect_triangle(r, v[0], v[1], v[2], std::numeric_limits<float>::infinity());
+    if (!h) continue;
+    ++hits;
+    using L = long double;
+    const L ux = L(v[1].x()) - v[0].x(), uy = L(v[1].y()) - v[0].y(), uz = L(v[1].z()) - v[0].z();
+    const L wx = L(v[2].x()) - v[0].x(), wy = L(v[2].y()) - v[0].y(), wz = L(v[2].z()) - v[0].z();
+    const L nx = uy * wz - uz * wy, ny = uz * wx - ux * wz, nz = ux * wy - uy * wx;
+    const L exact =
+        ((L(v[0].x()) - origin.x()) * nx + (L(v[0].y()) - origin.y()) * ny + (L(v[0].z()) - origin.z()) * nz) /
+        (L(dir.x()) * nx + L(dir.y()) * ny + L(dir.z()) * nz);
+    ASSERT_LE(std::fabs(static_cast<L>(h->t) - exact), exact * 0x1p-23L) << "trial " << trial << " t " << h->t;
+    Box own;
+    for (const Vec3& x : v) own.extend(x);
+    ASSERT_LE(ray_box_entry(r, own.min, own.max), widen_bound(h->t)) << "trial " << trial;
+  }
+  EXPECT_GT(hits, 15000);
 }
 
 TEST(RayCast, IntervalIsHonoured) {

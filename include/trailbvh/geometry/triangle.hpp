@@ -46,11 +46,23 @@ inline std::optional<TriangleHit> intersect_triangle(const RayData& r, const Vec
   if ((e0 < 0.0f || e1 < 0.0f || e2 < 0.0f) && (e0 > 0.0f || e1 > 0.0f || e2 > 0.0f)) return std::nullopt;
   const float det = e0 + e1 + e2;
   if (det == 0.0f) return std::nullopt;
-  const float az = r.sz * a[r.kz], bz = r.sz * b[r.kz], cz = r.sz * c[r.kz];
-  const float tscaled = e0 * az + e1 * bz + e2 * cz;
-  const float inv_det = 1.0f / det;
-  const float t = tscaled * inv_det;
+  // t from the triangle's plane, in double. The paper's t, sum(e_i z_i) / det in float, cancels
+  // badly when the vertices are far from the hit compared with t: on Conference it came out
+  // 1.3e-5 (relative) short of the plane, below the entry of the triangle's own box by more than
+  // widen_bound() allows, so a box holding a nearer hit was culled (and the trail's invariant that
+  // the box holding the current best is never culled did not hold). In double the error is far
+  // below float's rounding, so a hit's t is its plane's t rounded once.
+  const double ux = double(v1.x()) - double(v0.x()), uy = double(v1.y()) - double(v0.y()),
+               uz = double(v1.z()) - double(v0.z());
+  const double wx = double(v2.x()) - double(v0.x()), wy = double(v2.y()) - double(v0.y()),
+               wz = double(v2.z()) - double(v0.z());
+  const double nx = uy * wz - uz * wy, ny = uz * wx - ux * wz, nz = ux * wy - uy * wx;
+  const double num = (double(v0.x()) - double(r.origin.x())) * nx + (double(v0.y()) - double(r.origin.y())) * ny +
+                     (double(v0.z()) - double(r.origin.z())) * nz;
+  const double den = double(r.direction.x()) * nx + double(r.direction.y()) * ny + double(r.direction.z()) * nz;
+  const auto t = static_cast<float>(num / den);
   if (!(t >= r.tmin && t <= tmax)) return std::nullopt;
+  const float inv_det = 1.0f / det;
   return TriangleHit{t, e1 * inv_det, e2 * inv_det};
 }
 
