@@ -1,5 +1,5 @@
 cmake_minimum_required(VERSION 3.25)
-project(trailbvh VERSION 1.3.0 LANGUAGES CXX
+project(trailbvh VERSION 1.4.0 LANGUAGES CXX
         DESCRIPTION "BVH spatial queries with stackless restart-trail traversal")
 
 set(CMAKE_CXX_STANDARD 20)
@@ -68,6 +68,7 @@ endif()
 add_library(trailbvh
   src/build.cpp
   src/collapse.cpp
+  src/quantize.cpp
   src/mesh.cpp
   src/interleave.cpp
   src/points.cpp

@@ -26,11 +26,13 @@ struct Common {
   int arity = 0;  // 0: the index's default (8 for meshes, 4 for points)
   int threads = 0;
   int interleave = 0;  // 0: automatic
+  bool quantize = false;
   std::string stats_json;
 
-  // The build options: the index's defaults with --arity and --threads applied.
+  // The build options: the index's defaults with --arity, --quantize and --threads applied.
   [[nodiscard]] tb::BuildOptions build_options(tb::BuildOptions o) const {
     if (arity != 0) o.arity = arity;
+    o.quantize = quantize;
     o.threads = threads;
     return o;
   }
@@ -49,6 +51,7 @@ void add_common(CLI::App* cmd, Common& c) {
   cmd->add_option("--traversal", c.traversal, "stack, short1 ... short8, trail or trail2")->capture_default_str();
   cmd->add_option("--arity", c.arity, "children per node: 2, 4 or 8 (default: 8 for meshes, 4 for points)")
       ->check(CLI::IsMember({2, 4, 8}));
+  cmd->add_flag("--quantize", c.quantize, "arity 4 or 8: child boxes as 8-bit planes (same answers, less memory)");
   cmd->add_option("--threads", c.threads, "worker threads (0: all cores)")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();

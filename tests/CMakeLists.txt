@@ -7,6 +7,7 @@ add_executable(trailbvh_tests
   test_raycast.cpp
   test_points.cpp
   test_wide.cpp
+  test_quantized.cpp
   test_concurrency.cpp
   test_interleave.cpp)
 target_link_libraries(trailbvh_tests PRIVATE trailbvh GTest::gtest_main trailbvh_warnings)

@@ -272,7 +272,8 @@ TEST(Cli, ArityAndTrail2) {
   const std::string pts = (dir() / "p.xyz").string(), qs = (dir() / "q.xyz").string();
   std::string reference, knn_reference;
   for (const std::string& variant : {std::string("--arity 2 --traversal trail2"), std::string("--arity 2"),
-                                     std::string("--arity 4 --traversal short3"), std::string("--arity 8")}) {
+                                     std::string("--arity 4 --traversal short3"), std::string("--arity 8"),
+                                     std::string("--arity 8 --quantize --traversal trail")}) {
     const fs::path out = dir() / "out.csv", kout = dir() / "k.csv";
     ASSERT_EQ(run("raycast --mesh " + mesh + " --rays " + rays + " " + variant + " --out " + out.string()), 0)
         << variant << ": " << slurp(dir() / "log.txt");
@@ -288,6 +289,8 @@ TEST(Cli, ArityAndTrail2) {
   EXPECT_NE(run("raycast --mesh " + mesh + " --rays " + rays + " --traversal trail3 --out /dev/null"), 0);
   EXPECT_NE(slurp(dir() / "log.txt").find("unknown traversal 'trail3'"), std::string::npos) << slurp(dir() / "log.txt");
   EXPECT_NE(run("closest --mesh " + mesh + " --queries " + qs + " --arity 3 --out /dev/null"), 0);
+  EXPECT_NE(run("knn --points " + pts + " --queries " + qs + " -k 5 --arity 2 --quantize --out /dev/null"), 0);
+  EXPECT_NE(slurp(dir() / "log.txt").find("quantize needs a wide tree"), std::string::npos) << slurp(dir() / "log.txt");
 }
 
 TEST(Cli, EmptyInputsAndNegativeThreadsAreErrors) {

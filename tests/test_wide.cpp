@@ -1,11 +1,12 @@
 // Wide trees (4 and 8 children) and the 2-bit trail: the SIMD node test against the scalar one,
-// collapsed trees, and the matrix {arity 2, 4, 8} x {stack, short 1, 3, 5, trail, trail2, short 1 and 3 with the recorded path}
+// collapsed trees, and the matrix {arity 2, 4, 8, quantised 4 and 8} x {stack, short 1, 3, 5, trail, trail2, short 1 and 3 with the recorded path}
 // x {closest hit, any hit, closest point, kNN, radius} against brute force, no leaf twice.
 #include <gtest/gtest.h>
 
 #include <functional>
 #include <map>
 
+#include "trailbvh/bvh/quantized_bvh.hpp"
 #include "trailbvh/bvh/wide_bvh.hpp"
 #include "trailbvh/error.hpp"
 #include "trailbvh/mesh_bvh.hpp"
@@ -145,11 +146,14 @@ void for_each_policy(F&& f) {
 }
 
 template <int A>
-void mesh_matrix(const TriangleMesh& m, const std::vector<Ray>& rays, const std::vector<Vec3>& queries) {
+void mesh_matrix(const TriangleMesh& m, const std::vector<Ray>& rays, const std::vector<Vec3>& queries,
+                 bool quantize = false) {
   BuildOptions o;
   o.arity = A;
+  o.quantize = quantize;
   const MeshBvh bvh(m, o);
   ASSERT_EQ(bvh.arity(), A);
+  ASSERT_EQ(bvh.trees().quantized(), quantize);
   std::vector<Hit> hits;
   std::vector<ClosestPoint> closest;
   for (const Ray& r : rays) hits.push_back(test_util::brute_force_hit(m, r));
@@ -301,6 +305,8 @@ TEST(Wide, MatrixOnMeshes) {
   mesh_matrix<2>(m, rays, qs);
   mesh_matrix<4>(m, rays, qs);
   mesh_matrix<8>(m, rays, qs);
+  mesh_matrix<4>(m, rays, qs, true);
+  mesh_matrix<8>(m, rays, qs, true);
 }
 
 TEST(Wide, MatrixOnPointSets) {
@@ -310,15 +316,21 @@ TEST(Wide, MatrixOnPointSets) {
     point_matrix<2>(pts, qs, 0.02f);
     point_matrix<4>(pts, qs, 0.02f);
     point_matrix<8>(pts, qs, 0.02f);
+    BuildOptions quantized = PointBvh::default_build_options();
+    quantized.quantize = true;
+    point_matrix<4>(pts, qs, 0.02f, quantized);
+    point_matrix<8>(pts, qs, 0.02f, quantized);
   }
 }
 
 TEST(Wide, TraversalOnTheDeepestTrees) {
-  // The 62-level chain, collapsed to 4 and 8 children (31 and 21 levels): kNN under the stackless
-  // trail and a short stack equals brute force, with no leaf twice.
+  // The 62-level chain, collapsed to 4 and 8 children (31 and 21 levels), and quantised: kNN under
+  // the stackless trail and a short stack equals brute force, with no leaf twice.
   const Bvh deep = chain_bvh();
   const auto w4 = collapse<4>(deep);
   const auto w8 = collapse<8>(deep);
+  const auto q4 = quantize(w4);
+  const auto q8 = quantize(w8);
   std::vector<Vec3> pts;  // leaf order = point order here
   for (std::uint32_t i = 0; i < deep.prim_index.size(); ++i) pts.push_back(chain_point(i));
   const float inf = std::numeric_limits<float>::infinity();
@@ -346,6 +358,10 @@ TEST(Wide, TraversalOnTheDeepestTrees) {
       ASSERT_EQ(run(w8, PathTrail<8>{}, q, k), expect) << i;
       ASSERT_EQ(run(w8, TrailPolicy<8, 3, std::uint32_t, true, true>{}, q, k), expect) << i;
       ASSERT_EQ(run(deep, TrailPolicy<2, 3, std::uint32_t, true, true>{}, q, k), expect) << i;
+      ASSERT_EQ(run(q4, TrailPolicy<4, 0>{}, q, k), expect) << i;
+      ASSERT_EQ(run(q4, PathTrail<4>{}, q, k), expect) << i;
+      ASSERT_EQ(run(q8, TrailPolicy<8, 3>{}, q, k), expect) << i;
+      ASSERT_EQ(run(q8, PathTrail<8>{}, q, k), expect) << i;
     }
   }
 }

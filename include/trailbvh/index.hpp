@@ -2,6 +2,8 @@
 /// @file
 /// What MeshBvh and PointBvh share: the trees of one index and the choice of tree for a policy.
 #include "trailbvh/bvh/build.hpp"
+#include <utility>
+
 #include "trailbvh/bvh/trees.hpp"
 
 namespace trailbvh {
@@ -21,11 +23,11 @@ class IndexTrees {
 
  protected:
   IndexTrees() = default;
-  /// The tree of arity Arity: the binary one always, a wide one when it was built (else
-  /// InvalidInput).
-  template <int Arity>
-  [[nodiscard]] const auto& tree_for() const {
-    return trees_.template get<Arity>();
+  /// f(tree) for the tree of arity Arity: the binary one always, the wide one (quantised or not)
+  /// when it was built (else InvalidInput).
+  template <int Arity, class F>
+  decltype(auto) with_tree(F&& f) const {
+    return trees_.template visit_arity<Arity>(std::forward<F>(f));
   }
   Trees trees_;  ///< built by the derived index
 };

@@ -46,8 +46,7 @@ class MeshBvh : public IndexTrees {
     return trees_.memory_bytes() + tris_.capacity() * sizeof(LeafTriangle);
   }
 
-  /// The closest hit in [ray.tmin, ray.tmax]; `prim = -1` for a miss. trail2 on a wide tree throws
-  /// InvalidInput.
+  /// The closest hit in [ray.tmin, ray.tmax]; `prim = -1` for a miss.
   [[nodiscard]] Hit intersect(const Ray& ray, const RayOptions& options = {}) const;
   /// Whether anything is hit in [ray.tmin, ray.tmax].
   [[nodiscard]] bool occluded(const Ray& ray, const RayOptions& options = {}) const;
@@ -77,12 +76,12 @@ class MeshBvh : public IndexTrees {
   /// on the tree of the policy's arity (InvalidInput when that tree was not built).
   template <class Policy, TraversalObserver Observer>
   [[nodiscard]] Hit intersect(const Ray& ray, Policy& policy, Observer& obs) const {
-    return intersect_on(tree_for<Policy::kArity>(), ray, policy, obs);
+    return with_tree<Policy::kArity>([&](const auto& tree) { return intersect_on(tree, ray, policy, obs); });
   }
   /// occluded() with your own policy and observer.
   template <class Policy, TraversalObserver Observer>
   [[nodiscard]] bool occluded(const Ray& ray, Policy& policy, Observer& obs) const {
-    return occluded_on(tree_for<Policy::kArity>(), ray, policy, obs);
+    return with_tree<Policy::kArity>([&](const auto& tree) { return occluded_on(tree, ray, policy, obs); });
   }
   /// closest_point() with your own policy and observer; options.max_distance applies, its run
   /// fields (traversal, stats, threads) do not.
@@ -90,7 +89,7 @@ class MeshBvh : public IndexTrees {
   [[nodiscard]] ClosestPoint closest_point(const Vec3& q, const ClosestPointOptions& options, Policy& policy,
                                            Observer& obs) const {
     check_closest_point(q, options);
-    return closest_point_on(tree_for<Policy::kArity>(), q, options, policy, obs);
+    return with_tree<Policy::kArity>([&](const auto& tree) { return closest_point_on(tree, q, options, policy, obs); });
   }
 
   /// Triangles in leaf order (what visitors read); bvh().prim_index maps them to mesh triangles.

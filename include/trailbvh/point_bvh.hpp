@@ -110,7 +110,7 @@ class PointBvh : public IndexTrees {
   std::size_t knn(const Vec3& q, std::size_t k, std::span<Neighbor> out, const KnnOptions& options, Policy& policy,
                   Observer& obs) const {
     check_knn(q, k, out.size(), options);
-    return knn_on(tree_for<Policy::kArity>(), q, k, out, options, policy, obs);
+    return with_tree<Policy::kArity>([&](const auto& tree) { return knn_on(tree, q, k, out, options, policy, obs); });
   }
   /// radius() with your own policy and observer; options.max_count applies.
   template <class Policy, TraversalObserver Observer>
@@ -118,7 +118,7 @@ class PointBvh : public IndexTrees {
               Observer& obs) const {
     check_radius(q, r);
     out.clear();
-    radius_on(tree_for<Policy::kArity>(), q, r, out, options, policy, obs);
+    with_tree<Policy::kArity>([&](const auto& tree) { return radius_on(tree, q, r, out, options, policy, obs); });
   }
 
  private:

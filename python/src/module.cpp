@@ -88,8 +88,9 @@ Options run_options(const std::string& traversal, int threads, int interleave, t
   return o;
 }
 
-tb::BuildOptions build_options(tb::BuildOptions b, int arity, int leaf_size, int threads, bool points) {
+tb::BuildOptions build_options(tb::BuildOptions b, int arity, int leaf_size, int threads, bool quantize, bool points) {
   b.arity = arity;
+  b.quantize = quantize;
   if (leaf_size > 0) {
     b.max_leaf_size = leaf_size;
     // Points: the SAH never splits a node that fits a leaf (full leaves, PointBvh's default).
@@ -103,15 +104,17 @@ tb::BuildOptions build_options(tb::BuildOptions b, int arity, int leaf_size, int
 
 class PointIndex {
  public:
-  PointIndex(const Points& points, int arity, int leaf_size, int threads) {
+  PointIndex(const Points& points, int arity, int leaf_size, int threads, bool quantize) {
     const std::span<const tb::Vec3> p = as_points(points);
-    const tb::BuildOptions b = build_options(tb::PointBvh::default_build_options(), arity, leaf_size, threads, true);
+    const tb::BuildOptions b =
+        build_options(tb::PointBvh::default_build_options(), arity, leaf_size, threads, quantize, true);
     nb::gil_scoped_release release;
     index_ = std::make_unique<tb::PointBvh>(p, b);
   }
 
   [[nodiscard]] std::size_t size() const { return index_->size(); }
   [[nodiscard]] int arity() const { return index_->arity(); }
+  [[nodiscard]] bool quantized() const { return index_->trees().quantized(); }
   [[nodiscard]] std::size_t memory_bytes() const { return index_->memory_bytes(); }
 
   // (d2 (Q, k) float32, index (Q, k) int64, stats or None): a Q x k table, missing = (inf, n).
@@ -246,7 +249,8 @@ class PointIndex {
 
 class MeshIndex {
  public:
-  MeshIndex(const Points& vertices, const In<std::int64_t, -1, 3>& faces, int arity, int leaf_size, int threads) {
+  MeshIndex(const Points& vertices, const In<std::int64_t, -1, 3>& faces, int arity, int leaf_size, int threads,
+            bool quantize) {
     tb::TriangleMesh mesh;
     const std::span<const tb::Vec3> v = as_points(vertices);
     mesh.vertices.assign(v.begin(), v.end());
@@ -260,13 +264,15 @@ class MeshIndex {
                                  " but there are " + std::to_string(mesh.vertices.size()) + " vertices");
         mesh.triangles[t][c] = static_cast<std::uint32_t>(x);
       }
-    const tb::BuildOptions b = build_options(tb::MeshBvh::default_build_options(), arity, leaf_size, threads, false);
+    const tb::BuildOptions b =
+        build_options(tb::MeshBvh::default_build_options(), arity, leaf_size, threads, quantize, false);
     nb::gil_scoped_release release;
     index_ = std::make_unique<tb::MeshBvh>(mesh, b);
   }
 
   [[nodiscard]] std::size_t size() const { return index_->size(); }
   [[nodiscard]] int arity() const { return index_->arity(); }
+  [[nodiscard]] bool quantized() const { return index_->trees().quantized(); }
   [[nodiscard]] std::size_t memory_bytes() const { return index_->memory_bytes(); }
 
   // (points (Q, 3) float32, d2 (Q) float64, face (Q) int64, uv (Q, 2) float32, stats or None).
@@ -427,19 +433,21 @@ NB_MODULE(_trailbvh, m) {
   });
   m.attr("max_interleave") = tb::kMaxInterleave;
   nb::class_<PointIndex>(m, "PointIndex")
-      .def(nb::init<const Points&, int, int, int>(), nb::arg("points"), nb::arg("arity"), nb::arg("leaf_size"),
-           nb::arg("threads"))
+      .def(nb::init<const Points&, int, int, int, bool>(), nb::arg("points"), nb::arg("arity"), nb::arg("leaf_size"),
+           nb::arg("threads"), nb::arg("quantize"))
       .def_prop_ro("size", &PointIndex::size)
       .def_prop_ro("arity", &PointIndex::arity)
+      .def_prop_ro("quantized", &PointIndex::quantized)
       .def_prop_ro("memory_bytes", &PointIndex::memory_bytes)
       .def("knn", &PointIndex::knn)
       .def("radius", &PointIndex::radius)
       .def("radius_lists", &PointIndex::radius_lists);
   nb::class_<MeshIndex>(m, "MeshIndex")
-      .def(nb::init<const Points&, const In<std::int64_t, -1, 3>&, int, int, int>(), nb::arg("vertices"),
-           nb::arg("faces"), nb::arg("arity"), nb::arg("leaf_size"), nb::arg("threads"))
+      .def(nb::init<const Points&, const In<std::int64_t, -1, 3>&, int, int, int, bool>(), nb::arg("vertices"),
+           nb::arg("faces"), nb::arg("arity"), nb::arg("leaf_size"), nb::arg("threads"), nb::arg("quantize"))
       .def_prop_ro("size", &MeshIndex::size)
       .def_prop_ro("arity", &MeshIndex::arity)
+      .def_prop_ro("quantized", &MeshIndex::quantized)
       .def_prop_ro("memory_bytes", &MeshIndex::memory_bytes)
       .def("closest_point", &MeshIndex::closest_point)
       .def("intersect", &MeshIndex::intersect)

@@ -139,3 +139,23 @@ def test_mesh_stats_and_errors():
         index.intersect(np.zeros((2, 3)), np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 0.0]]))
     with pytest.raises(ValueError):
         index.closest_point(np.array([[np.inf, 0, 0]]))
+
+
+@pytest.mark.parametrize("arity", [4, 8])
+def test_quantized_mesh_gives_the_same_answers(arity):
+    v, f = mesh(6)
+    plain = trailbvh.MeshIndex(v, f, arity=arity)
+    quant = trailbvh.MeshIndex(v, f, arity=arity, quantize=True)
+    assert quant.quantized and not plain.quantized
+    assert quant.memory_bytes < plain.memory_bytes
+    rng = np.random.default_rng(8)
+    o = rng.random((500, 3)) * 1.4 - 0.2
+    d = rng.standard_normal((500, 3))
+    q = rng.random((500, 3)) * 1.4 - 0.2
+    for tr in trailbvh.TRAVERSALS:
+        for got, want in zip(quant.intersect(o, d, traversal=tr), plain.intersect(o, d, traversal=tr)):
+            np.testing.assert_array_equal(got, want)
+        for got, want in zip(quant.closest_point(q, traversal=tr), plain.closest_point(q, traversal=tr)):
+            np.testing.assert_array_equal(got, want)
+    with pytest.raises(ValueError, match="quantize"):
+        trailbvh.MeshIndex(v, f, arity=2, quantize=True)

@@ -155,3 +155,19 @@ def test_stats_and_read_only_input(queries):
     assert index.last_stats["restarts"] > 0
     np.testing.assert_array_equal(pts, before)
     assert index.n == 2000 and index.size == 2000 and index.m == 3 and index.memory_bytes > 2000 * 12
+
+
+@pytest.mark.parametrize("arity", [4, 8])
+def test_quantized_index_gives_the_same_answers(points, queries, arity):
+    # The unquantised index is held to scipy above; the quantised one must answer exactly as it.
+    plain, quant = trailbvh.PointIndex(points, arity=arity), trailbvh.PointIndex(points, arity=arity, quantize=True)
+    assert quant.quantized and not plain.quantized
+    assert quant.memory_bytes < plain.memory_bytes
+    for tr in trailbvh.TRAVERSALS:
+        for got, want in zip(quant.query(queries, k=6, traversal=tr), plain.query(queries, k=6, traversal=tr)):
+            np.testing.assert_array_equal(got, want)
+        got = quant.query_ball_point(queries, 0.05, traversal=tr)
+        want = plain.query_ball_point(queries, 0.05, traversal=tr)
+        assert all(g == w for g, w in zip(got, want))
+    with pytest.raises(ValueError, match="quantize"):
+        trailbvh.PointIndex(points, arity=2, quantize=True)

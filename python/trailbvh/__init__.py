@@ -21,7 +21,7 @@ import numpy as np
 from . import _trailbvh
 
 __all__ = ["PointIndex", "MeshIndex", "load_mesh", "load_points", "TRAVERSALS", "__version__"]
-__version__ = "1.3.0"
+__version__ = "1.4.0"
 
 #: The traversal policies every query accepts; every one gives the same answers.
 TRAVERSALS = ("stack",) + tuple(f"short{i}" for i in range(1, 9)) + ("trail", "trail2")
@@ -88,11 +88,16 @@ class PointIndex:
         Points per leaf (default 16, leaves filled).
     workers : int
         Threads for the build (-1: every core).
+    quantize : bool
+        Arity 4 or 8 only: store child boxes as 8-bit planes (a 4-wide node in one cache line);
+        the same answers in less memory, usually a little slower (default False).
 
     Attributes
     ----------
     n : int
         Number of points. ``m`` is 3.
+    quantized : bool
+        Whether the tree's child boxes are quantised (``quantize``).
     last_stats : dict or None
         Traversal counters of the last query made with ``stats=True``, and its ``seconds``.
     last_seconds : float or None
@@ -101,16 +106,19 @@ class PointIndex:
         time. The query's own wall time minus this is the binding's overhead.
     """
 
-    def __init__(self, points: ArrayLike, arity: int = 4, leaf_size: int = 16, workers: int = -1):
+    def __init__(
+        self, points: ArrayLike, arity: int = 4, leaf_size: int = 16, workers: int = -1, quantize: bool = False
+    ):
         data, lead = _points(points, "points")
         if len(lead) != 1:
             raise ValueError(f"points must have shape (n, 3) (got {np.shape(points)})")
         if arity not in (2, 4, 8):
             raise ValueError(f"arity must be 2, 4 or 8 (got {arity!r})")
-        self._core = _trailbvh.PointIndex(data, int(arity), int(leaf_size), _threads(workers))
+        self._core = _trailbvh.PointIndex(data, int(arity), int(leaf_size), _threads(workers), bool(quantize))
         self.n = int(data.shape[0])
         self.m = 3
         self.arity = int(arity)
+        self.quantized = bool(self._core.quantized)
         self.last_stats: Optional[dict] = None
         self.last_seconds: Optional[float] = None
 
@@ -315,15 +323,23 @@ class MeshIndex:
         Triangles per leaf at most (default 4).
     workers : int
         Threads for the build (-1: every core).
+    quantize : bool
+        As for ``PointIndex`` (default False).
 
     Attributes
     ----------
-    last_stats, last_seconds :
+    quantized, last_stats, last_seconds :
         As for ``PointIndex``.
     """
 
     def __init__(
-        self, vertices: ArrayLike, faces: ArrayLike, arity: int = 8, leaf_size: int = 4, workers: int = -1
+        self,
+        vertices: ArrayLike,
+        faces: ArrayLike,
+        arity: int = 8,
+        leaf_size: int = 4,
+        workers: int = -1,
+        quantize: bool = False,
     ):
         v, lead = _points(vertices, "vertices")
         if len(lead) != 1:
@@ -334,8 +350,9 @@ class MeshIndex:
         if arity not in (2, 4, 8):
             raise ValueError(f"arity must be 2, 4 or 8 (got {arity!r})")
         f = np.ascontiguousarray(f, dtype=np.int64)
-        self._core = _trailbvh.MeshIndex(v, f, int(arity), int(leaf_size), _threads(workers))
+        self._core = _trailbvh.MeshIndex(v, f, int(arity), int(leaf_size), _threads(workers), bool(quantize))
         self.arity = int(arity)
+        self.quantized = bool(self._core.quantized)
         self.last_stats: Optional[dict] = None
         self.last_seconds: Optional[float] = None
 

@@ -7,11 +7,15 @@ import numpy.typing as npt
 max_interleave: int
 
 class PointIndex:
-    def __init__(self, points: npt.NDArray[np.float32], arity: int, leaf_size: int, threads: int) -> None: ...
+    def __init__(
+        self, points: npt.NDArray[np.float32], arity: int, leaf_size: int, threads: int, quantize: bool
+    ) -> None: ...
     @property
     def size(self) -> int: ...
     @property
     def arity(self) -> int: ...
+    @property
+    def quantized(self) -> bool: ...
     @property
     def memory_bytes(self) -> int: ...
     def knn(
@@ -51,12 +55,20 @@ class PointIndex:
 
 class MeshIndex:
     def __init__(
-        self, vertices: npt.NDArray[np.float32], faces: npt.NDArray[np.int64], arity: int, leaf_size: int, threads: int
+        self,
+        vertices: npt.NDArray[np.float32],
+        faces: npt.NDArray[np.int64],
+        arity: int,
+        leaf_size: int,
+        threads: int,
+        quantize: bool,
     ) -> None: ...
     @property
     def size(self) -> int: ...
     @property
     def arity(self) -> int: ...
+    @property
+    def quantized(self) -> bool: ...
     @property
     def memory_bytes(self) -> int: ...
     def closest_point(

@@ -18,6 +18,10 @@ struct BuildOptions {
   /// Branching factor of the tree queries use: 2, or 4 / 8 (collapsed from the binary tree;
   /// used by MeshBvh and PointBvh, ignored by build_bvh itself).
   int arity = 2;
+  /// Arity 4 or 8 only: store the wide tree's child boxes as 8-bit planes relative to their node's
+  /// box, rounded outwards (QuantizedWideBvh): a 4-wide node in one cache line, an 8-wide node in
+  /// two. Same answers; the boxes are looser, so more nodes are visited, in less memory.
+  bool quantize = false;
 };
 
 /// The most primitives (triangles or points) one tree indexes: 2^31 - 1. Leaf positions and node

@@ -1,55 +1,89 @@
 #pragma once
 // The trees of one index: the binary SAH tree, and the 4- or 8-wide tree collapsed from it when
-// BuildOptions::arity asks for one. Both share one primitive order.
+// BuildOptions::arity asks for one (quantised when BuildOptions::quantize does). All share one
+// primitive order.
 #include <span>
 #include <string>
 
 #include "trailbvh/bvh/build.hpp"
+#include "trailbvh/bvh/quantized_bvh.hpp"
 #include "trailbvh/bvh/wide_bvh.hpp"
 #include "trailbvh/error.hpp"
 
 namespace trailbvh {
 
 /// The trees of one index: the binary SAH tree, and the 4- or 8-wide tree collapsed from it when
-/// BuildOptions::arity asks for one. Both share one primitive order.
+/// BuildOptions::arity asks for one, kept either as it is or quantised (BuildOptions::quantize).
+/// All share one primitive order.
 class Trees {
  public:
   Trees() = default;
-  /// Builds the binary tree (build_bvh) and, for arity 4 or 8, the wide tree collapsed from it.
-  /// Throws InvalidInput for an arity other than 2, 4 or 8, and whatever build_bvh throws.
-  Trees(std::span<const Box> bounds, std::span<const Vec3> centroids, const BuildOptions& o) : arity_(o.arity) {
+  /// Builds the binary tree (build_bvh) and, for arity 4 or 8, the wide tree collapsed from it,
+  /// quantised when o.quantize (the unquantised wide tree is then not kept). Throws InvalidInput
+  /// for an arity other than 2, 4 or 8, for quantize at arity 2, and whatever build_bvh throws.
+  Trees(std::span<const Box> bounds, std::span<const Vec3> centroids, const BuildOptions& o)
+      : arity_(o.arity), quantized_(o.quantize) {
     if (o.arity != 2 && o.arity != 4 && o.arity != 8)
       throw InvalidInput("arity must be 2, 4 or 8 (got " + std::to_string(o.arity) + ")");
+    if (o.quantize && o.arity == 2) throw InvalidInput("quantize needs a wide tree: arity 4 or 8 (got arity 2)");
     binary_ = build_bvh(bounds, centroids, o);
-    if (o.arity == 4) wide4_ = collapse<4>(binary_);
-    if (o.arity == 8) wide8_ = collapse<8>(binary_);
+    if (o.arity == 4) {
+      wide4_ = collapse<4>(binary_);
+      if (o.quantize) quant4_ = quantize(std::exchange(wide4_, {}));
+    }
+    if (o.arity == 8) {
+      wide8_ = collapse<8>(binary_);
+      if (o.quantize) quant8_ = quantize(std::exchange(wide8_, {}));
+    }
   }
 
   /// The arity queries use unless a policy type says otherwise.
   [[nodiscard]] int arity() const { return arity_; }
+  /// Whether the wide tree is quantised (BuildOptions::quantize).
+  [[nodiscard]] bool quantized() const { return quantized_; }
   /// The binary SAH tree, built for every arity.
   [[nodiscard]] const Bvh& binary() const { return binary_; }
-  /// The tree of arity N: the binary one always, a wide one when it was built.
+  /// The tree of arity N: the binary one always, an unquantised wide one when it was built (else
+  /// InvalidInput).
   template <int N>
   [[nodiscard]] const auto& get() const {
     if constexpr (N == 2) {
       return binary_;
     } else {
       static_assert(N == 4 || N == 8, "arity must be 2, 4 or 8");
-      if (arity_ != N)
-        throw InvalidInput("this index has no " + std::to_string(N) + "-wide tree (built with arity " +
-                           std::to_string(arity_) + ")");
+      check_wide(N, false);
       if constexpr (N == 4)
         return wide4_;
       else
         return wide8_;
     }
   }
+  /// The quantised tree of arity N (4 or 8) when it was built, else InvalidInput.
+  template <int N>
+  [[nodiscard]] const QuantizedWideBvh<N>& get_quantized() const {
+    static_assert(N == 4 || N == 8, "quantised trees are 4 or 8 wide");
+    check_wide(N, true);
+    if constexpr (N == 4)
+      return quant4_;
+    else
+      return quant8_;
+  }
+  /// f(tree) for the tree of arity N that was built: the binary one for N = 2, else the wide one,
+  /// quantised or not (InvalidInput when the index has no N-wide tree).
+  template <int N, class F>
+  decltype(auto) visit_arity(F&& f) const {
+    if constexpr (N == 2) {
+      return f(binary_);
+    } else {
+      if (quantized_) return f(get_quantized<N>());
+      return f(get<N>());
+    }
+  }
   /// f(tree) for the tree of the built arity.
   template <class F>
   decltype(auto) visit(F&& f) const {
-    if (arity_ == 4) return f(wide4_);
-    if (arity_ == 8) return f(wide8_);
+    if (arity_ == 4) return quantized_ ? f(quant4_) : f(wide4_);
+    if (arity_ == 8) return quantized_ ? f(quant8_) : f(wide8_);
     return f(binary_);
   }
 
@@ -58,14 +92,28 @@ class Trees {
   [[nodiscard]] std::size_t memory_bytes() const {
     return binary_.nodes.capacity() * sizeof(BvhNode) + binary_.prim_index.capacity() * sizeof(std::uint32_t) +
            wide4_.nodes.capacity() * sizeof(WideNode<4>) + wide4_.leaves.capacity() * sizeof(WideLeaf) +
-           wide8_.nodes.capacity() * sizeof(WideNode<8>) + wide8_.leaves.capacity() * sizeof(WideLeaf);
+           wide8_.nodes.capacity() * sizeof(WideNode<8>) + wide8_.leaves.capacity() * sizeof(WideLeaf) +
+           quant4_.nodes.capacity() * sizeof(QuantizedWideNode<4>) + quant4_.leaves.capacity() * sizeof(WideLeaf) +
+           quant8_.nodes.capacity() * sizeof(QuantizedWideNode<8>) + quant8_.leaves.capacity() * sizeof(WideLeaf);
   }
 
  private:
+  void check_wide(int n, bool quantized) const {
+    if (arity_ != n)
+      throw InvalidInput("this index has no " + std::to_string(n) + "-wide tree (built with arity " +
+                         std::to_string(arity_) + ")");
+    if (quantized_ != quantized)
+      throw InvalidInput(std::string("this index's ") + std::to_string(n) + "-wide tree is " +
+                         (quantized_ ? "quantised" : "not quantised"));
+  }
+
   int arity_ = 2;
+  bool quantized_ = false;
   Bvh binary_;
   WideBvh<4> wide4_;
   WideBvh<8> wide8_;
+  QuantizedWideBvh<4> quant4_;
+  QuantizedWideBvh<8> quant8_;
 };
 
 }  // namespace trailbvh

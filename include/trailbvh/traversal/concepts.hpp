@@ -37,7 +37,7 @@ struct Children {
 };
 
 /// A tree the engine walks: a root with a box, inner nodes with up to `arity` children (each with
-/// a box), leaves with a range of leaf positions. Bvh and WideBvh<N> provide it.
+/// a box), leaves with a range of leaf positions. Bvh, WideBvh<N> and QuantizedWideBvh<N> provide it.
 template <class T>
 concept TraversalTree = requires(const T& t, typename T::NodeId n, int slot) {
   { T::arity } -> std::convertible_to<int>;
@@ -57,6 +57,15 @@ template <class T>
 concept SoaNodeTree = TraversalTree<T> && requires(const T& t, typename T::NodeId n) {
   { t.node(n).lo[0][0] } -> std::convertible_to<float>;
   { t.node(n).hi[0][0] } -> std::convertible_to<float>;
+};
+
+/// Optional tree hook: inner nodes that store their children's boxes compressed (quantised), with
+/// `decode_boxes(n, lo, hi)` writing them out structure-of-arrays as floats, so a visitor with
+/// WideKeys tests them all at once. The decoded boxes must equal child_box() slot by slot.
+template <class T>
+concept DecodedSoaTree = TraversalTree<T> &&
+    requires(const T& t, typename T::NodeId n, float (&lo)[3][T::arity], float (&hi)[3][T::arity]) {
+  t.decode_boxes(n, lo, hi);
 };
 
 /// Optional tree hook for traverse_interleaved(): `prefetch(n)` asks the memory system for what

@@ -47,7 +47,8 @@ inline void add_child(Children<NodeId, Arity>& ch, NodeId id, float key, int slo
 
 /// The children of an inner node `id`, tested against the visitor and sorted (unless the visitor
 /// is unordered). A wide node is tested in one call when the tree stores its boxes
-/// structure-of-arrays and the visitor has WideKeys; otherwise each child box is keyed in turn.
+/// structure-of-arrays, or decodes them so (a quantised tree), and the visitor has WideKeys;
+/// otherwise each child box is keyed in turn.
 template <TraversalTree Tree, TraversalVisitor V>
 inline Children<typename Tree::NodeId, Tree::arity> sorted_children(const Tree& tree, typename Tree::NodeId id,
                                                                     const V& vis) {
@@ -57,6 +58,10 @@ inline Children<typename Tree::NodeId, Tree::arity> sorted_children(const Tree& 
   if constexpr (SoaNodeTree<Tree> && WideKeysVisitor<V, N>) {
     const auto& n = tree.node(id);
     vis.template keys<N>(n.lo, n.hi, keys);
+  } else if constexpr (DecodedSoaTree<Tree> && WideKeysVisitor<V, N>) {
+    alignas(32) float lo[3][N], hi[3][N];
+    tree.decode_boxes(id, lo, hi);
+    vis.template keys<N>(lo, hi, keys);
   } else {
     for (int i = 0; i < count; ++i) {
       const Box b = tree.child_box(id, i);
