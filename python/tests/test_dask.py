@@ -62,6 +62,19 @@ def test_knn_equals_one_machine(client, make, partitions):
     check_knn(index, local, q, 8, distance_upper_bound=0.02)
 
 
+def test_quantized_partitions_answer_as_one_machine(client):
+    pts = clustered_with_duplicates(20_000, 8)
+    index = tbd.PointIndex(da.from_array(pts, chunks=3_000), partitions=7, arity=8, quantize=True)
+    plain = tbd.PointIndex(da.from_array(pts, chunks=3_000), partitions=7, arity=8)
+    assert index.memory_bytes < plain.memory_bytes
+    local = trailbvh.PointIndex(pts)
+    q = np.concatenate([uniform(1000, 9), pts[::50]]).astype(np.float32)
+    for k in (1, 9):
+        check_knn(index, local, q, k)
+    with pytest.raises(ValueError, match="quantize"):
+        tbd.PointIndex(pts, partitions=2, arity=2, quantize=True)
+
+
 def test_k_larger_than_a_partition_and_than_all(client):
     pts = clustered_with_duplicates(2_000, 9)
     index = tbd.PointIndex(da.from_array(pts, chunks=500), partitions=16)

@@ -52,12 +52,14 @@ class _Partition:
     trailbvh index over them. Pickles as the points and indices; the index is rebuilt where it
     is unpickled (when Dask moves or spills a partition)."""
 
-    def __init__(self, points: np.ndarray, ids: np.ndarray, arity: int, leaf_size: int):
-        self.points, self.ids, self.arity, self.leaf_size = points, ids, arity, leaf_size
-        self.index = _LocalIndex(points, arity=arity, leaf_size=leaf_size, workers=1) if len(ids) else None
+    def __init__(self, points: np.ndarray, ids: np.ndarray, arity: int, leaf_size: int, quantize: bool = False):
+        self.points, self.ids, self.arity, self.leaf_size, self.quantize = points, ids, arity, leaf_size, quantize
+        self.index = (
+            _LocalIndex(points, arity=arity, leaf_size=leaf_size, workers=1, quantize=quantize) if len(ids) else None
+        )
 
     def __getstate__(self):
-        return self.points, self.ids, self.arity, self.leaf_size
+        return self.points, self.ids, self.arity, self.leaf_size, self.quantize
 
     def __setstate__(self, state):
         self.__init__(*state)
@@ -65,10 +67,10 @@ class _Partition:
     def nbytes(self) -> int:
         return self.points.nbytes + self.ids.nbytes + (self.index.memory_bytes if self.index else 0)
 
-    def summary(self) -> Tuple[int, np.ndarray]:
+    def summary(self) -> Tuple[int, np.ndarray, int]:
         if not len(self.ids):
-            return 0, np.full((2, 3), np.nan)
-        return len(self.ids), np.stack([self.points.min(0), self.points.max(0)]).astype(np.float64)
+            return 0, np.full((2, 3), np.nan), self.nbytes()
+        return len(self.ids), np.stack([self.points.min(0), self.points.max(0)]).astype(np.float64), self.nbytes()
 
 
 @sizeof.register(_Partition)
@@ -166,10 +168,10 @@ def _split(block: np.ndarray, start: int, cells: _Cells, parts: int) -> tuple:
     return tuple((b[order[bounds[p] : bounds[p + 1]]], ids[bounds[p] : bounds[p + 1]]) for p in range(parts))
 
 
-def _gather(arity: int, leaf_size: int, *pieces) -> _Partition:
+def _gather(arity: int, leaf_size: int, quantize: bool, *pieces) -> _Partition:
     pts = np.concatenate([p[0] for p in pieces]) if pieces else np.zeros((0, 3), np.float32)
     ids = np.concatenate([p[1] for p in pieces]) if pieces else np.zeros(0, np.int64)
-    return _Partition(np.ascontiguousarray(pts, dtype=np.float32), ids, arity, leaf_size)
+    return _Partition(np.ascontiguousarray(pts, dtype=np.float32), ids, arity, leaf_size, quantize)
 
 
 def _summary(part: _Partition):
@@ -361,8 +363,9 @@ class PointIndex:
         workers' threads.
     client : distributed.Client, optional
         Default: the current client (``distributed.get_client()``).
-    arity, leaf_size :
-        As for ``trailbvh.PointIndex``.
+    arity, leaf_size, quantize :
+        As for ``trailbvh.PointIndex`` (``quantize=True``: each partition's tree in about half the
+        memory, same answers).
     sample : int
         Rows drawn (chunk by chunk) to place the split planes.
 
@@ -375,6 +378,8 @@ class PointIndex:
         Points in each partition.
     boxes : ndarray (partitions, 2, 3)
         Each partition's bounding box (NaN when empty).
+    memory_bytes : int
+        Bytes the partitions hold on the workers: their points, global indices and indexes.
     """
 
     def __init__(
@@ -385,6 +390,7 @@ class PointIndex:
         arity: int = 4,
         leaf_size: int = 16,
         sample: int = _SAMPLE,
+        quantize: bool = False,
     ):
         from distributed import get_client, wait
 
@@ -397,6 +403,8 @@ class PointIndex:
             raise ValueError(f"arity must be 2, 4 or 8 (got {arity!r})")
         if not leaf_size >= 1:
             raise ValueError(f"leaf_size must be >= 1 (got {leaf_size!r})")
+        if quantize and arity == 2:
+            raise ValueError("quantize needs a wide tree: arity 4 or 8 (got arity 2)")
         self.partitions = P = int(partitions)
         pts = _as_dask_points(points, "points")
         self.n = int(pts.shape[0])
@@ -415,7 +423,9 @@ class PointIndex:
         split = [
             dask.delayed(_split, nout=P, pure=True)(b, int(starts[j]), cells, P) for j, b in enumerate(blocks)
         ]
-        parts = [dask.delayed(_gather, pure=True)(arity, leaf_size, *[s[p] for s in split]) for p in range(P)]
+        parts = [
+            dask.delayed(_gather, pure=True)(arity, leaf_size, quantize, *[s[p] for s in split]) for p in range(P)
+        ]
         self._parts = self.client.compute(parts)  # futures: the partitions stay on the workers
         # Where each partition lives: its tasks are pinned there, so that Dask never copies an
         # index to another worker to balance load (a copy costs its memory and a rebuild).
@@ -430,6 +440,7 @@ class PointIndex:
         )
         self.counts = np.array([s[0] for s in summary], dtype=np.int64)
         self.boxes = np.stack([s[1] for s in summary]) if summary else np.zeros((0, 2, 3))
+        self.memory_bytes = int(sum(s[2] for s in summary))
 
     def _on(self, p: int, f, routed, at: int, *args):
         """The task f(partition p, routed[at], *args), to run on the worker holding partition p.
