@@ -117,32 +117,39 @@ std::vector<Vec3> near_surface_queries(const TriangleMesh& m, std::size_t n, std
 
 std::vector<Vec3> far_queries(const TriangleMesh& m, std::size_t n, std::uint64_t seed) {
   const Box b = mesh_bounds(m);
-  const Vec3 lo = b.center() - 5.0f * b.extent();
+  const Vec3 lo = b.center() - 0.5f * kFarBoxScale * b.extent();
   Rng rng(seed);
   std::vector<Vec3> q(n);
   for (auto& p : q) {
     const float x = rng.uniform(), y = rng.uniform(), z = rng.uniform();
-    p = lo + 10.0f * b.extent().cwiseProduct(Vec3(x, y, z));
+    p = lo + kFarBoxScale * b.extent().cwiseProduct(Vec3(x, y, z));
   }
   return q;
 }
 
+bool agree_within(const std::string& what, const std::string& peer, const char* unit, std::size_t n, double allowed,
+                  const std::function<std::string(std::size_t)>& differs) {
+  std::size_t bad = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const std::string d = differs(i);
+    if (!d.empty() && bad++ < 5)
+      std::cerr << fmt::format("{} {} {} {}: {}\n", allowed > 0 ? "differs:" : "MISMATCH", what, unit, i, d);
+  }
+  const bool ok = static_cast<double>(bad) <= allowed * static_cast<double>(n);
+  if (bad)
+    std::cerr << fmt::format("{} {}: {} of {} {}s differ from {} (allowed: {:.3f} %)\n", ok ? "differs:" : "MISMATCH",
+                             what, bad, n, unit, peer, 100.0 * allowed);
+  return ok;
+}
+
 bool hits_agree(const std::string& scene, const std::string& peer, const std::vector<Hit>& ours,
                 const std::vector<std::int32_t>& prim, const std::vector<float>& t, double allowed) {
-  std::size_t bad = 0;
-  for (std::size_t i = 0; i < ours.size(); ++i) {
+  return agree_within(scene, peer, "ray", ours.size(), allowed, [&](std::size_t i) -> std::string {
     const bool same = (prim[i] < 0) == (ours[i].prim < 0) &&
                       (prim[i] < 0 || std::abs(t[i] - ours[i].t) <= 1e-4f * std::max(1.0f, ours[i].t));
-    if (!same && bad++ < 5)
-      std::cerr << fmt::format("{} {} ray {}: trailbvh prim {} t {} / {} prim {} t {}\n",
-                               allowed > 0 ? "differs:" : "MISMATCH", scene, i, ours[i].prim, ours[i].t, peer, prim[i],
-                               t[i]);
-  }
-  const bool ok = static_cast<double>(bad) <= allowed * static_cast<double>(ours.size());
-  if (bad)
-    std::cerr << fmt::format("{} {}: {} of {} rays differ from {} (allowed: {:.2f} %)\n", ok ? "differs:" : "MISMATCH",
-                             scene, bad, ours.size(), peer, 100.0 * allowed);
-  return ok;
+    if (same) return {};
+    return fmt::format("trailbvh prim {} t {} / {} prim {} t {}", ours[i].prim, ours[i].t, peer, prim[i], t[i]);
+  });
 }
 
 double median_seconds(int repeats, const std::function<void()>& f) {

@@ -57,12 +57,20 @@ std::vector<Ray> secondary_rays(const MeshScene& s, const std::vector<Ray>& prim
 /// box diagonal in a random direction.
 std::vector<Vec3> near_surface_queries(const TriangleMesh& m, std::size_t n, std::uint64_t seed);
 
-/// Query points uniform in a box 10x the mesh's bounding box, about the same centre (Mantis's own
+/// Query points uniform in a box kFarBoxScale (10) times the mesh's bounding box, about the same centre (Mantis's own
 /// benchmark: most of them far from the surface).
 std::vector<Vec3> far_queries(const TriangleMesh& m, std::size_t n, std::uint64_t seed);
+/// The far queries' box is the mesh's, scaled by this about its centre (Mantis's own benchmark).
+inline constexpr float kFarBoxScale = 10.0f;
 
 /// The mesh's bounding box (of all its vertices).
 Box mesh_bounds(const TriangleMesh& m);
+
+/// Whether a peer agrees with trailbvh on all of `n` answers, or on all but a fraction `allowed`
+/// of them: `differs(i)` describes answer i when the two differ (else empty). The first five
+/// differences and the count go to stderr, labelled `what` (scene, query set) and `unit`.
+bool agree_within(const std::string& what, const std::string& peer, const char* unit, std::size_t n, double allowed,
+                  const std::function<std::string(std::size_t)>& differs);
 
 /// Whether a peer's closest hits (prim, -1 for a miss, and t) agree with trailbvh's: every ray,
 /// or all but a fraction `allowed` of them (a peer without a watertight triangle test may hit or

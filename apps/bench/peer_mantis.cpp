@@ -42,10 +42,10 @@ std::unique_ptr<ClosestPointPeer> make_mantis() {
       faces.push_back(g);
     }
     // Its Voronoi cells are clipped to a cube of twice this half-width about the origin: enough for
-    // queries in a box 10x the mesh's (far_queries).
+    // queries in the far queries' box (kFarBoxScale times the mesh's).
     const Box box = mesh_bounds(m);
-    const float reach =
-        2.0f * (box.min.cwiseAbs().cwiseMax(box.max.cwiseAbs()).maxCoeff() + 5.0f * box.extent().maxCoeff());
+    const float reach = 2.0f * (box.min.cwiseAbs().cwiseMax(box.max.cwiseAbs()).maxCoeff() +
+                                0.5f * kFarBoxScale * box.extent().maxCoeff());
     return median_seconds(1, [&] { *s = std::make_unique<mantis::AccelerationStructure>(points, faces, reach); });
   };
   p->distance_squared = [s](const Vec3& q) {

@@ -247,21 +247,15 @@ Table closest_speed(const Options& o, const std::vector<MeshScene>& scenes, bool
       if (p->slow_build) progress(fmt::format("speed: {}: {} built in {:.1f} s", s.name, p->name, build));
       for (int k = 0; k < 2; ++k) {
         const auto& qs = sets[k];
-        std::size_t bad = 0;
-        for (std::size_t i = 0; i < qs.size(); ++i) {
-          const double d2 = p->distance_squared(qs[i]);
-          const bool same = close_d2(d2, reference[k][i]) ||
-                            std::abs(std::sqrt(d2) - std::sqrt(reference[k][i])) <= p->tolerance * diagonal;
-          if (!same && bad++ < 5)
-            std::cerr << fmt::format("{} {} {} {}: trailbvh {} / {} {}\n",
-                                     p->allowed_mismatch > 0 ? "differs:" : "MISMATCH", s.name, names[k], i,
-                                     reference[k][i], p->name, d2);
-        }
-        const bool ok = static_cast<double>(bad) <= p->allowed_mismatch * static_cast<double>(qs.size());
-        if (bad)
-          std::cerr << fmt::format("{} {} {}: {} of {} differ from {} (allowed: {:.3f} %)\n",
-                                   ok ? "differs:" : "MISMATCH", s.name, names[k], bad, qs.size(), p->name,
-                                   100.0 * p->allowed_mismatch);
+        const bool ok =
+            agree_within(fmt::format("{} {}", s.name, names[k]), p->name, "query", qs.size(), p->allowed_mismatch,
+                         [&](std::size_t i) -> std::string {
+                           const double d2 = p->distance_squared(qs[i]);
+                           if (close_d2(d2, reference[k][i]) ||
+                               std::abs(std::sqrt(d2) - std::sqrt(reference[k][i])) <= p->tolerance * diagonal)
+                             return {};
+                           return fmt::format("trailbvh {} / {} {}", reference[k][i], p->name, d2);
+                         });
         if (!ok) mismatch = true;
         Speeds sp{p->name, 0, 0, build};
         for (int threads : thread_counts(o))
@@ -329,24 +323,24 @@ Table point_speed(const Options& o, const std::vector<PointSet>& sets, bool& mis
         auto& p = peers[pi];
         if (!q.k && !p->radius) continue;
         progress(fmt::format("speed: {} {}, {}", set.name, q.name, p->name));
-        std::size_t bad = 0;
+        // Every 7th query, each neighbour's distance.
         std::vector<float> d2;
-        for (std::size_t i = 0; i < qs.size(); i += 7) {
-          const auto mine = q.k ? tree_of(2).knn(qs[i], q.k) : tree_of(2).radius(qs[i], r);
-          if (q.k)
-            p->knn(qs[i], q.k, d2);
-          else
-            p->radius(qs[i], r, d2);
-          bool same = d2.size() == mine.size();
-          for (std::size_t j = 0; same && j < d2.size(); ++j) same = close_d2(d2[j], mine[j].distance_squared);
-          if (!same && bad++ < 5)
-            std::cerr << fmt::format("MISMATCH {} {} query {}: {} neighbours / {} {}\n", set.name, q.name, i,
-                                     mine.size(), p->name, d2.size());
-        }
-        if (bad) {
-          std::cerr << fmt::format("MISMATCH {} {}: {} queries differ from {}\n", set.name, q.name, bad, p->name);
-          mismatch = true;
-        }
+        const bool ok =
+            agree_within(fmt::format("{} {}", set.name, q.name), p->name, "query", (qs.size() + 6) / 7, 0.0,
+                         [&](std::size_t j) -> std::string {
+                           const std::size_t i = 7 * j;
+                           const auto mine = q.k ? tree_of(2).knn(qs[i], q.k) : tree_of(2).radius(qs[i], r);
+                           if (q.k)
+                             p->knn(qs[i], q.k, d2);
+                           else
+                             p->radius(qs[i], r, d2);
+                           bool same = d2.size() == mine.size();
+                           for (std::size_t n = 0; same && n < d2.size(); ++n)
+                             same = close_d2(d2[n], mine[n].distance_squared);
+                           if (same) return {};
+                           return fmt::format("(query {}) {} neighbours / {} {}", i, mine.size(), p->name, d2.size());
+                         });
+        if (!ok) mismatch = true;
         Speeds sp{p->name, 0, 0, peer_builds[pi]};
         for (int threads : thread_counts(o))
           (threads == 1 ? sp.one : sp.all) = throughput(o, qs.size(), threads, [&](std::size_t i) {
