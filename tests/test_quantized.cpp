@@ -70,17 +70,6 @@ void check_quantized(const WideBvh<N>& w, const QuantizedWideBvh<N>& q, const st
   }
 }
 
-std::vector<Box> triangle_boxes(const TriangleMesh& m, std::vector<Vec3>& centroids) {
-  std::vector<Box> bounds;
-  for (const auto& t : m.triangles) {
-    Box b;
-    for (auto i : t) b.extend(m.vertices[i]);
-    bounds.push_back(b);
-    centroids.push_back(b.center());
-  }
-  return bounds;
-}
-
 std::size_t check_primitives(std::span<const Box> bounds, std::span<const Vec3> centroids, const std::string& what) {
   const Bvh bin = build_bvh(bounds, centroids, {});
   const auto w4 = collapse<4>(bin);
@@ -103,18 +92,18 @@ TEST(Quantized, DecodedBoxesContainTheirChildrenOnEveryNode) {
   std::size_t checked = 0;
   {
     std::vector<Vec3> c;
-    const auto b = triangle_boxes(scene::demo_scene(), c);
+    const auto b = test_util::triangle_bounds(scene::demo_scene(), c);
     checked += check_primitives(b, c, "demo scene");
   }
   {
     std::vector<Vec3> c;
-    const auto b = triangle_boxes(scene::random_triangles(30000, 3, 0.02f), c);
+    const auto b = test_util::triangle_bounds(scene::random_triangles(30000, 3, 0.02f), c);
     checked += check_primitives(b, c, "random triangles");
   }
   {
     // A grid in the plane z = 0: zero extent along one axis.
     std::vector<Vec3> c;
-    const auto b = triangle_boxes(scene::grid(60, 60, Vec3(-1, -1, 0), Vec3(2, 0, 0), Vec3(0, 2, 0)), c);
+    const auto b = test_util::triangle_bounds(scene::grid(60, 60, Vec3(-1, -1, 0), Vec3(2, 0, 0), Vec3(0, 2, 0)), c);
     checked += check_primitives(b, c, "grid");
   }
   for (auto d : {scene::PointDistribution::uniform, scene::PointDistribution::clustered,

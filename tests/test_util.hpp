@@ -94,6 +94,18 @@ std::vector<Neighbor> radius_with(const PointBvh& bvh, const Vec3& q, float r, P
 /// The arities an index can be built with.
 inline constexpr int kArities[] = {2, 4, 8};
 
+/// Each triangle's box, and its centre appended to `centroids`: build_bvh's input for a mesh.
+inline std::vector<Box> triangle_bounds(const TriangleMesh& m, std::vector<Vec3>& centroids) {
+  std::vector<Box> bounds;
+  for (const auto& t : m.triangles) {
+    Box b;
+    for (auto i : t) b.extend(m.vertices[i]);
+    bounds.push_back(b);
+    centroids.push_back(b.center());
+  }
+  return bounds;
+}
+
 /// Build options of arity a (the rest the defaults given).
 inline BuildOptions with_arity(int a, BuildOptions o = {}) {
   o.arity = a;

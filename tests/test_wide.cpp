@@ -276,14 +276,8 @@ TEST(Wide, SimdLanesEqualTheScalarTest) {
 
 TEST(Wide, CollapsedTreesAreValidAndFitTheTrail) {
   const TriangleMesh m = scene::random_triangles(30000, 3, 0.02f);
-  std::vector<Box> bounds;
   std::vector<Vec3> centroids;
-  for (const auto& t : m.triangles) {
-    Box b;
-    for (auto i : t) b.extend(m.vertices[i]);
-    bounds.push_back(b);
-    centroids.push_back(b.center());
-  }
+  const std::vector<Box> bounds = test_util::triangle_bounds(m, centroids);
   const Bvh bin = build_bvh(bounds, centroids, {});
   check_collapsed(bin, collapse<4>(bin));
   check_collapsed(bin, collapse<8>(bin));

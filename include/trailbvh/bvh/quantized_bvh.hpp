@@ -109,42 +109,13 @@ inline void decode_boxes(const QuantizedWideNode<N>& n, float (&lo)[3][N], float
 /// node ids, leaves and primitive order, with each child box replaced by a decoded box that
 /// contains it. Queries give the same answers as on the unquantised tree.
 template <int N>
-class QuantizedWideBvh {
+class QuantizedWideBvh : public WideTreeBase<N, QuantizedWideNode<N>> {
  public:
-  static constexpr int arity = N;                           ///< branching factor N
-  using NodeId = std::uint32_t;                             ///< as WideBvh<N>::NodeId
-  static constexpr NodeId kLeafBit = WideBvh<N>::kLeafBit;  ///< the bit of a reference that marks a leaf
-  static constexpr int kMaxDepth = WideBvh<N>::kMaxDepth;   ///< as WideBvh<N>::kMaxDepth
-
-  std::vector<QuantizedWideNode<N>> nodes;  ///< the inner nodes, in WideBvh<N>'s order
-  std::vector<WideLeaf> leaves;             ///< the leaves, referenced with kLeafBit set
-  Box bounds;                               ///< the root's box, unquantised
-  NodeId root_ref = 0;                      ///< reference to the root
-  int depth = 0;                            ///< depth of the deepest leaf (root alone: 0)
-
-  /// @name The tree contract the traversal engine walks (trailbvh::TraversalTree)
-  /// @{
-
-  /// Whether the tree has neither nodes nor leaves.
-  [[nodiscard]] bool empty() const { return nodes.empty() && leaves.empty(); }
-  /// The root's reference (root_ref).
-  [[nodiscard]] NodeId root() const { return root_ref; }
-  /// The root's box (bounds).
-  [[nodiscard]] Box root_box() const { return bounds; }
-  /// Whether reference id names a leaf (kLeafBit set).
-  [[nodiscard]] static bool is_leaf(NodeId id) { return (id & kLeafBit) != 0; }
-  /// A leaf's primitives: leaf positions [first, first + count).
-  [[nodiscard]] std::pair<std::uint32_t, std::uint32_t> leaf_range(NodeId id) const {
-    const WideLeaf& l = leaf(id);
-    return {l.first, l.count};
-  }
-  /// Number of children of inner node id: 2 to N.
-  [[nodiscard]] int child_count(NodeId id) const { return static_cast<int>(nodes[id].count); }
-  /// The reference in slot `slot` of inner node id.
-  [[nodiscard]] NodeId child(NodeId id, int slot) const { return nodes[id].child[slot]; }
-  /// The decoded box in slot `slot` of inner node id (it contains the child's true box).
+  using typename WideTreeBase<N, QuantizedWideNode<N>>::NodeId;
+  /// The decoded box in slot `slot` of inner node id (it contains the child's true box;
+  /// trailbvh::TraversalTree).
   [[nodiscard]] Box child_box(NodeId id, int slot) const {
-    const QuantizedWideNode<N>& n = nodes[id];
+    const QuantizedWideNode<N>& n = this->nodes[id];
     Vec3 lo, hi;
     for (int a = 0; a < 3; ++a) {
       lo[a] = dequantize(n.origin[a], n.qlo[a][slot], n.exponent[a]);
@@ -152,25 +123,11 @@ class QuantizedWideBvh {
     }
     return {lo, hi};
   }
-  /// @}
-
   /// The decoded boxes of inner node id, structure-of-arrays (trailbvh::DecodedSoaTree): what a
   /// visitor with WideKeys tests at once. Equal, slot by slot, to child_box().
   void decode_boxes(NodeId id, float (&lo)[3][N], float (&hi)[3][N]) const {
-    trailbvh::decode_boxes(nodes[id], lo, hi);
+    trailbvh::decode_boxes(this->nodes[id], lo, hi);
   }
-  /// Prefetches what entering id reads (trailbvh::PrefetchTree): an inner node (one or two
-  /// lines), or a leaf's range record.
-  void prefetch(NodeId id) const {
-    if (is_leaf(id))
-      prefetch_bytes(&leaves[id & ~kLeafBit], sizeof(WideLeaf));
-    else
-      prefetch_bytes(&nodes[id], sizeof(QuantizedWideNode<N>));
-  }
-  /// The leaf that reference id (kLeafBit set) names.
-  [[nodiscard]] const WideLeaf& leaf(NodeId id) const { return leaves[id & ~kLeafBit]; }
-  /// Inner node id.
-  [[nodiscard]] const QuantizedWideNode<N>& node(NodeId id) const { return nodes[id]; }
 };
 
 /// Quantises a wide BVH: per node, the origin is its box's lower corner and each axis's exponent

@@ -37,9 +37,11 @@ struct WideLeaf {
   std::uint32_t first, count;
 };
 
-/// An N-wide BVH (N = 4 or 8), collapsed from the binary SAH tree by collapse().
-template <int N>
-class WideBvh {
+/// What every N-wide tree shares, whatever its node layout `Node` (WideNode, QuantizedWideNode):
+/// the nodes, the leaves, the root, and the tree contract except the child boxes, which the
+/// derived tree reads from its nodes (child_box()).
+template <int N, class Node>
+class WideTreeBase {
  public:
   static constexpr int arity = N;  ///< branching factor N
   /// A child reference: an index into `nodes`, or with kLeafBit set an index into `leaves`.
@@ -49,11 +51,11 @@ class WideBvh {
   /// may sit one level deeper.
   static constexpr int kMaxDepth = max_inner_levels(N);
 
-  std::vector<WideNode<N>> nodes;  ///< the inner nodes
-  std::vector<WideLeaf> leaves;    ///< the leaves, referenced with kLeafBit set
-  Box bounds;                      ///< the root's box
-  NodeId root_ref = 0;             ///< reference to the root: an inner node, or a leaf when the tree is a single leaf
-  int depth = 0;                   ///< depth of the deepest leaf (root alone: 0)
+  std::vector<Node> nodes;       ///< the inner nodes
+  std::vector<WideLeaf> leaves;  ///< the leaves, referenced with kLeafBit set
+  Box bounds;                    ///< the root's box
+  NodeId root_ref = 0;           ///< reference to the root: an inner node, or a leaf when the tree is a single leaf
+  int depth = 0;                 ///< depth of the deepest leaf (root alone: 0)
 
   /// @name The tree contract the traversal engine walks (trailbvh::TraversalTree)
   /// @{
@@ -75,11 +77,6 @@ class WideBvh {
   [[nodiscard]] int child_count(NodeId id) const { return static_cast<int>(nodes[id].count); }
   /// The reference in slot `slot` of inner node id.
   [[nodiscard]] NodeId child(NodeId id, int slot) const { return nodes[id].child[slot]; }
-  /// The box in slot `slot` of inner node id.
-  [[nodiscard]] Box child_box(NodeId id, int slot) const {
-    const WideNode<N>& n = nodes[id];
-    return {Vec3(n.lo[0][slot], n.lo[1][slot], n.lo[2][slot]), Vec3(n.hi[0][slot], n.hi[1][slot], n.hi[2][slot])};
-  }
   /// @}
   /// Prefetches what entering id reads (trailbvh::PrefetchTree): an inner node's whole record
   /// (its children's boxes and references), or a leaf's range record.
@@ -87,12 +84,24 @@ class WideBvh {
     if (is_leaf(id))
       prefetch_bytes(&leaves[id & ~kLeafBit], sizeof(WideLeaf));
     else
-      prefetch_bytes(&nodes[id], sizeof(WideNode<N>));
+      prefetch_bytes(&nodes[id], sizeof(Node));
   }
   /// The leaf that reference id (kLeafBit set) names.
   [[nodiscard]] const WideLeaf& leaf(NodeId id) const { return leaves[id & ~kLeafBit]; }
   /// Inner node id.
-  [[nodiscard]] const WideNode<N>& node(NodeId id) const { return nodes[id]; }
+  [[nodiscard]] const Node& node(NodeId id) const { return nodes[id]; }
+};
+
+/// An N-wide BVH (N = 4 or 8), collapsed from the binary SAH tree by collapse().
+template <int N>
+class WideBvh : public WideTreeBase<N, WideNode<N>> {
+ public:
+  using typename WideTreeBase<N, WideNode<N>>::NodeId;
+  /// The box in slot `slot` of inner node id (trailbvh::TraversalTree).
+  [[nodiscard]] Box child_box(NodeId id, int slot) const {
+    const WideNode<N>& n = this->nodes[id];
+    return {Vec3(n.lo[0][slot], n.lo[1][slot], n.lo[2][slot]), Vec3(n.hi[0][slot], n.hi[1][slot], n.hi[2][slot])};
+  }
 };
 
 /// Collapses a binary BVH into an N-wide one: each wide node starts from a binary node's two
