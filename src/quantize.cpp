@@ -46,8 +46,7 @@ QuantizedWideBvh<N> quantize(const WideBvh<N>& wide) {
   out.nodes.resize(wide.nodes.size());
   for (std::size_t i = 0; i < wide.nodes.size(); ++i) {
     const WideNode<N>& w = wide.nodes[i];
-    QuantizedWideNode<N>& q = out.nodes[i];
-    q = QuantizedWideNode<N>{};
+    QuantizedWideNode<N>& q = out.nodes[i];  // value-initialised by resize(): unused slots stay zero
     const int count = static_cast<int>(w.count);
     q.count = static_cast<std::uint8_t>(count);
     for (int a = 0; a < 3; ++a) {

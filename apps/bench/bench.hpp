@@ -57,11 +57,11 @@ std::vector<Ray> secondary_rays(const MeshScene& s, const std::vector<Ray>& prim
 /// box diagonal in a random direction.
 std::vector<Vec3> near_surface_queries(const TriangleMesh& m, std::size_t n, std::uint64_t seed);
 
-/// Query points uniform in a box kFarBoxScale (10) times the mesh's bounding box, about the same centre (Mantis's own
-/// benchmark: most of them far from the surface).
-std::vector<Vec3> far_queries(const TriangleMesh& m, std::size_t n, std::uint64_t seed);
-/// The far queries' box is the mesh's, scaled by this about its centre (Mantis's own benchmark).
+/// The far queries' box: the mesh's bounding box scaled by this about its centre.
 inline constexpr float kFarBoxScale = 10.0f;
+/// Query points uniform in the far queries' box (Mantis's own benchmark: most of them far from
+/// the surface).
+std::vector<Vec3> far_queries(const TriangleMesh& m, std::size_t n, std::uint64_t seed);
 
 /// The mesh's bounding box (of all its vertices).
 Box mesh_bounds(const TriangleMesh& m);

@@ -1,9 +1,9 @@
 #pragma once
 /// @file
 /// What MeshBvh and PointBvh share: the trees of one index and the choice of tree for a policy.
-#include "trailbvh/bvh/build.hpp"
 #include <utility>
 
+#include "trailbvh/bvh/build.hpp"
 #include "trailbvh/bvh/trees.hpp"
 
 namespace trailbvh {

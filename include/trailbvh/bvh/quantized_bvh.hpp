@@ -96,10 +96,9 @@ inline void decode_boxes(const QuantizedWideNode<N>& n, float (&lo)[3][N], float
   }
 #else
   for (int a = 0; a < 3; ++a) {
-    const float o = n.origin[a], step = quant_step(n.exponent[a]);
     for (int i = 0; i < N; ++i) {
-      lo[a][i] = o + static_cast<float>(n.qlo[a][i]) * step;
-      hi[a][i] = o + static_cast<float>(n.qhi[a][i]) * step;
+      lo[a][i] = dequantize(n.origin[a], n.qlo[a][i], n.exponent[a]);
+      hi[a][i] = dequantize(n.origin[a], n.qhi[a][i], n.exponent[a]);
     }
   }
 #endif

@@ -70,10 +70,7 @@ struct RayData {
 
   /// @var sy
   /// Shear along ky: direction[ky] / direction[kz].
-
-  /// @var sz
-  /// Scale along kz: 1 / direction[kz].
-  float sx, sy, sz;
+  float sx, sy;
 
   /// Precomputes from ray r.
   explicit RayData(const Ray& r) : origin(r.origin), direction(r.direction), tmin(r.tmin), tmax(r.tmax) {
@@ -85,7 +82,6 @@ struct RayData {
     if (direction[kz] < 0.0f) std::swap(kx, ky);  // keep the winding of the projected triangle
     sx = direction[kx] / direction[kz];
     sy = direction[ky] / direction[kz];
-    sz = 1.0f / direction[kz];
   }
 };
 
