@@ -19,12 +19,22 @@ inline float distance_squared(const Vec3& a, const Vec3& b) {
   return dx * dx + dy * dy + dz * dz;
 }
 
+/// The gap between q and [lo, hi] along one axis: lo - q below the box, q - hi above it, +0
+/// inside, written like distance_squared's differences; +inf for an empty slot (lo = +inf,
+/// hi = -inf). It is written max(max(lo - q, q - hi), +0) with max(a, b) = a > b ? a : b, which
+/// is exactly what one SSE/AVX max instruction computes, so the SIMD tests (wide_box.hpp) get the
+/// same float with no compare-and-select: below the box lo - q > 0 > q - hi; above it
+/// q - hi > 0 >= lo - q; inside both are <= 0 and the max with +0 gives +0.
+inline float axis_gap(float q, float lo, float hi) {
+  const float a = lo - q, b = q - hi;
+  const float m = a > b ? a : b;
+  return m > 0.0f ? m : 0.0f;
+}
+
 /// Squared distance from q to the box [lo, hi] (0 inside).
 inline float point_box_distance_squared(const Vec3& q, const Vec3& lo, const Vec3& hi) {
-  // Per axis the gap is lo - q, q - hi or 0, written like distance_squared's differences.
-  const float gx = q.x() < lo.x() ? lo.x() - q.x() : (q.x() > hi.x() ? q.x() - hi.x() : 0.0f);
-  const float gy = q.y() < lo.y() ? lo.y() - q.y() : (q.y() > hi.y() ? q.y() - hi.y() : 0.0f);
-  const float gz = q.z() < lo.z() ? lo.z() - q.z() : (q.z() > hi.z() ? q.z() - hi.z() : 0.0f);
+  const float gx = axis_gap(q.x(), lo.x(), hi.x()), gy = axis_gap(q.y(), lo.y(), hi.y()),
+              gz = axis_gap(q.z(), lo.z(), hi.z());
   return gx * gx + gy * gy + gz * gz;
 }
 

@@ -94,15 +94,21 @@ inline float ray_box_entry(const RayData& r, const Vec3& lo, const Vec3& hi) {
   float t0 = r.tmin;
   float t1 = std::numeric_limits<float>::infinity();
   for (int a = 0; a < 3; ++a) {
-    float tn = (lo[a] - r.origin[a]) * r.inv_direction[a];
-    float tf = (hi[a] - r.origin[a]) * r.inv_direction[a];
-    if (tn > tf) std::swap(tn, tf);
-    tf *= 1.0f + 2.0f * gamma_bound(3);
+    const float n = (lo[a] - r.origin[a]) * r.inv_direction[a];
+    const float f = (hi[a] - r.origin[a]) * r.inv_direction[a];
+    // Each selection is written as the SSE/AVX min or max computes it (min(a, b) = a < b ? a : b,
+    // max(a, b) = a > b ? a : b), so the SIMD tests of wide_box.hpp are one instruction each and
+    // give the same floats. The swap: near = f < n ? f : n, far = n > f ? n : f.
+    const float tn = f < n ? f : n;
+    const float tf = n > f ? n : f;
     // NaN (0 * inf: origin on a slab plane of a zero direction component) leaves the interval as
     // it is, because every comparison with NaN is false.
     t0 = tn > t0 ? tn : t0;
     t1 = tf < t1 ? tf : t1;
   }
+  // The exit widened once, after the minimum: rounding a product is monotone, so this is the
+  // minimum of the widened exits (up to the sign of a zero, which the comparison ignores).
+  t1 *= 1.0f + 2.0f * gamma_bound(3);
   return t0 <= t1 ? t0 : std::numeric_limits<float>::quiet_NaN();
 }
 

@@ -49,8 +49,12 @@ inline void point_box_distances_portable(const Vec3& q, const float (&lo)[3][N],
 #if defined(TRAILBVH_USE_SSE)
 namespace simd {
 
-inline __m128 select(__m128 mask, __m128 a, __m128 b) {  // mask ? a : b
+inline __m128 select(__m128 mask, __m128 a, __m128 b) {  // mask ? a : b, for a compare's mask
+#if defined(__SSE4_1__)
+  return _mm_blendv_ps(b, a, mask);
+#else
   return _mm_or_ps(_mm_and_ps(mask, a), _mm_andnot_ps(mask, b));
+#endif
 }
 
 // Four lanes starting at lane `at` of an N-wide node.
@@ -65,12 +69,12 @@ inline void ray4(const RayData& r, const float* lo0, const float* lo1, const flo
     const __m128 o = _mm_set1_ps(r.origin[a]), inv = _mm_set1_ps(r.inv_direction[a]);
     const __m128 tn = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(lo[a]), o), inv);
     const __m128 tf = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(hi[a]), o), inv);
-    const __m128 swap = _mm_cmpgt_ps(tn, tf);
-    const __m128 near = select(swap, tf, tn);
-    const __m128 far = _mm_mul_ps(select(swap, tn, tf), widen);
-    t0 = select(_mm_cmpgt_ps(near, t0), near, t0);
-    t1 = select(_mm_cmplt_ps(far, t1), far, t1);
+    // min_ps(a, b) is exactly a < b ? a : b and max_ps(a, b) exactly a > b ? a : b (NaN and
+    // equal operands give b), so these are the scalar test's swap and compare-and-selects.
+    t0 = _mm_max_ps(_mm_min_ps(tf, tn), t0);
+    t1 = _mm_min_ps(_mm_max_ps(tn, tf), t1);
   }
+  t1 = _mm_mul_ps(t1, widen);  // as in ray_box_entry
   _mm_storeu_ps(out, select(_mm_cmple_ps(t0, t1), t0, _mm_set1_ps(std::numeric_limits<float>::quiet_NaN())));
 }
 
@@ -81,16 +85,13 @@ inline void point4(const Vec3& q, const float* lo0, const float* lo1, const floa
   __m128 g[3];
   for (int a = 0; a < 3; ++a) {
     const __m128 qa = _mm_set1_ps(q[a]), l = _mm_loadu_ps(lo[a]), h = _mm_loadu_ps(hi[a]);
-    const __m128 below = _mm_cmplt_ps(qa, l), above = _mm_cmpgt_ps(qa, h);
-    g[a] = select(below, _mm_sub_ps(l, qa), select(above, _mm_sub_ps(qa, h), _mm_setzero_ps()));
+    g[a] = _mm_max_ps(_mm_max_ps(_mm_sub_ps(l, qa), _mm_sub_ps(qa, h)), _mm_setzero_ps());  // axis_gap()
   }
   _mm_storeu_ps(out, _mm_add_ps(_mm_add_ps(_mm_mul_ps(g[0], g[0]), _mm_mul_ps(g[1], g[1])), _mm_mul_ps(g[2], g[2])));
 }
 
 #if defined(TRAILBVH_USE_AVX)
-inline __m256 select(__m256 mask, __m256 a, __m256 b) {
-  return _mm256_or_ps(_mm256_and_ps(mask, a), _mm256_andnot_ps(mask, b));
-}
+inline __m256 select(__m256 mask, __m256 a, __m256 b) { return _mm256_blendv_ps(b, a, mask); }
 
 inline void ray8(const RayData& r, const float (&lo)[3][8], const float (&hi)[3][8], float* out) {
   __m256 t0 = _mm256_set1_ps(r.tmin);
@@ -100,12 +101,10 @@ inline void ray8(const RayData& r, const float (&lo)[3][8], const float (&hi)[3]
     const __m256 o = _mm256_set1_ps(r.origin[a]), inv = _mm256_set1_ps(r.inv_direction[a]);
     const __m256 tn = _mm256_mul_ps(_mm256_sub_ps(_mm256_loadu_ps(lo[a]), o), inv);
     const __m256 tf = _mm256_mul_ps(_mm256_sub_ps(_mm256_loadu_ps(hi[a]), o), inv);
-    const __m256 swap = _mm256_cmp_ps(tn, tf, _CMP_GT_OQ);
-    const __m256 near = select(swap, tf, tn);
-    const __m256 far = _mm256_mul_ps(select(swap, tn, tf), widen);
-    t0 = select(_mm256_cmp_ps(near, t0, _CMP_GT_OQ), near, t0);
-    t1 = select(_mm256_cmp_ps(far, t1, _CMP_LT_OQ), far, t1);
+    t0 = _mm256_max_ps(_mm256_min_ps(tf, tn), t0);  // as in ray4
+    t1 = _mm256_min_ps(_mm256_max_ps(tn, tf), t1);
   }
+  t1 = _mm256_mul_ps(t1, widen);
   _mm256_storeu_ps(
       out, select(_mm256_cmp_ps(t0, t1, _CMP_LE_OQ), t0, _mm256_set1_ps(std::numeric_limits<float>::quiet_NaN())));
 }
@@ -114,8 +113,7 @@ inline void point8(const Vec3& q, const float (&lo)[3][8], const float (&hi)[3][
   __m256 g[3];
   for (int a = 0; a < 3; ++a) {
     const __m256 qa = _mm256_set1_ps(q[a]), l = _mm256_loadu_ps(lo[a]), h = _mm256_loadu_ps(hi[a]);
-    const __m256 below = _mm256_cmp_ps(qa, l, _CMP_LT_OQ), above = _mm256_cmp_ps(qa, h, _CMP_GT_OQ);
-    g[a] = select(below, _mm256_sub_ps(l, qa), select(above, _mm256_sub_ps(qa, h), _mm256_setzero_ps()));
+    g[a] = _mm256_max_ps(_mm256_max_ps(_mm256_sub_ps(l, qa), _mm256_sub_ps(qa, h)), _mm256_setzero_ps());
   }
   _mm256_storeu_ps(out, _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(g[0], g[0]), _mm256_mul_ps(g[1], g[1])),
                                       _mm256_mul_ps(g[2], g[2])));
