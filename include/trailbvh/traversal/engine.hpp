@@ -70,8 +70,17 @@ inline Children<typename Tree::NodeId, Tree::arity> sorted_children(const Tree& 
   }
   const float bound = vis.bound();
   Children<typename Tree::NodeId, N> ch;
-  for (int i = 0; i < count; ++i)
-    if (!culled(keys[i], bound)) detail::add_child<V>(ch, tree.child(id, i), keys[i], i);
+  if constexpr (UnorderedVisitor<V>) {
+    for (int i = 0; i < count; ++i)
+      if (!culled(keys[i], bound)) detail::add_child<V>(ch, tree.child(id, i), keys[i], i);
+  } else {
+    // Unrolled over all N slots: a fixed trip count with one independent branch per slot. For
+    // 8-wide closest-hit rays this was 1.10-1.15x faster than the loop above, which an
+    // unordered (any-hit) query keeps: it was 1-5 % slower unrolled.
+#pragma GCC unroll 8
+    for (int i = 0; i < N; ++i)
+      if (i < count && !culled(keys[i], bound)) detail::add_child<V>(ch, tree.child(id, i), keys[i], i);
+  }
   return ch;
 }
 
