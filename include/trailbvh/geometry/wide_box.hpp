@@ -58,8 +58,8 @@ inline __m128 select(__m128 mask, __m128 a, __m128 b) {  // mask ? a : b, for a 
 }
 
 // Four lanes starting at lane `at` of an N-wide node.
-inline void ray4(const RayData& r, const float* lo0, const float* lo1, const float* lo2, const float* hi0,
-                 const float* hi1, const float* hi2, float* out) {
+[[gnu::always_inline]] inline void ray4(const RayData& r, const float* lo0, const float* lo1, const float* lo2,
+                                        const float* hi0, const float* hi1, const float* hi2, float* out) {
   const float* lo[3] = {lo0, lo1, lo2};
   const float* hi[3] = {hi0, hi1, hi2};
   __m128 t0 = _mm_set1_ps(r.tmin);
@@ -78,8 +78,8 @@ inline void ray4(const RayData& r, const float* lo0, const float* lo1, const flo
   _mm_storeu_ps(out, select(_mm_cmple_ps(t0, t1), t0, _mm_set1_ps(std::numeric_limits<float>::quiet_NaN())));
 }
 
-inline void point4(const Vec3& q, const float* lo0, const float* lo1, const float* lo2, const float* hi0,
-                   const float* hi1, const float* hi2, float* out) {
+[[gnu::always_inline]] inline void point4(const Vec3& q, const float* lo0, const float* lo1, const float* lo2,
+                                          const float* hi0, const float* hi1, const float* hi2, float* out) {
   const float* lo[3] = {lo0, lo1, lo2};
   const float* hi[3] = {hi0, hi1, hi2};
   __m128 g[3];
@@ -93,7 +93,8 @@ inline void point4(const Vec3& q, const float* lo0, const float* lo1, const floa
 #if defined(TRAILBVH_USE_AVX)
 inline __m256 select(__m256 mask, __m256 a, __m256 b) { return _mm256_blendv_ps(b, a, mask); }
 
-inline void ray8(const RayData& r, const float (&lo)[3][8], const float (&hi)[3][8], float* out) {
+[[gnu::always_inline]] inline void ray8(const RayData& r, const float (&lo)[3][8], const float (&hi)[3][8],
+                                        float* out) {
   __m256 t0 = _mm256_set1_ps(r.tmin);
   __m256 t1 = _mm256_set1_ps(std::numeric_limits<float>::infinity());
   const __m256 widen = _mm256_set1_ps(1.0f + 2.0f * gamma_bound(3));
@@ -109,7 +110,7 @@ inline void ray8(const RayData& r, const float (&lo)[3][8], const float (&hi)[3]
       out, select(_mm256_cmp_ps(t0, t1, _CMP_LE_OQ), t0, _mm256_set1_ps(std::numeric_limits<float>::quiet_NaN())));
 }
 
-inline void point8(const Vec3& q, const float (&lo)[3][8], const float (&hi)[3][8], float* out) {
+[[gnu::always_inline]] inline void point8(const Vec3& q, const float (&lo)[3][8], const float (&hi)[3][8], float* out) {
   __m256 g[3];
   for (int a = 0; a < 3; ++a) {
     const __m256 qa = _mm256_set1_ps(q[a]), l = _mm256_loadu_ps(lo[a]), h = _mm256_loadu_ps(hi[a]);
