@@ -35,13 +35,15 @@ inline constexpr const char* simd_name() {
 }
 
 template <int N>
-inline void ray_box_entries_portable(const RayData& r, const float (&lo)[3][N], const float (&hi)[3][N], float* out) {
+[[gnu::always_inline]] inline void ray_box_entries_portable(const RayData& r, const float (&lo)[3][N],
+                                                            const float (&hi)[3][N], float* out) {
   for (int i = 0; i < N; ++i)
     out[i] = ray_box_entry(r, Vec3(lo[0][i], lo[1][i], lo[2][i]), Vec3(hi[0][i], hi[1][i], hi[2][i]));
 }
 
 template <int N>
-inline void point_box_distances_portable(const Vec3& q, const float (&lo)[3][N], const float (&hi)[3][N], float* out) {
+[[gnu::always_inline]] inline void point_box_distances_portable(const Vec3& q, const float (&lo)[3][N],
+                                                                const float (&hi)[3][N], float* out) {
   for (int i = 0; i < N; ++i)
     out[i] = point_box_distance_squared(q, Vec3(lo[0][i], lo[1][i], lo[2][i]), Vec3(hi[0][i], hi[1][i], hi[2][i]));
 }
@@ -126,7 +128,8 @@ inline __m256 select(__m256 mask, __m256 a, __m256 b) { return _mm256_blendv_ps(
 
 /// Ray entry distance into each of N boxes (NaN: missed), as ray_box_entry computes it.
 template <int N>
-inline void ray_box_entries(const RayData& r, const float (&lo)[3][N], const float (&hi)[3][N], float* out) {
+[[gnu::always_inline]] inline void ray_box_entries(const RayData& r, const float (&lo)[3][N], const float (&hi)[3][N],
+                                                   float* out) {
 #if defined(TRAILBVH_USE_AVX)
   if constexpr (N == 8) {
     simd::ray8(r, lo, hi, out);
@@ -143,7 +146,8 @@ inline void ray_box_entries(const RayData& r, const float (&lo)[3][N], const flo
 
 /// Squared distance from q to each of N boxes, as point_box_distance_squared computes it.
 template <int N>
-inline void point_box_distances(const Vec3& q, const float (&lo)[3][N], const float (&hi)[3][N], float* out) {
+[[gnu::always_inline]] inline void point_box_distances(const Vec3& q, const float (&lo)[3][N], const float (&hi)[3][N],
+                                                       float* out) {
 #if defined(TRAILBVH_USE_AVX)
   if constexpr (N == 8) {
     simd::point8(q, lo, hi, out);

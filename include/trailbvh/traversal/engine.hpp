@@ -17,7 +17,7 @@ namespace detail {
 
 // Inserts a child keeping ascending key, ties by insertion (= child slot) order.
 template <class NodeId, int Arity>
-inline void insert_sorted(Children<NodeId, Arity>& ch, NodeId id, float key, int slot) {
+[[gnu::always_inline]] inline void insert_sorted(Children<NodeId, Arity>& ch, NodeId id, float key, int slot) {
   int i = ch.count++;
   while (i > 0 && key < ch.key[i - 1]) {
     ch.key[i] = ch.key[i - 1];
@@ -32,7 +32,7 @@ inline void insert_sorted(Children<NodeId, Arity>& ch, NodeId id, float key, int
 
 // Adds a surviving child: sorted, or in slot order for an UnorderedVisitor.
 template <class V, class NodeId, int Arity>
-inline void add_child(Children<NodeId, Arity>& ch, NodeId id, float key, int slot) {
+[[gnu::always_inline]] inline void add_child(Children<NodeId, Arity>& ch, NodeId id, float key, int slot) {
   if constexpr (UnorderedVisitor<V>) {
     ch.key[ch.count] = key;
     ch.id[ch.count] = id;
@@ -50,8 +50,9 @@ inline void add_child(Children<NodeId, Arity>& ch, NodeId id, float key, int slo
 /// structure-of-arrays, or decodes them so (a quantised tree), and the visitor has WideKeys;
 /// otherwise each child box is keyed in turn.
 template <TraversalTree Tree, TraversalVisitor V>
-inline Children<typename Tree::NodeId, Tree::arity> sorted_children(const Tree& tree, typename Tree::NodeId id,
-                                                                    const V& vis) {
+[[gnu::always_inline]] inline Children<typename Tree::NodeId, Tree::arity> sorted_children(const Tree& tree,
+                                                                                           typename Tree::NodeId id,
+                                                                                           const V& vis) {
   constexpr int N = Tree::arity;
   alignas(32) float keys[N];
   const int count = tree.child_count(id);
@@ -104,7 +105,8 @@ bool traverse_begin(const Tree& tree, const V& vis, Policy& policy, O& obs, type
 /// without testing boxes.
 template <TraversalTree Tree, TraversalVisitor V, class Policy, TraversalObserver O>
 requires TraversalPolicy<Policy, typename Tree::NodeId, Tree::arity, O>
-inline bool traverse_step(const Tree& tree, V& vis, Policy& policy, O& obs, typename Tree::NodeId& id) {
+[[gnu::always_inline]] inline bool traverse_step(const Tree& tree, V& vis, Policy& policy, O& obs,
+                                                 typename Tree::NodeId& id) {
   if (tree.is_leaf(id)) {
     obs.enter(id, true);
     const auto [first, count] = tree.leaf_range(id);
