@@ -99,13 +99,11 @@ class MeshBvh : public IndexTrees {
   static void check_closest_point(const Vec3& q, const ClosestPointOptions& options);
 
   // The visitors of every mesh query, for single queries and batches alike.
-  [[gnu::always_inline]] ClosestHitVisitor hit_visitor(const Ray& ray) const {
+  TRAILBVH_HOT ClosestHitVisitor hit_visitor(const Ray& ray) const {
     return ClosestHitVisitor(RayData(ray), tris_.data(), bvh().prim_index.data());
   }
-  [[gnu::always_inline]] AnyHitVisitor any_hit_visitor(const Ray& ray) const {
-    return AnyHitVisitor(RayData(ray), tris_.data());
-  }
-  [[gnu::always_inline]] ClosestPointVisitor closest_point_visitor(const Vec3& q, double max_distance) const {
+  TRAILBVH_HOT AnyHitVisitor any_hit_visitor(const Ray& ray) const { return AnyHitVisitor(RayData(ray), tris_.data()); }
+  TRAILBVH_HOT ClosestPointVisitor closest_point_visitor(const Vec3& q, double max_distance) const {
     return ClosestPointVisitor(q, max_distance * max_distance, tris_.data(), bvh().prim_index.data());
   }
 

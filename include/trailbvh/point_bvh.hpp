@@ -139,11 +139,10 @@ class PointBvh : public IndexTrees {
   }
   // The visitors of every point query, for single queries and batches alike.
   template <class C>
-  [[gnu::always_inline]] KnnVisitor<C> knn_visitor(const Vec3& q, std::span<Neighbor> out, std::size_t k,
-                                                   float max_d2) const {
+  TRAILBVH_HOT KnnVisitor<C> knn_visitor(const Vec3& q, std::span<Neighbor> out, std::size_t k, float max_d2) const {
     return KnnVisitor<C>(q, out, k, max_d2, points_.data(), bvh().prim_index.data());
   }
-  [[gnu::always_inline]] RadiusVisitor radius_visitor(const Vec3& q, float r2, std::vector<Neighbor>& out) const {
+  TRAILBVH_HOT RadiusVisitor radius_visitor(const Vec3& q, float r2, std::vector<Neighbor>& out) const {
     return RadiusVisitor(q, r2, out, points_.data(), bvh().prim_index.data());
   }
   // kNN into out (min(k, size()) entries at least), without checks; returns the count found.

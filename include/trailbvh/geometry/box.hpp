@@ -4,6 +4,22 @@
 #include <Eigen/Geometry>  // cross products
 #include <limits>
 
+/// Marks the functions of the traversal's hot path (node step, child and lane tests, triangle
+/// test, leaf loops, visitor set-up) `[[gnu::always_inline]]` in optimised builds. The library's
+/// query translation units instantiate every traversal for every tree and query, and GCC stopped
+/// inlining these there (the compiled queries ran 1.21-1.40x slower than the same traversal in a
+/// small program; docs/RESULTS.md, "A shorter node test"). Empty in unoptimised and sanitizer
+/// builds, where forcing them inline made two of those units take over 17 minutes and 8 GB each
+/// to compile under AddressSanitizer.
+#if defined(__OPTIMIZE__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
+#define TRAILBVH_HOT [[gnu::always_inline]]
+/// Unrolls the loop that follows over a wide node's slots (same builds as TRAILBVH_HOT).
+#define TRAILBVH_UNROLL_SLOTS _Pragma("GCC unroll 8")
+#else
+#define TRAILBVH_HOT
+#define TRAILBVH_UNROLL_SLOTS
+#endif
+
 namespace trailbvh {
 
 using Vec3 = Eigen::Vector3f;

@@ -25,14 +25,14 @@ inline float distance_squared(const Vec3& a, const Vec3& b) {
 /// is exactly what one SSE/AVX max instruction computes, so the SIMD tests (wide_box.hpp) get the
 /// same float with no compare-and-select: below the box lo - q > 0 > q - hi; above it
 /// q - hi > 0 >= lo - q; inside both are <= 0 and the max with +0 gives +0.
-[[gnu::always_inline]] inline float axis_gap(float q, float lo, float hi) {
+TRAILBVH_HOT inline float axis_gap(float q, float lo, float hi) {
   const float a = lo - q, b = q - hi;
   const float m = a > b ? a : b;
   return m > 0.0f ? m : 0.0f;
 }
 
 /// Squared distance from q to the box [lo, hi] (0 inside).
-[[gnu::always_inline]] inline float point_box_distance_squared(const Vec3& q, const Vec3& lo, const Vec3& hi) {
+TRAILBVH_HOT inline float point_box_distance_squared(const Vec3& q, const Vec3& lo, const Vec3& hi) {
   const float gx = axis_gap(q.x(), lo.x(), hi.x()), gy = axis_gap(q.y(), lo.y(), hi.y()),
               gz = axis_gap(q.z(), lo.z(), hi.z());
   return gx * gx + gy * gy + gz * gz;

@@ -73,8 +73,7 @@ struct RayData {
   float sx, sy;
 
   /// Precomputes from ray r.
-  [[gnu::always_inline]] explicit RayData(const Ray& r)
-      : origin(r.origin), direction(r.direction), tmin(r.tmin), tmax(r.tmax) {
+  TRAILBVH_HOT explicit RayData(const Ray& r) : origin(r.origin), direction(r.direction), tmin(r.tmin), tmax(r.tmax) {
     for (int i = 0; i < 3; ++i) inv_direction[i] = 1.0f / direction[i];  // +-inf for a zero component
     const Vec3 a = direction.cwiseAbs();
     kz = a.x() >= a.y() ? (a.x() >= a.z() ? 0 : 2) : (a.y() >= a.z() ? 1 : 2);
@@ -91,7 +90,7 @@ struct RayData {
 /// restart trail needs child keys that do not change while the ray shortens (docs/TRAILS.md, point 1).
 /// The exit distance is scaled by 1 + 2 gamma(3) as in pbrt's robust slab test, so rounding never
 /// makes a box that contains a hit point look missed.
-[[gnu::always_inline]] inline float ray_box_entry(const RayData& r, const Vec3& lo, const Vec3& hi) {
+TRAILBVH_HOT inline float ray_box_entry(const RayData& r, const Vec3& lo, const Vec3& hi) {
   float t0 = r.tmin;
   float t1 = std::numeric_limits<float>::infinity();
   for (int a = 0; a < 3; ++a) {

@@ -28,9 +28,8 @@ struct TriangleHit {
 };
 
 /// The hit of ray r on triangle (v0, v1, v2) with t in [r.tmin, tmax], if any.
-[[gnu::always_inline]] inline std::optional<TriangleHit> intersect_triangle(const RayData& r, const Vec3& v0,
-                                                                            const Vec3& v1, const Vec3& v2,
-                                                                            float tmax) {
+TRAILBVH_HOT inline std::optional<TriangleHit> intersect_triangle(const RayData& r, const Vec3& v0, const Vec3& v1,
+                                                                  const Vec3& v2, float tmax) {
   const Vec3 a = v0 - r.origin, b = v1 - r.origin, c = v2 - r.origin;
   const float ax = a[r.kx] - r.sx * a[r.kz], ay = a[r.ky] - r.sy * a[r.kz];
   const float bx = b[r.kx] - r.sx * b[r.kz], by = b[r.ky] - r.sy * b[r.kz];

@@ -35,15 +35,15 @@ inline constexpr const char* simd_name() {
 }
 
 template <int N>
-[[gnu::always_inline]] inline void ray_box_entries_portable(const RayData& r, const float (&lo)[3][N],
-                                                            const float (&hi)[3][N], float* out) {
+TRAILBVH_HOT inline void ray_box_entries_portable(const RayData& r, const float (&lo)[3][N], const float (&hi)[3][N],
+                                                  float* out) {
   for (int i = 0; i < N; ++i)
     out[i] = ray_box_entry(r, Vec3(lo[0][i], lo[1][i], lo[2][i]), Vec3(hi[0][i], hi[1][i], hi[2][i]));
 }
 
 template <int N>
-[[gnu::always_inline]] inline void point_box_distances_portable(const Vec3& q, const float (&lo)[3][N],
-                                                                const float (&hi)[3][N], float* out) {
+TRAILBVH_HOT inline void point_box_distances_portable(const Vec3& q, const float (&lo)[3][N], const float (&hi)[3][N],
+                                                      float* out) {
   for (int i = 0; i < N; ++i)
     out[i] = point_box_distance_squared(q, Vec3(lo[0][i], lo[1][i], lo[2][i]), Vec3(hi[0][i], hi[1][i], hi[2][i]));
 }
@@ -60,8 +60,8 @@ inline __m128 select(__m128 mask, __m128 a, __m128 b) {  // mask ? a : b, for a 
 }
 
 // Four lanes starting at lane `at` of an N-wide node.
-[[gnu::always_inline]] inline void ray4(const RayData& r, const float* lo0, const float* lo1, const float* lo2,
-                                        const float* hi0, const float* hi1, const float* hi2, float* out) {
+TRAILBVH_HOT inline void ray4(const RayData& r, const float* lo0, const float* lo1, const float* lo2, const float* hi0,
+                              const float* hi1, const float* hi2, float* out) {
   const float* lo[3] = {lo0, lo1, lo2};
   const float* hi[3] = {hi0, hi1, hi2};
   __m128 t0 = _mm_set1_ps(r.tmin);
@@ -80,8 +80,8 @@ inline __m128 select(__m128 mask, __m128 a, __m128 b) {  // mask ? a : b, for a 
   _mm_storeu_ps(out, select(_mm_cmple_ps(t0, t1), t0, _mm_set1_ps(std::numeric_limits<float>::quiet_NaN())));
 }
 
-[[gnu::always_inline]] inline void point4(const Vec3& q, const float* lo0, const float* lo1, const float* lo2,
-                                          const float* hi0, const float* hi1, const float* hi2, float* out) {
+TRAILBVH_HOT inline void point4(const Vec3& q, const float* lo0, const float* lo1, const float* lo2, const float* hi0,
+                                const float* hi1, const float* hi2, float* out) {
   const float* lo[3] = {lo0, lo1, lo2};
   const float* hi[3] = {hi0, hi1, hi2};
   __m128 g[3];
@@ -95,8 +95,7 @@ inline __m128 select(__m128 mask, __m128 a, __m128 b) {  // mask ? a : b, for a 
 #if defined(TRAILBVH_USE_AVX)
 inline __m256 select(__m256 mask, __m256 a, __m256 b) { return _mm256_blendv_ps(b, a, mask); }
 
-[[gnu::always_inline]] inline void ray8(const RayData& r, const float (&lo)[3][8], const float (&hi)[3][8],
-                                        float* out) {
+TRAILBVH_HOT inline void ray8(const RayData& r, const float (&lo)[3][8], const float (&hi)[3][8], float* out) {
   __m256 t0 = _mm256_set1_ps(r.tmin);
   __m256 t1 = _mm256_set1_ps(std::numeric_limits<float>::infinity());
   const __m256 widen = _mm256_set1_ps(1.0f + 2.0f * gamma_bound(3));
@@ -112,7 +111,7 @@ inline __m256 select(__m256 mask, __m256 a, __m256 b) { return _mm256_blendv_ps(
       out, select(_mm256_cmp_ps(t0, t1, _CMP_LE_OQ), t0, _mm256_set1_ps(std::numeric_limits<float>::quiet_NaN())));
 }
 
-[[gnu::always_inline]] inline void point8(const Vec3& q, const float (&lo)[3][8], const float (&hi)[3][8], float* out) {
+TRAILBVH_HOT inline void point8(const Vec3& q, const float (&lo)[3][8], const float (&hi)[3][8], float* out) {
   __m256 g[3];
   for (int a = 0; a < 3; ++a) {
     const __m256 qa = _mm256_set1_ps(q[a]), l = _mm256_loadu_ps(lo[a]), h = _mm256_loadu_ps(hi[a]);
@@ -128,8 +127,8 @@ inline __m256 select(__m256 mask, __m256 a, __m256 b) { return _mm256_blendv_ps(
 
 /// Ray entry distance into each of N boxes (NaN: missed), as ray_box_entry computes it.
 template <int N>
-[[gnu::always_inline]] inline void ray_box_entries(const RayData& r, const float (&lo)[3][N], const float (&hi)[3][N],
-                                                   float* out) {
+TRAILBVH_HOT inline void ray_box_entries(const RayData& r, const float (&lo)[3][N], const float (&hi)[3][N],
+                                         float* out) {
 #if defined(TRAILBVH_USE_AVX)
   if constexpr (N == 8) {
     simd::ray8(r, lo, hi, out);
@@ -146,8 +145,8 @@ template <int N>
 
 /// Squared distance from q to each of N boxes, as point_box_distance_squared computes it.
 template <int N>
-[[gnu::always_inline]] inline void point_box_distances(const Vec3& q, const float (&lo)[3][N], const float (&hi)[3][N],
-                                                       float* out) {
+TRAILBVH_HOT inline void point_box_distances(const Vec3& q, const float (&lo)[3][N], const float (&hi)[3][N],
+                                             float* out) {
 #if defined(TRAILBVH_USE_AVX)
   if constexpr (N == 8) {
     simd::point8(q, lo, hi, out);

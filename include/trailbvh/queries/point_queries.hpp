@@ -104,12 +104,12 @@ class PointKeys {
   /// Keys for the query point `q`.
   explicit PointKeys(const Vec3& q) : q_(q) {}
   /// The squared distance from the query point to the box [lo, hi] (0 inside it).
-  [[nodiscard, gnu::always_inline]] float key(const Vec3& lo, const Vec3& hi) const {
+  [[nodiscard]] TRAILBVH_HOT float key(const Vec3& lo, const Vec3& hi) const {
     return point_box_distance_squared(q_, lo, hi);
   }
   /// The squared distances to the N structure-of-arrays boxes of a wide node, written to `out`.
   template <int N>
-  [[gnu::always_inline]] void keys(const float (&lo)[3][N], const float (&hi)[3][N], float* out) const {
+  TRAILBVH_HOT void keys(const float (&lo)[3][N], const float (&hi)[3][N], float* out) const {
     point_box_distances<N>(q_, lo, hi, out);
   }
 
@@ -144,7 +144,7 @@ class KnnVisitor : public PointKeys {
     prefetch_bytes(ids_ + first, count * sizeof(std::uint32_t));
   }
   /// Offers the points at leaf positions [first, first + count) within the limit; returns count.
-  [[gnu::always_inline]] std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {
+  TRAILBVH_HOT std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {
     for (std::uint32_t i = first; i < first + count; ++i) {
       const float d2 = distance_squared(points_[i], q_);
       if (d2 <= limit_) {
@@ -187,7 +187,7 @@ class RadiusVisitor : public PointKeys {
     prefetch_bytes(ids_ + first, count * sizeof(std::uint32_t));
   }
   /// Appends the points at leaf positions [first, first + count) within r2 (inclusive); returns count.
-  [[gnu::always_inline]] std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {
+  TRAILBVH_HOT std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {
     for (std::uint32_t i = first; i < first + count; ++i) {
       const float d2 = distance_squared(points_[i], q_);
       if (d2 <= r2_) out_.push_back(Neighbor{ids_[i], d2});
@@ -244,7 +244,7 @@ class ClosestPointVisitor : public PointKeys {
     prefetch_bytes(tris_ + first, count * sizeof(LeafTriangle));
   }
   /// Finds the closest points on the triangles at leaf positions [first, first + count); returns count.
-  [[gnu::always_inline]] std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {
+  TRAILBVH_HOT std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {
     for (std::uint32_t i = first; i < first + count; ++i) {
       const LeafTriangle& t = tris_[i];
       const TrianglePoint c =

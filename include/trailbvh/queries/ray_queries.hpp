@@ -36,12 +36,10 @@ class RayKeys {
   /// Keys for `ray`.
   explicit RayKeys(const RayData& ray) : ray_(ray) {}
   /// The ray's entry distance into the box [lo, hi] (ray_box_entry()); NaN when it misses.
-  [[nodiscard, gnu::always_inline]] float key(const Vec3& lo, const Vec3& hi) const {
-    return ray_box_entry(ray_, lo, hi);
-  }
+  [[nodiscard]] TRAILBVH_HOT float key(const Vec3& lo, const Vec3& hi) const { return ray_box_entry(ray_, lo, hi); }
   /// The entry distances into the N structure-of-arrays boxes of a wide node, written to `out`.
   template <int N>
-  [[gnu::always_inline]] void keys(const float (&lo)[3][N], const float (&hi)[3][N], float* out) const {
+  TRAILBVH_HOT void keys(const float (&lo)[3][N], const float (&hi)[3][N], float* out) const {
     ray_box_entries<N>(ray_, lo, hi, out);
   }
 
@@ -71,7 +69,7 @@ class ClosestHitVisitor : public RayKeys {
     prefetch_bytes(tris_ + first, count * sizeof(LeafTriangle));
   }
   /// Intersects the triangles at leaf positions [first, first + count); returns count.
-  [[gnu::always_inline]] std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {
+  TRAILBVH_HOT std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {
     for (std::uint32_t i = first; i < first + count; ++i) {
       const LeafTriangle& tri = tris_[i];
       const auto h = intersect_triangle(ray_, tri.v0, tri.v1, tri.v2, hit_.t);
@@ -115,7 +113,7 @@ class AnyHitVisitor : public RayKeys {
   }
   /// Intersects the triangles at leaf positions [first, first + count) up to the first hit;
   /// returns the number tested.
-  [[gnu::always_inline]] std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {
+  TRAILBVH_HOT std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {
     for (std::uint32_t i = first; i < first + count; ++i) {
       const LeafTriangle& tri = tris_[i];
       if (intersect_triangle(ray_, tri.v0, tri.v1, tri.v2, ray_.tmax)) {

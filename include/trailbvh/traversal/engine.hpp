@@ -17,7 +17,7 @@ namespace detail {
 
 // Inserts a child keeping ascending key, ties by insertion (= child slot) order.
 template <class NodeId, int Arity>
-[[gnu::always_inline]] inline void insert_sorted(Children<NodeId, Arity>& ch, NodeId id, float key, int slot) {
+TRAILBVH_HOT inline void insert_sorted(Children<NodeId, Arity>& ch, NodeId id, float key, int slot) {
   int i = ch.count++;
   while (i > 0 && key < ch.key[i - 1]) {
     ch.key[i] = ch.key[i - 1];
@@ -32,7 +32,7 @@ template <class NodeId, int Arity>
 
 // Adds a surviving child: sorted, or in slot order for an UnorderedVisitor.
 template <class V, class NodeId, int Arity>
-[[gnu::always_inline]] inline void add_child(Children<NodeId, Arity>& ch, NodeId id, float key, int slot) {
+TRAILBVH_HOT inline void add_child(Children<NodeId, Arity>& ch, NodeId id, float key, int slot) {
   if constexpr (UnorderedVisitor<V>) {
     ch.key[ch.count] = key;
     ch.id[ch.count] = id;
@@ -50,9 +50,9 @@ template <class V, class NodeId, int Arity>
 /// structure-of-arrays, or decodes them so (a quantised tree), and the visitor has WideKeys;
 /// otherwise each child box is keyed in turn.
 template <TraversalTree Tree, TraversalVisitor V>
-[[gnu::always_inline]] inline Children<typename Tree::NodeId, Tree::arity> sorted_children(const Tree& tree,
-                                                                                           typename Tree::NodeId id,
-                                                                                           const V& vis) {
+TRAILBVH_HOT inline Children<typename Tree::NodeId, Tree::arity> sorted_children(const Tree& tree,
+                                                                                 typename Tree::NodeId id,
+                                                                                 const V& vis) {
   constexpr int N = Tree::arity;
   alignas(32) float keys[N];
   const int count = tree.child_count(id);
@@ -78,7 +78,7 @@ template <TraversalTree Tree, TraversalVisitor V>
     // Unrolled over all N slots: a fixed trip count with one independent branch per slot. For
     // 8-wide closest-hit rays this was 1.10-1.15x faster than the loop above, which an
     // unordered (any-hit) query keeps: it was 1-5 % slower unrolled.
-#pragma GCC unroll 8
+    TRAILBVH_UNROLL_SLOTS
     for (int i = 0; i < N; ++i)
       if (i < count && !culled(keys[i], bound)) detail::add_child<V>(ch, tree.child(id, i), keys[i], i);
   }
@@ -104,9 +104,8 @@ bool traverse_begin(const Tree& tree, const V& vis, Policy& policy, O& obs, type
 /// SteeringPolicy (the 2-bit trail) is asked first at each inner node whether it knows the child
 /// without testing boxes.
 template <TraversalTree Tree, TraversalVisitor V, class Policy, TraversalObserver O>
-requires TraversalPolicy<Policy, typename Tree::NodeId, Tree::arity, O>
-[[gnu::always_inline]] inline bool traverse_step(const Tree& tree, V& vis, Policy& policy, O& obs,
-                                                 typename Tree::NodeId& id) {
+requires TraversalPolicy<Policy, typename Tree::NodeId, Tree::arity, O> TRAILBVH_HOT inline bool traverse_step(
+    const Tree& tree, V& vis, Policy& policy, O& obs, typename Tree::NodeId& id) {
   if (tree.is_leaf(id)) {
     obs.enter(id, true);
     const auto [first, count] = tree.leaf_range(id);
