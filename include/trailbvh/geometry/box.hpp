@@ -9,8 +9,9 @@
 /// query translation units instantiate every traversal for every tree and query, and GCC stopped
 /// inlining these there (the compiled queries ran 1.21-1.40x slower than the same traversal in a
 /// small program; docs/RESULTS.md, "A shorter node test"). Empty in unoptimised and sanitizer
-/// builds, where forcing them inline made two of those units take over 17 minutes and 8 GB each
-/// to compile under AddressSanitizer.
+/// builds, which are not timed: there it would only add compile time to those units, already the
+/// slowest to compile under AddressSanitizer (over 13 minutes each before 1.4.1, over 17 with the
+/// attribute, on 2 busy cores).
 #if defined(__OPTIMIZE__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
 #define TRAILBVH_HOT [[gnu::always_inline]]
 /// Unrolls the loop that follows over a wide node's slots (same builds as TRAILBVH_HOT).
