@@ -14,6 +14,7 @@ include(CMakePackageConfigHelpers)
 
 option(TRAILBVH_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(TRAILBVH_BUILD_APPS "Build the command-line tools" ON)
+option(TRAILBVH_BUILD_BENCH "Build trailbench, the benchmark against the peers (with TRAILBVH_BUILD_APPS)" ON)
 option(TRAILBVH_WERROR "Treat warnings in trailbvh's own code as errors" ON)
 option(TRAILBVH_NATIVE "Compile for the build machine's CPU (-march=native)" OFF)
 set(TRAILBVH_SANITIZE "" CACHE STRING "Sanitizers for the build, e.g. address,undefined")

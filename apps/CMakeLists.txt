@@ -25,6 +25,10 @@ add_executable(photon_demo photon_demo.cpp)
 target_link_libraries(photon_demo PRIVATE trailbvh_photon trailbvh_appkit CLI11::CLI11 trailbvh_warnings)
 install(TARGETS photon_demo RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 
+if(NOT TRAILBVH_BUILD_BENCH)
+  return()  # the sanitizer build: the benchmark has no tests, and its peers take minutes to compile there
+endif()
+
 #trailbench : overvisit tables and speed against the peers found on this machine.
 add_executable(trailbench bench/trailbench.cpp bench/bench.cpp bench/speed.cpp bench/batch.cpp bench/heap.cpp)
 target_link_libraries(trailbench PRIVATE trailbvh trailbvh_io fmt::fmt CLI11::CLI11 trailbvh_warnings)

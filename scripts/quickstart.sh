@@ -61,6 +61,20 @@ data_dir() {
   echo "$d"
 }
 
+# The sanitizer builds (ASan/UBSan, TSan, the fuzz targets) at -O1 with line tables, as the
+# sanitizers' own documentation recommends: at RelWithDebInfo's -O2 -g, GCC took over 17 minutes
+# and 7-8 GB for each of src/mesh.cpp and src/points.cpp (every traversal x visitor x arity), at
+# -O1 -g1 about 5 minutes and 3 GB, which keeps the test command under an hour.
+sanitize_flags=(-DCMAKE_BUILD_TYPE=RelWithDebInfo "-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O1 -g1 -DNDEBUG")
+
+# stage NAME: prints how long the previous stage took (the test command's log says where its
+# time goes).
+stage_start=$SECONDS
+stage() {
+  echo "== $1 (previous stage: $((SECONDS - stage_start)) s, $SECONDS s in all)"
+  stage_start=$SECONDS
+}
+
 # The tests ThreadSanitizer runs: everything that queries on several threads.
 tsan_tests='Concurrency|Batch|Thread|Api\.|Interleave'
 
@@ -79,7 +93,7 @@ python_tests() {
 
 # The fuzz targets (tests/fuzz): built with clang and the sanitizers, the readers only.
 fuzz_build() {
-  build build-fuzz -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER=clang++-14 -DTRAILBVH_FUZZ=ON \
+  build build-fuzz "${sanitize_flags[@]}" -DCMAKE_CXX_COMPILER=clang++-14 -DTRAILBVH_FUZZ=ON \
         -DTRAILBVH_SANITIZE=address,undefined -DTRAILBVH_WERROR=OFF -DTRAILBVH_BUILD_TESTS=OFF
 }
 # fuzz_run SECONDS: each target from a fresh seed corpus plus what earlier runs kept in
@@ -108,27 +122,36 @@ case "$mode" in
     ./build/apps/photon_demo --out photon.png
     ;;
   test)
+    stage "release build and tests"
     build build -DCMAKE_BUILD_TYPE=Release
     (cd build && ctest -j "$jobs" --output-on-failure)
-    build build-sanitize -DCMAKE_BUILD_TYPE=RelWithDebInfo -DTRAILBVH_SANITIZE=address,undefined
+    # (trailbench is left out here: it has no tests, and its peers compile for minutes under ASan)
+    stage "AddressSanitizer and UndefinedBehaviorSanitizer build and tests"
+    build build-sanitize "${sanitize_flags[@]}" -DTRAILBVH_SANITIZE=address,undefined -DTRAILBVH_BUILD_BENCH=OFF
     (cd build-sanitize && ctest -j "$jobs" --output-on-failure)
-    # The benchmark as a smoke test: small, on the shared scenes when they are there; it fails
-    # when a peer's answers differ from trailbvh's.
     # The core tests once more for this CPU (-march=native): the lanes it selects (AVX where the CPU
     # has it) are what Wide.SimdLanesEqualTheScalarTest then compares with the scalar test.
+    stage "native build and core tests"
     build build-native -DCMAKE_BUILD_TYPE=Release -DTRAILBVH_NATIVE=ON -DTRAILBVH_BUILD_APPS=OFF \
           -DTRAILBVH_WITH_OPENMESH=OFF
     (cd build-native && ctest -j "$jobs" --output-on-failure)
     # ThreadSanitizer over the core library's multithreaded tests: many threads on one shared
     # index, and every batch on several workers (no file input: PCL's OpenNI dependency trips
     # TSan in its static initialisation).
-    build build-tsan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DTRAILBVH_SANITIZE=thread -DTRAILBVH_BUILD_APPS=OFF \
+    stage "ThreadSanitizer build and tests"
+    build build-tsan "${sanitize_flags[@]}" -DTRAILBVH_SANITIZE=thread -DTRAILBVH_BUILD_APPS=OFF \
           -DTRAILBVH_WITH_OPENMESH=OFF
     (cd build-tsan && ctest -j "$jobs" --output-on-failure -R "$tsan_tests")
+    stage "Python package and tests"
     python_tests
+    stage "fuzz targets"
     fuzz_build
     fuzz_run 30
+    stage "trailbench --quick"
+    # The benchmark as a smoke test: small, on the shared scenes when they are there; it fails
+    # when a peer's answers differ from trailbvh's.
     ./build/apps/trailbench --quick --data "$(data_dir)" --out build/bench-quick
+    stage "done"
     ;;
   fuzz)
     fuzz_build
