@@ -66,14 +66,13 @@ if(TRAILBVH_SANITIZE)
 endif()
 
 # ---- the core library ---------------------------------------------------------------------------
-add_library(trailbvh
-  src/build.cpp
-  src/collapse.cpp
-  src/quantize.cpp
-  src/mesh.cpp
-  src/interleave.cpp
-  src/points.cpp
-  src/procedural.cpp)
+set(_trailbvh_sources src/build.cpp src/collapse.cpp src/quantize.cpp src/procedural.cpp src/triangle_mesh.cpp)
+if(NOT TRAILBVH_FUZZ)
+  # The compiled queries. The fuzz build tests the file readers, which call none of them, and
+  # mesh.cpp and points.cpp (every traversal x visitor x tree) are its slowest units by far.
+  list(APPEND _trailbvh_sources src/mesh.cpp src/interleave.cpp src/points.cpp)
+endif()
+add_library(trailbvh ${_trailbvh_sources})
 add_library(trailbvh::trailbvh ALIAS trailbvh)
 target_include_directories(trailbvh PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>

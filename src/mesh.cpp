@@ -1,5 +1,4 @@
 #include <cmath>
-#include <sstream>
 
 #include "batch.hpp"
 #include "dispatch.hpp"
@@ -7,25 +6,6 @@
 #include "trailbvh/mesh_bvh.hpp"
 
 namespace trailbvh {
-
-void TriangleMesh::validate() const {
-  for (std::size_t i = 0; i < vertices.size(); ++i) {
-    if (!vertices[i].allFinite()) {
-      std::ostringstream s;
-      s << "mesh vertex " << i << " is not finite (" << vertices[i].x() << ", " << vertices[i].y() << ", "
-        << vertices[i].z() << ")";
-      throw InvalidInput(s.str());
-    }
-  }
-  for (std::size_t t = 0; t < triangles.size(); ++t) {
-    for (std::uint32_t idx : triangles[t]) {
-      if (idx >= vertices.size()) {
-        throw InvalidInput("mesh triangle " + std::to_string(t) + " refers to vertex " + std::to_string(idx) +
-                           " but the mesh has " + std::to_string(vertices.size()) + " vertices");
-      }
-    }
-  }
-}
 
 MeshBvh::MeshBvh(const TriangleMesh& mesh, const BuildOptions& options) {
   check_primitive_count(mesh.size(), "triangles");

@@ -10,8 +10,8 @@
 /// inlining these there (the compiled queries ran 1.21-1.40x slower than the same traversal in a
 /// small program; docs/RESULTS.md, "A shorter node test"). Empty in unoptimised and sanitizer
 /// builds, which are not timed: there it would only add compile time to those units, already the
-/// slowest to compile under AddressSanitizer (over 13 minutes each before 1.4.1, over 17 with the
-/// attribute, on 2 busy cores).
+/// slowest to compile under AddressSanitizer (at -O2 -g over 13 minutes each before 1.4.1, over 17
+/// with the attribute, on 2 busy cores; the test command's sanitizer builds now use -O1 -g1).
 #if defined(__OPTIMIZE__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
 #define TRAILBVH_HOT [[gnu::always_inline]]
 /// Unrolls the loop that follows over a wide node's slots (same builds as TRAILBVH_HOT).
