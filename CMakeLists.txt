@@ -1,5 +1,5 @@
 cmake_minimum_required(VERSION 3.25)
-project(trailbvh VERSION 1.4.1 LANGUAGES CXX
+project(trailbvh VERSION 1.5.0 LANGUAGES CXX
         DESCRIPTION "BVH spatial queries with stackless restart-trail traversal")
 
 set(CMAKE_CXX_STANDARD 20)

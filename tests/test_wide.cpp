@@ -434,9 +434,46 @@ TEST(Wide, RecordedPathSavesBoxTestsWithTheSameResults) {
   }
 }
 
+TEST(Wide, ShortStackEntryHoldsAWholeNodesPendingChildren) {
+  // A short-stack entry holds all of a node's pending children, so on a tree whose leaves are at
+  // most StackSize levels down a short stack never restarts. (With one entry per
+  // child, as before 1.5, a 3-entry stack lost most of an 8-wide root's pending children to
+  // restarts.) One entry is not enough there: short1 restarts.
+  const auto qs = scene::points(scene::PointDistribution::uniform, 200, 22);
+  auto check = [&]<int A>(std::size_t n) {
+    const auto pts = scene::points(scene::PointDistribution::uniform, n, 21);
+    auto po = PointBvh::default_build_options();
+    po.arity = A;
+    const PointBvh bvh(pts, po);
+    const int depth = bvh.trees().get<A>().depth;
+    ASSERT_GE(depth, 2) << A;
+    ASSERT_LE(depth, 3) << A;
+    Stats s3, s1;
+    for (const Vec3& q : qs) {
+      std::vector<Neighbor> a(10), b(10), c(10);
+      FullStackPolicy<A> full;
+      TrailPolicy<A, 3> short3;
+      TrailPolicy<A, 1> short1;
+      NoStats none;
+      a.resize(bvh.knn(q, 10, a, {}, full, none));
+      b.resize(bvh.knn(q, 10, b, {}, short3, s3));
+      c.resize(bvh.knn(q, 10, c, {}, short1, s1));
+      ASSERT_EQ(a, b) << A;
+      ASSERT_EQ(a, c) << A;
+    }
+    EXPECT_EQ(s3.s.restarts, 0u) << A;
+    EXPECT_GT(s1.s.restarts, 0u) << A;
+  };
+  check.template operator()<4>(150);
+  check.template operator()<8>(600);
+}
+
 TEST(Wide, ShortStackWithTheRecordedPathRefillsOnRestarts) {
   // A short stack with the recorded path steers its restarts only above the levels it refills:
-  // the same answers and leaves as without it, fewer box tests.
+  // the same answers and leaves as without it, fewer box tests at arity 2 and 4. At arity 8 the
+  // stack's entries (a node's pending children each) leave few restarts to steer, and steering
+  // costs a restart now and then (docs/TRAILS.md, "The recorded path"): there it may only be
+  // even, within 1 %.
   const auto pts = scene::points(scene::PointDistribution::clustered, 50000, 14);
   const auto qs = scene::points(scene::PointDistribution::uniform, 300, 15);
   auto run = [&]<int A, class P>(const PointBvh& bvh, P policy, TraversalStats& s, const Vec3& q) {
@@ -456,7 +493,10 @@ TEST(Wide, ShortStackWithTheRecordedPathRefillsOnRestarts) {
                 (run.template operator()<A>(bvh, TrailPolicy<A, 3, std::uint32_t, true, true>{}, path, q)))
           << A;
     EXPECT_EQ(path.leaves_visited, plain.leaves_visited) << A;
-    EXPECT_LT(path.box_tests, plain.box_tests) << A;
+    if constexpr (A < 8)
+      EXPECT_LT(path.box_tests, plain.box_tests) << A;
+    else
+      EXPECT_LE(path.box_tests, plain.box_tests + plain.box_tests / 100) << A;
   };
   check.template operator()<2>();
   check.template operator()<4>();

@@ -21,7 +21,7 @@ import numpy as np
 from . import _trailbvh
 
 __all__ = ["PointIndex", "MeshIndex", "load_mesh", "load_points", "TRAVERSALS", "__version__"]
-__version__ = "1.4.1"
+__version__ = "1.5.0"
 
 #: The traversal policies every query accepts; every one gives the same answers.
 TRAVERSALS = ("stack",) + tuple(f"short{i}" for i in range(1, 9)) + ("trail", "trail2")

@@ -67,8 +67,12 @@ class FullStackPolicy {
 /// Restart-trail traversal with a short stack of StackSize entries (0 = stackless).
 ///
 /// State: the trail and level registers (trail.hpp), the pop level (the level last incremented),
-/// and a stack of the StackSize most recently pushed pending children; pushing onto a full stack
-/// drops the oldest entry, which a restart from the root recovers later.
+/// and a stack of StackSize entries, each the pending children of one node (its survivors after
+/// the one entered, nearest first: at arity 2 the one sibling). It holds the nodes with pending
+/// children at the StackSize deepest levels of the path; pushing onto a full stack drops the
+/// oldest (shallowest) entry, whose children a restart from the root recovers later. (One entry
+/// per child, as in the paper's binary short stack, let a single 8-wide node's seven pending
+/// children fill the stack; an entry per node is Ylitie, Karras and Laine's wide-traversal stack.)
 ///
 /// At an entered inner node with m sorted survivors, let c be the node's trail field:
 ///  - at the pop level, c counts the finished children: enter survivor c if c < m; otherwise the
@@ -79,10 +83,12 @@ class FullStackPolicy {
 ///    level c is 0, so this is the nearest child);
 ///  - entering the last survivor sets the field to "last"; the survivors after the one entered
 ///    are pushed, farthest first.
-/// When a subtree is finished the trail advances; if the stack's top entry is at the new pop level
-/// it is the next sibling: a culled one ends its node (set "last", advance again), otherwise it is
-/// entered. An empty stack means a restart from the root: the stack only ever holds the top of
-/// what a full stack would hold, so when the next sibling is not on top, nothing is. Unless every
+/// When a subtree is finished the trail advances; if the stack's top entry is at the new pop level,
+/// its nearest pending child is the next sibling: a culled one ends its node (culling removes a
+/// suffix of the ordering: set "last", drop the entry, advance again), otherwise it is entered (the
+/// entry's last child sets "last" and drops the entry). Else a restart from the root: the stack
+/// only ever holds the top of what a full stack would hold, whole levels at a time, so when the
+/// next sibling is not on top, nothing is. Unless every
 /// survivor the stack could not keep (`lost`: the least key of those) is culled by now: then
 /// nothing is left to find and the query ends without the restart.
 ///
@@ -101,10 +107,11 @@ class TrailPolicy {
   static constexpr int kArity = Arity;                                 ///< the branching factor it is written for
   static constexpr int kStackSize = StackSize;                         ///< short-stack entries (0: stackless)
   /// Bytes of traversal state a query keeps: the registers (the path and, with a short stack, the
-  /// refill level only under RecordPath), the least lost key, the short stack and its size.
+  /// refill level only under RecordPath), the least lost key, the short stack, its first entry
+  /// and its size.
   static constexpr std::size_t state_bytes() {
     return (RecordPath ? (StackSize > 1 ? 5 : 4) : 3) * sizeof(Word) + sizeof(float) + StackSize * sizeof(Entry) +
-           (StackSize ? sizeof(std::uint32_t) : 0);
+           (StackSize ? 2 * sizeof(std::uint32_t) : 0);
   }
 
   /// Starts a query at `root`: an empty trail and stack.
@@ -145,20 +152,19 @@ class TrailPolicy {
       if (pick >= m) pick = -1;  // nothing left (or a key above the bound: nothing to find there)
     }
     if (pick < 0) return kNone;
-    if (pick == m - 1) Code::set_last(trail_, cl);
     if constexpr (RecordPath) record(cl, ch.slot[pick]);
-    // Pushing the m - 1 - pick survivors after `pick`, farthest first, would leave only the
-    // nearest StackSize of them on top: push just those; the others are lost (dropped at once).
-    const int farthest = std::min(m - 1, pick + StackSize);
-    for (int i = farthest + 1; i < m && i < Arity; ++i) lose(ch.key[i]);
+    level_ = cl;
+    if (pick == m - 1) {
+      Code::set_last(trail_, cl);
+      return ch.id[pick];
+    }
+    // The survivors after `pick` are pending: one entry holds them all (stackless: lost).
     if constexpr (StackSize > 0) {
-      const auto bit = static_cast<std::uint32_t>(std::countr_zero(cl));
-      for (int i = farthest; i > pick; --i)
-        push(Entry{ch.id[i], ch.key[i], bit, static_cast<std::uint8_t>(ch.slot[i]), i == m - 1}, obs);
+      push(ch, pick + 1, m, static_cast<std::uint8_t>(std::countr_zero(cl)), obs);
     } else {
+      for (int i = pick + 1; i < m; ++i) lose(ch.key[i]);
       (void)obs;
     }
-    level_ = cl;
     return ch.id[pick];
   }
 
@@ -171,24 +177,23 @@ class TrailPolicy {
       if (!Code::advance(trail_, lvl)) return false;
       pop_ = lvl;
       if constexpr (StackSize > 0) {
-        const auto bit = static_cast<std::uint32_t>(std::countr_zero(lvl));
-        if (size_ > 0 && top().level_bit == bit) {
-          const Entry e = top();
-          drop_top();
+        if (size_ > 0 && top().level_bit == static_cast<std::uint8_t>(std::countr_zero(lvl))) {
+          Entry& e = top();
+          const int i = e.next;
           obs.pop();
-          if (culled(e.key, bound)) {
-            // Culling removes a suffix of the ordering: the siblings pushed with it go too.
-            while (size_ > 0 && top().level_bit == bit) {
-              drop_top();
-              obs.pop();
-            }
+          if (culled(e.key[i], bound)) {
+            // Culling removes a suffix of the ordering: the siblings after it go too.
+            drop_top();
             Code::set_last(trail_, lvl);
             continue;
           }
-          if (e.last) Code::set_last(trail_, lvl);
-          if constexpr (RecordPath) record(lvl, e.slot);
+          if (Arity == 2 || ++e.next == e.end) {  // its node's last survivor
+            Code::set_last(trail_, lvl);
+            drop_top();
+          }
+          if constexpr (RecordPath) record(lvl, e.slot[i]);
           level_ = lvl;
-          node = e.node;
+          node = e.id[i];
           return true;
         }
         size_ = 0;  // never anything here: the short stack holds the top of the full stack
@@ -221,12 +226,17 @@ class TrailPolicy {
   Word trail() const { return trail_; }
 
  private:
+  // One node's pending children: survivors next .. end - 1 of its sorted children (copied whole:
+  // a fixed-size copy is a few vector moves), end - 1 being its last. Binary: just the far child
+  // (next = 0, end = 1), 12 bytes.
+  static constexpr int kEntryChildren = Arity == 2 ? 1 : Arity;
   struct Entry {
-    NodeId node;
-    float key;
-    std::uint32_t level_bit;  // the level, as the index of its bit
-    std::uint8_t slot;        // its slot in its parent (RecordPath)
-    bool last;                // the last (farthest) survivor: entering it sets the field to "last"
+    NodeId id[kEntryChildren];
+    float key[kEntryChildren];
+    std::uint8_t slot[kEntryChildren];  // their slots in the node (RecordPath)
+    std::uint8_t next;                  // the nearest still pending
+    std::uint8_t end;                   // the survivors' count
+    std::uint8_t level_bit;             // the node's children's level, as the index of its bit
   };
 
   // A survivor left for a restart to find: the least key of those is kept.
@@ -235,21 +245,39 @@ class TrailPolicy {
   // Writes `slot` into the path's field at `level`.
   void record(Word level, int slot) { path_ = (path_ & ~(level * Code::kLast)) | (level * static_cast<Word>(slot)); }
 
-  // The short stack holds the newest StackSize entries, oldest first: a push onto a full stack
-  // drops the oldest (bottom) entry, which a restart recovers later.
+  // The short stack holds the newest StackSize entries in a ring from `bottom_`: a push onto a
+  // full stack drops the oldest (bottom) entry, whose least pending key is then lost.
+  static std::uint32_t wrap(std::uint32_t i) { return i >= StackSize ? i - StackSize : i; }
   template <class O>
-  void push(const Entry& e, O& obs) {
+  void push(const Children<NodeId, Arity>& ch, int next, int end, std::uint8_t level_bit, O& obs) {
     if constexpr (StackSize > 0) {
       if (size_ == StackSize) {
-        lose(short_[0].key);
-        for (std::uint32_t i = 1; i < StackSize; ++i) short_[i - 1] = short_[i];
+        const Entry& b = short_[bottom_];
+        for (int i = b.next; i < b.end; ++i) lose(b.key[i]);
+        bottom_ = wrap(bottom_ + 1);
         --size_;
       }
-      short_[size_++] = e;
+      Entry& e = short_[wrap(bottom_ + size_)];
+      if constexpr (Arity == 2) {  // next = 1, end = 2: the far child
+        e.id[0] = ch.id[1];
+        e.key[0] = ch.key[1];
+        if constexpr (RecordPath) e.slot[0] = static_cast<std::uint8_t>(ch.slot[1]);
+        e.next = 0;
+        e.end = 1;
+      } else {
+        std::copy_n(ch.id, Arity, e.id);
+        std::copy_n(ch.key, Arity, e.key);
+        if constexpr (RecordPath)
+          for (int i = 0; i < Arity; ++i) e.slot[i] = static_cast<std::uint8_t>(ch.slot[i]);
+        e.next = static_cast<std::uint8_t>(next);
+        e.end = static_cast<std::uint8_t>(end);
+      }
+      e.level_bit = level_bit;
+      ++size_;
       obs.push(size_);
     }
   }
-  const Entry& top() const { return short_[size_ - 1]; }
+  Entry& top() { return short_[wrap(bottom_ + size_ - 1)]; }
   void drop_top() { --size_; }
 
   NodeId root_{};
@@ -257,7 +285,7 @@ class TrailPolicy {
   struct Empty {};
   [[no_unique_address]] std::conditional_t<(StackSize > 0), std::array<Entry, (StackSize > 0 ? StackSize : 1)>, Empty>
       short_{};
-  std::uint32_t size_ = 0;
+  std::uint32_t size_ = 0, bottom_ = 0;
   float lost_ = 0;   // the least key of the survivors lost since the last restart (+inf: none)
   Word refill_ = 0;  // RecordPath with a short stack: levels at or below it are tested on a restart
 };
