@@ -82,7 +82,7 @@ class FullStackPolicy {
 ///  - elsewhere the trail steers: survivor c, or the last survivor when c is "last" (on a fresh
 ///    level c is 0, so this is the nearest child);
 ///  - entering the last survivor sets the field to "last"; the survivors after the one entered
-///    are pushed, farthest first.
+///    are pushed as one entry.
 /// When a subtree is finished the trail advances; if the stack's top entry is at the new pop level,
 /// its nearest pending child is the next sibling: a culled one ends its node (culling removes a
 /// suffix of the ordering: set "last", drop the entry, advance again), otherwise it is entered (the
@@ -107,8 +107,8 @@ class TrailPolicy {
   static constexpr int kArity = Arity;                                 ///< the branching factor it is written for
   static constexpr int kStackSize = StackSize;                         ///< short-stack entries (0: stackless)
   /// Bytes of traversal state a query keeps: the registers (the path and, with a short stack, the
-  /// refill level only under RecordPath), the least lost key, the short stack, its first entry
-  /// and its size.
+  /// refill level only under RecordPath), the least lost key, the short stack, the index of its
+  /// bottom entry and its size.
   static constexpr std::size_t state_bytes() {
     return (RecordPath ? (StackSize > 1 ? 5 : 4) : 3) * sizeof(Word) + sizeof(float) + StackSize * sizeof(Entry) +
            (StackSize ? 2 * sizeof(std::uint32_t) : 0);
