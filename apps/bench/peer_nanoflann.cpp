@@ -1,4 +1,6 @@
-// nanoflann (leaf size 10): kNN and radius search.
+// nanoflann (leaf size 16: the best of 10, 16, 20 and 32 in a sweep on 1M points, as its README
+// asks users to choose by measurement; trailbvh's point trees have leaves of 16 too): kNN and
+// radius search.
 #include <nanoflann.hpp>
 
 #include "peers.hpp"
@@ -27,13 +29,13 @@ struct State {
 std::unique_ptr<PointPeer> make_nanoflann() {
   auto s = std::make_shared<State>();
   auto p = std::make_unique<PointPeer>();
-  p->name = "nanoflann 1.4 (leaf 10)";
+  p->name = "nanoflann 1.4 (leaf 16)";
   p->build = [s](const std::vector<Vec3>& pts) {
     s->cloud.pts = pts;
     s->index.reset();
     return median_seconds(1, [&] {
       // Debian's nanoflann 1.4.2 builds the index in its constructor.
-      s->index = std::make_unique<Index>(3, s->cloud, nanoflann::KDTreeSingleIndexAdaptorParams(10));
+      s->index = std::make_unique<Index>(3, s->cloud, nanoflann::KDTreeSingleIndexAdaptorParams(16));
     });
   };
   // Its pool allocator takes memory with malloc, which the operator new count does not see.

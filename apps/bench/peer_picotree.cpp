@@ -1,5 +1,6 @@
 // PicoTree (pinned copy in ../shared/peers/pico_tree): kd_tree over std::array<float, 3>, leaf
-// size 10 (as nanoflann here), its default sliding-midpoint splits; kNN and radius search.
+// size 16 (the best of 6, 10, 16 and 24 in a sweep on 1M points, as for nanoflann here), its
+// default sliding-midpoint splits; kNN and radius search.
 #include <pico_tree/array_traits.hpp>
 #include <pico_tree/kd_tree.hpp>
 #include <pico_tree/vector_traits.hpp>
@@ -25,13 +26,13 @@ struct State {
 std::unique_ptr<PointPeer> make_picotree() {
   auto s = std::make_shared<State>();
   auto p = std::make_unique<PointPeer>();
-  p->name = "PicoTree (leaf 10)";
+  p->name = "PicoTree (leaf 16)";
   p->build = [s](const std::vector<Vec3>& pts) {
     s->tree.reset();
     s->points.resize(pts.size());
     for (std::size_t i = 0; i < pts.size(); ++i) s->points[i] = {pts[i].x(), pts[i].y(), pts[i].z()};
     return median_seconds(
-        1, [&] { s->tree = std::make_unique<Tree>(std::ref(s->points), pico_tree::max_leaf_size_t(10)); });
+        1, [&] { s->tree = std::make_unique<Tree>(std::ref(s->points), pico_tree::max_leaf_size_t(16)); });
   };
   p->knn = [s](const Vec3& q, std::size_t k, std::vector<float>& d2) {
     thread_local std::vector<Tree::neighbor_type> out;  // no allocation per query once warm

@@ -105,9 +105,20 @@ Table ray_overvisit(const Options& o, const std::vector<MeshScene>& scenes) {
 std::vector<PointSet> point_sets(const Options& o) {
   std::vector<PointSet> sets;
   const std::size_t n = o.points, nq = o.queries;
+  // Queries from the points' own distribution: for the clusters, the last nq of one draw of
+  // n + nq points (so from the same centres). Uniform queries over clustered points (until now)
+  // fall mostly in empty space, far from every cluster, which no kNN user asks for.
   for (auto d : {tb::scene::PointDistribution::uniform, tb::scene::PointDistribution::clustered}) {
-    PointSet s{std::string(tb::scene::to_string(d)) + "_" + std::to_string(n), tb::scene::points(d, n, 1), {}};
-    s.queries = tb::scene::points(tb::scene::PointDistribution::uniform, nq, 2);
+    PointSet s{std::string(tb::scene::to_string(d)) + "_" + std::to_string(n), {}, {}};
+    if (d == tb::scene::PointDistribution::uniform) {
+      s.points = tb::scene::points(d, n, 1);
+      s.queries = tb::scene::points(d, nq, 2);
+    } else {
+      auto all = tb::scene::points(d, n + nq, 1);
+      s.queries.assign(all.begin() + static_cast<std::ptrdiff_t>(n), all.end());
+      all.resize(n);
+      s.points = std::move(all);
+    }
     sets.push_back(std::move(s));
   }
   // A real scan: airborne LiDAR terrain, moved to its box's corner in double (UTM coordinates in
@@ -193,7 +204,8 @@ Table point_overvisit(const Options& o, const std::vector<MeshScene>& scenes, co
   }
   t.note = fmt::format(
       "{} queries per row: closest point to points near the surface (within 1 % of the box "
-      "diagonal); kNN from uniform points in the unit cube (scan: near scan points). Point "
+      "diagonal); kNN from the points' own distribution (uniform: the unit cube; clustered: the same clusters; scan: "
+      "near scan points). Point "
       "trees: filled leaves of up to {} points; meshes: leaves of up to {} triangles. State "
       "bytes: what a query keeps for traversal (the full stack's reserved array, or trail "
       "registers plus the short stack).",
