@@ -15,7 +15,7 @@
 #                                its tests (a part of test)
 #   scripts/quickstart.sh bench  the full benchmark as docs/RESULTS.md was made: a build for this
 #                                CPU (-march=native, as the peers' figures in PEERS.md), report
-#                                into build-bench/report (about 35 minutes on 2 cores, 13 of them
+#                                into build-bench/report (about an hour on 2 cores, 13 minutes of it
 #                                Mantis's preprocessing)
 #   scripts/quickstart.sh pybench the Python benchmarks (python/benchmarks) against scipy, pykdtree,
 #                                scikit-learn, Open3D, trimesh with embreex and point-cloud-utils,
