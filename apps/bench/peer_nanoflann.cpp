@@ -3,6 +3,8 @@
 // radius search.
 #include <nanoflann.hpp>
 
+#include <string>
+
 #include "peers.hpp"
 
 namespace trailbvh::bench {
@@ -17,6 +19,7 @@ struct Cloud {
     return false;
   }
 };
+constexpr std::size_t kLeafSize = 16;  // the name below says it too
 using Index = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, Cloud>, Cloud, 3>;
 
 struct State {
@@ -29,13 +32,13 @@ struct State {
 std::unique_ptr<PointPeer> make_nanoflann() {
   auto s = std::make_shared<State>();
   auto p = std::make_unique<PointPeer>();
-  p->name = "nanoflann 1.4 (leaf 16)";
+  p->name = "nanoflann 1.4 (leaf " + std::to_string(kLeafSize) + ")";
   p->build = [s](const std::vector<Vec3>& pts) {
     s->cloud.pts = pts;
     s->index.reset();
     return median_seconds(1, [&] {
       // Debian's nanoflann 1.4.2 builds the index in its constructor.
-      s->index = std::make_unique<Index>(3, s->cloud, nanoflann::KDTreeSingleIndexAdaptorParams(16));
+      s->index = std::make_unique<Index>(3, s->cloud, nanoflann::KDTreeSingleIndexAdaptorParams(kLeafSize));
     });
   };
   // Its pool allocator takes memory with malloc, which the operator new count does not see.

@@ -7,6 +7,7 @@
 
 #include <array>
 #include <functional>
+#include <string>
 
 #include "peers.hpp"
 
@@ -14,6 +15,7 @@ namespace trailbvh::bench {
 namespace {
 
 using Space = std::vector<std::array<float, 3>>;
+constexpr int kLeafSize = 16;  // the name below says it too
 using Tree = pico_tree::kd_tree<std::reference_wrapper<Space>>;
 
 struct State {
@@ -26,13 +28,13 @@ struct State {
 std::unique_ptr<PointPeer> make_picotree() {
   auto s = std::make_shared<State>();
   auto p = std::make_unique<PointPeer>();
-  p->name = "PicoTree (leaf 16)";
+  p->name = "PicoTree (leaf " + std::to_string(kLeafSize) + ")";
   p->build = [s](const std::vector<Vec3>& pts) {
     s->tree.reset();
     s->points.resize(pts.size());
     for (std::size_t i = 0; i < pts.size(); ++i) s->points[i] = {pts[i].x(), pts[i].y(), pts[i].z()};
     return median_seconds(
-        1, [&] { s->tree = std::make_unique<Tree>(std::ref(s->points), pico_tree::max_leaf_size_t(16)); });
+        1, [&] { s->tree = std::make_unique<Tree>(std::ref(s->points), pico_tree::max_leaf_size_t(kLeafSize)); });
   };
   p->knn = [s](const Vec3& q, std::size_t k, std::vector<float>& d2) {
     thread_local std::vector<Tree::neighbor_type> out;  // no allocation per query once warm

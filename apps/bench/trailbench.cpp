@@ -204,9 +204,9 @@ Table point_overvisit(const Options& o, const std::vector<MeshScene>& scenes, co
   }
   t.note = fmt::format(
       "{} queries per row: closest point to points near the surface (within 1 % of the box "
-      "diagonal); kNN from the points' own distribution (uniform: the unit cube; clustered: the same clusters; scan: "
-      "near scan points). Point "
-      "trees: filled leaves of up to {} points; meshes: leaves of up to {} triangles. State "
+      "diagonal); kNN from the points' own distribution (uniform: the unit cube; clustered: the "
+      "same clusters; scan: near scan points). Point trees: filled leaves of up to {} points; "
+      "meshes: leaves of up to {} triangles. State "
       "bytes: what a query keeps for traversal (the full stack's reserved array, or trail "
       "registers plus the short stack).",
       nq, tb::PointBvh::default_build_options().max_leaf_size, tb::BuildOptions{}.max_leaf_size);
