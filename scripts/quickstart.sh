@@ -85,10 +85,12 @@ tsan_tests='Concurrency|Batch|Thread|Api\.|Interleave'
 python_tests() {
   [ -x build-venv/bin/python ] || python3 -m venv build-venv
   local py=build-venv/bin/python
-  "$py" -m pip install -q --disable-pip-version-check numpy scipy pytest dask distributed zarr \
+  "$py" -m pip install -q --disable-pip-version-check numpy scipy pytest pytest-timeout dask distributed zarr \
     "scikit-build-core>=0.10" "nanobind>=2.0"
   "$py" -m pip install -q --disable-pip-version-check --no-build-isolation .
-  (cd build && "../$py" -m pytest -q ../python/tests)
+  # A test that hangs (a stalled Dask worker, say) fails after 15 minutes with every thread's
+  # stack printed, instead of holding CI until its own limit.
+  (cd build && "../$py" -m pytest -q --timeout=900 --timeout-method=thread ../python/tests)
 }
 
 # The fuzz targets (tests/fuzz): built with clang and the sanitizers, the readers only.

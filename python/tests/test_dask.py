@@ -137,16 +137,23 @@ def test_errors(client):
 
 
 def test_points_larger_than_a_workers_memory_limit(tmp_path):
-    """A chunked on-disk (zarr) array larger than each worker's memory limit: the workers read it
-    chunk by chunk, the partitions spill to disk and come back as Dask needs them, and the
-    answers are still exact."""
-    n, limit = 24_000_000, 256 * 2**20
+    """A chunked on-disk (zarr) array whose partitions (points, indices and trees, as Dask sizes
+    them) are larger than the whole cluster's memory limit: the workers read it chunk by chunk,
+    the partitions spill to disk and come back (rebuilt) as Dask needs them, and the answers are
+    still exact.
+
+    Dask's pause (at 80 % of the limit, by process memory) is switched off, and with it the
+    nanny's terminate: a worker process with numpy, Dask and trailbvh loaded starts at about
+    150 MiB, and where the allocator keeps freed pages that can sit above 205 MiB, so both
+    workers pause and never resume (a hang seen in CI). Spilling, which this test is about, is
+    driven by the managed memory and stays on."""
+    n, limit = 16_000_000, 256 * 2**20
     path = str(tmp_path / "points.zarr")
     da.random.RandomState(3).random_sample((n, 3), chunks=(500_000, 3)).astype(np.float32).to_zarr(path)
     points = da.from_zarr(path)
-    assert points.nbytes > limit
     q = uniform(10_000, 21)
-    with LocalCluster(
+    memory = {"distributed.worker.memory.pause": False, "distributed.worker.memory.terminate": False}
+    with dask.config.set(memory), LocalCluster(
         n_workers=2,
         threads_per_worker=1,
         processes=True,
@@ -154,9 +161,13 @@ def test_points_larger_than_a_workers_memory_limit(tmp_path):
         dashboard_address=":0",
         local_directory=str(tmp_path),
     ) as cluster, Client(cluster) as c:
-        index = tbd.PointIndex(points, partitions=96, client=c)
+        index = tbd.PointIndex(points, partitions=64, client=c)
+        assert index.memory_bytes > 2 * limit
         d, i = dask.compute(*index.query(da.from_array(q, chunks=5_000), k=8))
         counts = index.query_ball_point(q, 0.004, return_length=True).compute()
+        spilled = c.run(lambda dask_worker: dict(dask_worker.data.cumulative_metrics))
+    for metrics in spilled.values():
+        assert metrics[("disk-write", "count")] > 0 and metrics[("disk-read", "count")] > 0
     local = trailbvh.PointIndex(points.compute())
     ld, li = local.query(q, k=8)
     np.testing.assert_array_equal(i, li)
