@@ -172,6 +172,25 @@ double throughput(const Options& o, std::size_t n, int threads, const std::funct
   return static_cast<double>(n) / std::max(s, 1e-12);
 }
 
+std::vector<double> throughputs(const Options& o, std::size_t n, int threads,
+                                const std::vector<std::function<void(std::size_t)>>& runs) {
+  std::vector<std::vector<double>> seconds(runs.size());
+  for (int round = 0; round < std::max(1, o.repeats); ++round)
+    for (std::size_t r = 0; r < runs.size(); ++r) {
+      const auto a = std::chrono::steady_clock::now();
+      parallel_for(n, threads, [&](std::size_t b, std::size_t e, int) {
+        for (std::size_t i = b; i < e; ++i) runs[r](i);
+      });
+      seconds[r].push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - a).count());
+    }
+  std::vector<double> rates;
+  for (auto& t : seconds) {
+    std::sort(t.begin(), t.end());
+    rates.push_back(static_cast<double>(n) / std::max(t[t.size() / 2], 1e-12));
+  }
+  return rates;
+}
+
 float radius_for_30(const PointBvh& bvh, const std::vector<Vec3>& queries) {
   std::vector<float> d30;
   for (std::size_t i = 0; i < std::min<std::size_t>(queries.size(), 1000); ++i)

@@ -105,6 +105,13 @@ struct IndexByArity {
 /// the median of o.repeats runs.
 double throughput(const Options& o, std::size_t n, int threads, const std::function<void(std::size_t)>& per_item);
 
+/// The throughput of each of `runs` (items per second, as throughput()), with their timed runs
+/// alternating: round r times every run once, and each gets the median of its o.repeats rounds.
+/// A slow spell of a shared machine (seen here: memory-bound kd-trees at half speed for a whole
+/// table) then falls on every library of a comparison alike, not on whichever ran during it.
+std::vector<double> throughputs(const Options& o, std::size_t n, int threads,
+                                const std::vector<std::function<void(std::size_t)>>& runs);
+
 /// Squared distances equal up to a relative 1e-5 (how peers' answers are compared).
 inline bool close_d2(double a, double b) { return std::abs(a - b) <= 1e-5 * std::max(std::abs(b), 1e-12) + 1e-12; }
 

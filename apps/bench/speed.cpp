@@ -296,33 +296,31 @@ Table point_speed(const Options& o, const std::vector<PointSet>& sets, bool& mis
     };
     for (const Query& q : {Query{"kNN k=1", 1}, Query{"kNN k=10", 10}, Query{"kNN k=50", 50},
                            Query{fmt::format("radius r={:.4g}", r), 0}}) {
-      std::vector<Speeds> ours;
+      // Every trailbvh configuration and every peer, as one list of runs timed round by round
+      // (throughputs()): results into reused per-thread buffers, no allocation per query.
+      std::vector<Speeds> ours, theirs;
+      std::vector<std::function<void(std::size_t)>> runs;
       for (const Config& c : kConfigs) {
-        progress(fmt::format("speed: {} {}, {}", set.name, q.name, c.name()));
         const PointBvh& bvh = tree_of(c.arity);
-        Speeds sp{c.name(), 0, 0, tree_of.build_seconds[tree_of.slot(c.arity)]};
+        ours.push_back(Speeds{c.name(), 0, 0, tree_of.build_seconds[tree_of.slot(c.arity)]});
         KnnOptions ko;
         ko.traversal = c.traversal;
         RadiusOptions ro;
         ro.traversal = c.traversal;
-        // Results into reused per-thread buffers, as the peers' (no allocation per query).
-        for (int threads : thread_counts(o))
-          (threads == 1 ? sp.one : sp.all) = throughput(o, qs.size(), threads, [&](std::size_t i) {
-            thread_local std::vector<Neighbor> out;
-            if (q.k) {
-              if (out.size() < q.k) out.resize(q.k);
-              (void)bvh.knn(qs[i], q.k, out, ko);
-            } else {
-              bvh.radius(qs[i], r, out, ro);
-            }
-          });
-        ours.push_back(sp);
+        runs.emplace_back([&qs, &bvh, ko, ro, k = q.k, r](std::size_t i) {
+          thread_local std::vector<Neighbor> out;
+          if (k) {
+            if (out.size() < k) out.resize(k);
+            (void)bvh.knn(qs[i], k, out, ko);
+          } else {
+            bvh.radius(qs[i], r, out, ro);
+          }
+        });
       }
-      std::vector<Speeds> theirs;
       for (std::size_t pi = 0; pi < peers.size(); ++pi) {
         auto& p = peers[pi];
         if (!q.k && !p->radius) continue;
-        progress(fmt::format("speed: {} {}, {}", set.name, q.name, p->name));
+        progress(fmt::format("speed: {} {}, checking {}", set.name, q.name, p->name));
         // Every 7th query, each neighbour's distance.
         std::vector<float> d2;
         const bool ok =
@@ -341,23 +339,31 @@ Table point_speed(const Options& o, const std::vector<PointSet>& sets, bool& mis
                            return fmt::format("(query {}) {} neighbours / {} {}", i, mine.size(), p->name, d2.size());
                          });
         if (!ok) mismatch = true;
-        Speeds sp{p->name, 0, 0, peer_builds[pi]};
-        for (int threads : thread_counts(o))
-          (threads == 1 ? sp.one : sp.all) = throughput(o, qs.size(), threads, [&](std::size_t i) {
-            thread_local std::vector<float> out;
-            if (q.k)
-              p->knn(qs[i], q.k, out);
-            else
-              p->radius(qs[i], r, out);
-          });
-        theirs.push_back(sp);
+        theirs.push_back(Speeds{p->name, 0, 0, peer_builds[pi]});
+        runs.emplace_back([&qs, peer = p.get(), k = q.k, r](std::size_t i) {
+          thread_local std::vector<float> out;
+          if (k)
+            peer->knn(qs[i], k, out);
+          else
+            peer->radius(qs[i], r, out);
+        });
+      }
+      for (int threads : thread_counts(o)) {
+        progress(fmt::format("speed: {} {}, {} runs on {} thread(s), round by round", set.name, q.name, runs.size(),
+                             threads));
+        const auto rates = throughputs(o, qs.size(), threads, runs);
+        for (std::size_t i = 0; i < rates.size(); ++i) {
+          Speeds& sp = i < ours.size() ? ours[i] : theirs[i - ours.size()];
+          (threads == 1 ? sp.one : sp.all) = rates[i];
+        }
       }
       speed_rows(t, set.name, q.name, ours, theirs, "Mq/s", 1e6);
     }
   }
   t.note =
       "Queries as in the overvisit table. Answers of every peer are compared with trailbvh's on every 7th "
-      "query (squared distances, relative 1e-5).";
+      "query (squared distances, relative 1e-5). Every configuration and peer of a row group is timed round by "
+      "round (one run of each per round, the median of the rounds), so a slow spell of the machine falls on all.";
   return t;
 }
 
