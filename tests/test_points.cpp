@@ -72,8 +72,9 @@ void check_knn_policy(const PointBvh& bvh, const std::vector<Vec3>& qs,
     for (std::size_t ki = 0; ki < ks.size(); ++ki) {
       Policy p;
       LeafCounter obs;
-      const auto got = test_util::knn_with(bvh, qs[qi], ks[ki], p, obs,
-                                           ks[ki] <= kSortedCandidatesMaxK ? Candidates::sorted : Candidates::heap);
+      // Both candidate lists under every policy and k: the sorted one on even queries, the heap on odd.
+      const auto got =
+          test_util::knn_with(bvh, qs[qi], ks[ki], p, obs, qi % 2 == 0 ? Candidates::sorted : Candidates::heap);
       ASSERT_EQ(got, expected[qi][ki]) << label << " query " << qi << " k " << ks[ki];
       ASSERT_LE(obs.max_leaf_visits(), 1) << label << " query " << qi << " k " << ks[ki] << ": a leaf twice";
     }

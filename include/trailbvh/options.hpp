@@ -58,8 +58,10 @@ enum class Candidates {
   sorted,     ///< insertion into a sorted list
   heap        ///< a max-heap
 };
-/// Candidates::automatic picks the sorted list up to this k, the heap above.
-inline constexpr std::size_t kSortedCandidatesMaxK = 32;
+/// Candidates::automatic picks the sorted list up to this k, the heap above. Measured (1M uniform
+/// points and the ISPRS scan, one thread, full stack): the sorted list answers k = 50 1.6-1.8x
+/// faster than the heap, k = 100 and 200 1.4-1.6x, k = 400 1.08x (docs/RESULTS.md).
+inline constexpr std::size_t kSortedCandidatesMaxK = 256;
 
 /// k nearest neighbours (PointBvh::knn, PointBvh::knn_batch).
 struct KnnOptions {
