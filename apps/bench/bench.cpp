@@ -163,15 +163,6 @@ double median_seconds(int repeats, const std::function<void()>& f) {
   return t[t.size() / 2];
 }
 
-double throughput(const Options& o, std::size_t n, int threads, const std::function<void(std::size_t)>& per_item) {
-  const double s = median_seconds(o.repeats, [&] {
-    parallel_for(n, threads, [&](std::size_t b, std::size_t e, int) {
-      for (std::size_t i = b; i < e; ++i) per_item(i);
-    });
-  });
-  return static_cast<double>(n) / std::max(s, 1e-12);
-}
-
 std::vector<double> throughputs(const Options& o, std::size_t n, int threads,
                                 const std::vector<std::function<void(std::size_t)>>& runs) {
   std::vector<std::vector<double>> seconds(runs.size());
@@ -189,6 +180,10 @@ std::vector<double> throughputs(const Options& o, std::size_t n, int threads,
     rates.push_back(static_cast<double>(n) / std::max(t[t.size() / 2], 1e-12));
   }
   return rates;
+}
+
+double throughput(const Options& o, std::size_t n, int threads, const std::function<void(std::size_t)>& per_item) {
+  return throughputs(o, n, threads, {per_item})[0];
 }
 
 float radius_for_30(const PointBvh& bvh, const std::vector<Vec3>& queries) {
