@@ -161,4 +161,27 @@ TRAILBVH_HOT inline void point_box_distances(const Vec3& q, const float (&lo)[3]
 #endif
 }
 
+/// The survivors of a wide node as a mask: bit i set when slot i < count has a key <= bound (not
+/// culled; NaN never survives), from the keys that ray_box_entries() or point_box_distances()
+/// wrote to `keys` (N of them).
+template <int N>
+TRAILBVH_HOT inline unsigned survivor_mask(const float* keys, float bound, int count) {
+  unsigned mask = 0;
+#if defined(TRAILBVH_USE_AVX)
+  if constexpr (N == 8) {
+    mask = static_cast<unsigned>(
+        _mm256_movemask_ps(_mm256_cmp_ps(_mm256_loadu_ps(keys), _mm256_set1_ps(bound), _CMP_LE_OQ)));
+  } else
+#endif
+  {
+#if defined(TRAILBVH_USE_SSE)
+    for (int at = 0; at < N; at += 4)
+      mask |= static_cast<unsigned>(_mm_movemask_ps(_mm_cmple_ps(_mm_loadu_ps(keys + at), _mm_set1_ps(bound)))) << at;
+#else
+    for (int i = 0; i < N; ++i) mask |= static_cast<unsigned>(keys[i] <= bound) << i;
+#endif
+  }
+  return mask & ((1u << count) - 1u);
+}
+
 }  // namespace trailbvh

@@ -3,11 +3,13 @@
 /// The traversal loop, written once for every tree and query. A visitor says how far a box is,
 /// what a leaf does and what the current bound is; a policy owns the traversal state (stack,
 /// trail); the tree says what a node's children are (TraversalTree). The engine combines them.
+#include <bit>
 #include <cstddef>
 #include <cstdint>
 #include <optional>
 #include <span>
 
+#include "trailbvh/geometry/wide_box.hpp"
 #include "trailbvh/traversal/concepts.hpp"
 #include "trailbvh/traversal/stats.hpp"
 
@@ -71,7 +73,20 @@ TRAILBVH_HOT inline Children<typename Tree::NodeId, Tree::arity> sorted_children
   }
   const float bound = vis.bound();
   Children<typename Tree::NodeId, N> ch;
-  if constexpr (UnorderedVisitor<V>) {
+  // Whether all N keys were computed at once (every slot has one, unused slots included).
+  constexpr bool all_keys = WideKeysVisitor<V, N> && (SoaNodeTree<Tree> || DecodedSoaTree<Tree>);
+  if constexpr (UnorderedVisitor<V> && all_keys) {
+    // The survivors as a mask (one compare of all N keys), walked in slot order: fewer branches
+    // than one per slot, on rays whose survivors the branch predictor cannot guess (any hit on
+    // secondary rays: up to 1.15x faster; docs/RESULTS.md, "Any hit"). Sorted children keep the
+    // loop below: the same walk made 4-wide closest-hit primary rays slower (0.79-0.94x).
+    unsigned mask = survivor_mask<N>(keys, bound, count);
+    while (mask != 0) {
+      const int i = std::countr_zero(mask);
+      mask &= mask - 1;
+      detail::add_child<V>(ch, tree.child(id, i), keys[i], i);
+    }
+  } else if constexpr (UnorderedVisitor<V>) {
     for (int i = 0; i < count; ++i)
       if (!culled(keys[i], bound)) detail::add_child<V>(ch, tree.child(id, i), keys[i], i);
   } else {
