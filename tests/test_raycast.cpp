@@ -2,6 +2,7 @@
 // trail's invariants, the shortened-ray case, and bad input.
 #include <gtest/gtest.h>
 
+#include <bit>
 #include <cmath>
 #include <limits>
 #include <map>
@@ -276,6 +277,66 @@ TEST(RayCast, HitDistanceIsThePlanesRoundedOnce) {
     ASSERT_LE(ray_box_entry(r, own.min, own.max), widen_bound(h->t)) << "trial " << trial;
   }
   EXPECT_GT(hits, 15000);
+}
+
+TEST(RayCast, FourTrianglesAtOnceEqualTheOneTriangleTest) {
+  // candidate_triangles() weighs a leaf's triangles four at a time (SSE). Lane by lane it must
+  // give the one-triangle test's edge weights bit for bit, and pass the same triangles, in order:
+  // random triangles and rays, and grid triangles with axis-aligned and diagonal rays through
+  // their vertices and edges, where float weights are exactly zero and the double fallback runs.
+  Rng rng(47);
+  std::size_t compared = 0, passed = 0, zero_lanes = 0;
+  for (int trial = 0; trial < 4000; ++trial) {
+    const bool grid = trial % 2 == 1;
+    const auto count = static_cast<std::uint32_t>(1 + trial % 9);  // partial and several groups of four
+    std::vector<LeafTriangle> tris(count);
+    auto coord = [&] { return grid ? std::floor(rng.uniform(-3, 3)) : rng.uniform(-1, 1); };
+    for (LeafTriangle& t : tris)
+      for (Vec3* v : {&t.v0, &t.v1, &t.v2}) *v = Vec3(coord(), coord(), coord());
+    Vec3 origin(coord(), coord(), coord()), dir;
+    if (grid) {
+      const int pick = trial / 2 % 4;
+      dir = pick == 0 ? Vec3(0, 0, 1) : pick == 1 ? Vec3(1, 0, 0) : pick == 2 ? Vec3(1, 1, 1) : Vec3(-1, 2, 0);
+      origin -= 10.0f * dir;
+    } else {
+      dir = Vec3(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1));
+      if (dir.isZero()) continue;
+    }
+    const RayData r(Ray(origin, dir));
+    std::vector<std::pair<std::uint32_t, EdgeWeights>> expected, got;
+    for (std::uint32_t i = 0; i < count; ++i) {
+      const EdgeWeights e = edge_weights(r, tris[i].v0, tris[i].v1, tris[i].v2);
+      const Vec3 b = tris[i].v1 - r.origin, c = tris[i].v2 - r.origin;
+      const float e0 = (c[r.kx] - r.sx * c[r.kz]) * (b[r.ky] - r.sy * b[r.kz]) -
+                       (c[r.ky] - r.sy * c[r.kz]) * (b[r.kx] - r.sx * b[r.kz]);
+      zero_lanes += e0 == 0.0f;
+      if (edges_pass(e)) expected.emplace_back(i, e);
+    }
+    const std::uint32_t stop = candidate_triangles(r, tris.data(), count, [&](std::uint32_t i, const EdgeWeights& e) {
+      got.emplace_back(i, e);
+      return false;
+    });
+    ASSERT_EQ(stop, count);
+    ASSERT_EQ(got.size(), expected.size()) << "trial " << trial;
+    for (std::size_t k = 0; k < got.size(); ++k) {
+      ASSERT_EQ(got[k].first, expected[k].first) << "trial " << trial;
+      ASSERT_EQ(std::bit_cast<std::uint32_t>(got[k].second.e0), std::bit_cast<std::uint32_t>(expected[k].second.e0));
+      ASSERT_EQ(std::bit_cast<std::uint32_t>(got[k].second.e1), std::bit_cast<std::uint32_t>(expected[k].second.e1));
+      ASSERT_EQ(std::bit_cast<std::uint32_t>(got[k].second.e2), std::bit_cast<std::uint32_t>(expected[k].second.e2));
+    }
+    // Stopping early: f returning true ends the walk at that triangle.
+    if (!expected.empty()) {
+      const std::uint32_t first =
+          candidate_triangles(r, tris.data(), count, [](std::uint32_t, const EdgeWeights&) { return true; });
+      ASSERT_EQ(first, expected.front().first);
+    }
+    compared += count;
+    passed += expected.size();
+  }
+  std::printf("triangles compared: %zu, passing %zu, with a zero float weight %zu (%s build)\n", compared, passed,
+              zero_lanes, simd_name());
+  EXPECT_GT(passed, 1000u);
+  EXPECT_GT(zero_lanes, 500u);
 }
 
 TEST(RayCast, IntervalIsHonoured) {

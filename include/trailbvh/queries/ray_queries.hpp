@@ -12,13 +12,6 @@
 
 namespace trailbvh {
 
-/// A triangle as the traversal reads it: the three vertices, in leaf order.
-struct LeafTriangle {
-  Vec3 v0,  ///< first vertex
-      v1,   ///< second vertex
-      v2;   ///< third vertex
-};
-
 /// The closest hit of a ray: prim = -1 for a miss.
 struct Hit {
   std::int32_t prim = -1;                            ///< the primitive hit, -1 for a miss
@@ -70,16 +63,18 @@ class ClosestHitVisitor : public RayKeys {
   }
   /// Intersects the triangles at leaf positions [first, first + count); returns count.
   TRAILBVH_HOT std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {
-    for (std::uint32_t i = first; i < first + count; ++i) {
+    candidate_triangles(ray_, tris_ + first, count, [&](std::uint32_t k, const EdgeWeights& e) {
+      const std::uint32_t i = first + k;
       const LeafTriangle& tri = tris_[i];
-      const auto h = intersect_triangle(ray_, tri.v0, tri.v1, tri.v2, hit_.t);
-      if (!h) continue;
+      const auto h = hit_from_edges(ray_, tri.v0, tri.v1, tri.v2, e, hit_.t);
+      if (!h) return false;
       const auto prim = static_cast<std::int32_t>(prims_[i]);
       if (h->t < hit_.t || hit_.prim < 0 || prim < hit_.prim) {
         hit_ = Hit{prim, h->t, h->u, h->v};
         bound_ = widen_bound(h->t);
       }
-    }
+      return false;
+    });
     return count;
   }
 
@@ -114,14 +109,13 @@ class AnyHitVisitor : public RayKeys {
   /// Intersects the triangles at leaf positions [first, first + count) up to the first hit;
   /// returns the number tested.
   TRAILBVH_HOT std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {
-    for (std::uint32_t i = first; i < first + count; ++i) {
-      const LeafTriangle& tri = tris_[i];
-      if (intersect_triangle(ray_, tri.v0, tri.v1, tri.v2, ray_.tmax)) {
-        found_ = true;
-        return i - first + 1;
-      }
-    }
-    return count;
+    const std::uint32_t k = candidate_triangles(ray_, tris_ + first, count, [&](std::uint32_t j, const EdgeWeights& e) {
+      const LeafTriangle& tri = tris_[first + j];
+      return hit_from_edges(ray_, tri.v0, tri.v1, tri.v2, e, ray_.tmax).has_value();
+    });
+    if (k == count) return count;
+    found_ = true;
+    return k + 1;
   }
 
   /// Whether a hit was found.
