@@ -130,6 +130,15 @@ void speed_rows(Table& t, const std::string& data, const std::string& query, con
   for (const auto& s : peers) row(s, true);
 }
 
+// Rates from throughputs() over our runs followed by the peers' runs, into their Speeds.
+void assign_rates(const std::vector<double>& rates, int threads, std::vector<Speeds>& ours,
+                  std::vector<Speeds>& theirs) {
+  for (std::size_t i = 0; i < rates.size(); ++i) {
+    Speeds& sp = i < ours.size() ? ours[i] : theirs[i - ours.size()];
+    (threads == 1 ? sp.one : sp.all) = rates[i];
+  }
+}
+
 Table ray_speed(const Options& o, const std::vector<MeshScene>& scenes, bool& mismatch) {
   Table t{"Ray casting speed (closest hit, any hit) against Embree and tinybvh",
           "rays_speed",
@@ -140,50 +149,51 @@ Table ray_speed(const Options& o, const std::vector<MeshScene>& scenes, bool& mi
   auto peers = ray_peers();
   for (const auto& s : scenes) {
     const auto rays = primary_rays(s, o.speed_width, o.speed_height);
-    std::vector<Speeds> hit_ours, any_ours;
+    // Every configuration and peer is built first and then timed round by round (throughputs()),
+    // as the point table is, so that a slow spell of the machine falls on all of them.
+    std::vector<Speeds> hit_ours, any_ours, hit_peers, any_peers;
+    std::vector<std::unique_ptr<MeshBvh>> bvhs;
+    std::vector<std::function<void(std::size_t)>> hit_runs, any_runs;
     std::vector<Hit> reference;
     std::vector<Ray> secondary;
     for (const Config& c : kConfigs) {
       BuildOptions b;
       b.arity = c.arity;
-      progress(fmt::format("speed: {} rays, {}", s.name, c.name()));
+      progress(fmt::format("speed: {} rays, building {}", s.name, c.name()));
       std::unique_ptr<MeshBvh> bvh;
       const double build = median_seconds(1, [&] { bvh = std::make_unique<MeshBvh>(s.mesh, b); });
       if (reference.empty()) {
         reference = bvh->intersect_batch(rays, {.traversal = Traversal::stack, .threads = o.threads});
         secondary = secondary_rays(s, rays, reference);
       }
-      Speeds h{c.name(), 0, 0, build}, a{c.name(), 0, 0, -1};
+      hit_ours.push_back(Speeds{c.name(), 0, 0, build});
+      any_ours.push_back(Speeds{c.name(), 0, 0, -1});
       const RayOptions ro{.traversal = c.traversal};
-      for (int threads : thread_counts(o)) {
-        (threads == 1 ? h.one : h.all) =
-            throughput(o, rays.size(), threads, [&](std::size_t i) { (void)bvh->intersect(rays[i], ro); });
-        (threads == 1 ? a.one : a.all) =
-            throughput(o, secondary.size(), threads, [&](std::size_t i) { (void)bvh->occluded(secondary[i], ro); });
-      }
-      hit_ours.push_back(h);
-      any_ours.push_back(a);
+      hit_runs.emplace_back([&rays, b = bvh.get(), ro](std::size_t i) { (void)b->intersect(rays[i], ro); });
+      any_runs.emplace_back([&secondary, b = bvh.get(), ro](std::size_t i) { (void)b->occluded(secondary[i], ro); });
+      bvhs.push_back(std::move(bvh));
     }
-    std::vector<Speeds> hit_peers, any_peers;
     for (auto& p : peers) {
-      progress(fmt::format("speed: {} rays, {}", s.name, p->name));
+      progress(fmt::format("speed: {} rays, building and checking {}", s.name, p->name));
       const double build = p->build(s.mesh);
       std::vector<std::int32_t> prim(rays.size());
       std::vector<float> tt(rays.size());
       for (std::size_t i = 0; i < rays.size(); ++i) p->intersect(rays[i], prim[i], tt[i]);
       if (!hits_agree(s.name, p->name, reference, prim, tt, p->allowed_mismatch)) mismatch = true;
-      Speeds h{p->name, 0, 0, build}, a{p->name, 0, 0, -1};
-      for (int threads : thread_counts(o)) {
-        (threads == 1 ? h.one : h.all) = throughput(o, rays.size(), threads, [&](std::size_t i) {
-          std::int32_t prim;
-          float tt;
-          p->intersect(rays[i], prim, tt);
-        });
-        (threads == 1 ? a.one : a.all) =
-            throughput(o, secondary.size(), threads, [&](std::size_t i) { (void)p->occluded(secondary[i]); });
-      }
-      hit_peers.push_back(h);
-      any_peers.push_back(a);
+      hit_peers.push_back(Speeds{p->name, 0, 0, build});
+      any_peers.push_back(Speeds{p->name, 0, 0, -1});
+      hit_runs.emplace_back([&rays, peer = p.get()](std::size_t i) {
+        std::int32_t prim;
+        float tt;
+        peer->intersect(rays[i], prim, tt);
+      });
+      any_runs.emplace_back([&secondary, peer = p.get()](std::size_t i) { (void)peer->occluded(secondary[i]); });
+    }
+    for (int threads : thread_counts(o)) {
+      progress(
+          fmt::format("speed: {} rays, {} runs on {} thread(s), round by round", s.name, hit_runs.size(), threads));
+      assign_rates(throughputs(o, rays.size(), threads, hit_runs), threads, hit_ours, hit_peers);
+      assign_rates(throughputs(o, secondary.size(), threads, any_runs), threads, any_ours, any_peers);
     }
     speed_rows(t, s.name, "closest hit (primary)", hit_ours, hit_peers, "Mrays/s", 1e6);
     speed_rows(t, s.name, "any hit (secondary)", any_ours, any_peers, "Mrays/s", 1e6);
@@ -214,12 +224,15 @@ Table closest_speed(const Options& o, const std::vector<MeshScene>& scenes, bool
     const std::vector<Vec3> sets[2] = {near_surface_queries(s.mesh, nq, 11), far_queries(s.mesh, nq, 13)};
     const char* names[2] = {"closest point (near)", "closest point (far)"};
     const double diagonal = mesh_bounds(s.mesh).extent().norm();
-    std::vector<Speeds> ours[2];
+    // Built first, then timed round by round per query set (throughputs()), as the ray table.
+    std::vector<Speeds> ours[2], theirs[2];
+    std::vector<std::function<void(std::size_t)>> runs[2];
+    std::vector<std::unique_ptr<MeshBvh>> bvhs;
     std::vector<double> reference[2];
     for (const Config& c : kConfigs) {
       BuildOptions b;
       b.arity = c.arity;
-      progress(fmt::format("speed: {} closest point, {}", s.name, c.name()));
+      progress(fmt::format("speed: {} closest point, building {}", s.name, c.name()));
       std::unique_ptr<MeshBvh> bvh;
       const double build = median_seconds(1, [&] { bvh = std::make_unique<MeshBvh>(s.mesh, b); });
       ClosestPointOptions co;
@@ -228,21 +241,18 @@ Table closest_speed(const Options& o, const std::vector<MeshScene>& scenes, bool
         const auto& qs = sets[k];
         if (reference[k].empty())
           for (const auto& q : qs) reference[k].push_back(bvh->closest_point(q, co).distance_squared);
-        Speeds sp{c.name(), 0, 0, build};
-        for (int threads : thread_counts(o))
-          (threads == 1 ? sp.one : sp.all) =
-              throughput(o, qs.size(), threads, [&](std::size_t i) { (void)bvh->closest_point(qs[i], co); });
-        ours[k].push_back(sp);
+        ours[k].push_back(Speeds{c.name(), 0, 0, build});
+        runs[k].emplace_back([&qs, b = bvh.get(), co](std::size_t i) { (void)b->closest_point(qs[i], co); });
       }
+      bvhs.push_back(std::move(bvh));
     }
-    std::vector<Speeds> theirs[2];
     for (auto& p : peers) {
       if (p->slow_build && s.mesh.size() > o.slow_build_triangles) {
         progress(fmt::format("speed: {} closest point, {} left out: {} triangles, over --slow-build-triangles {}",
                              s.name, p->name, s.mesh.size(), o.slow_build_triangles));
         continue;
       }
-      progress(fmt::format("speed: {} closest point, {}", s.name, p->name));
+      progress(fmt::format("speed: {} closest point, building and checking {}", s.name, p->name));
       const double build = p->build(s.mesh);
       if (p->slow_build) progress(fmt::format("speed: {}: {} built in {:.1f} s", s.name, p->name, build));
       for (int k = 0; k < 2; ++k) {
@@ -257,13 +267,16 @@ Table closest_speed(const Options& o, const std::vector<MeshScene>& scenes, bool
                            return fmt::format("trailbvh {} / {} {}", reference[k][i], p->name, d2);
                          });
         if (!ok) mismatch = true;
-        Speeds sp{p->name, 0, 0, build};
-        for (int threads : thread_counts(o))
-          (threads == 1 ? sp.one : sp.all) =
-              throughput(o, qs.size(), threads, [&](std::size_t i) { (void)p->distance_squared(qs[i]); });
-        theirs[k].push_back(sp);
+        theirs[k].push_back(Speeds{p->name, 0, 0, build});
+        runs[k].emplace_back([&qs, peer = p.get()](std::size_t i) { (void)peer->distance_squared(qs[i]); });
       }
     }
+    for (int k = 0; k < 2; ++k)
+      for (int threads : thread_counts(o)) {
+        progress(fmt::format("speed: {} {}, {} runs on {} thread(s), round by round", s.name, names[k], runs[k].size(),
+                             threads));
+        assign_rates(throughputs(o, sets[k].size(), threads, runs[k]), threads, ours[k], theirs[k]);
+      }
     for (int k = 0; k < 2; ++k) speed_rows(t, s.name, names[k], ours[k], theirs[k], "Mq/s", 1e6);
   }
   t.note = fmt::format(
@@ -351,11 +364,7 @@ Table point_speed(const Options& o, const std::vector<PointSet>& sets, bool& mis
       for (int threads : thread_counts(o)) {
         progress(fmt::format("speed: {} {}, {} runs on {} thread(s), round by round", set.name, q.name, runs.size(),
                              threads));
-        const auto rates = throughputs(o, qs.size(), threads, runs);
-        for (std::size_t i = 0; i < rates.size(); ++i) {
-          Speeds& sp = i < ours.size() ? ours[i] : theirs[i - ours.size()];
-          (threads == 1 ? sp.one : sp.all) = rates[i];
-        }
+        assign_rates(throughputs(o, qs.size(), threads, runs), threads, ours, theirs);
       }
       speed_rows(t, set.name, q.name, ours, theirs, "Mq/s", 1e6);
     }
