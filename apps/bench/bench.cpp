@@ -166,12 +166,18 @@ double median_seconds(int repeats, const std::function<void()>& f) {
 std::vector<double> throughputs(const Options& o, std::size_t n, int threads,
                                 const std::vector<std::function<void(std::size_t)>>& runs) {
   std::vector<std::vector<double>> seconds(runs.size());
+  auto run_all = [&](std::size_t r) {
+    parallel_for(n, threads, [&](std::size_t b, std::size_t e, int) {
+      for (std::size_t i = b; i < e; ++i) runs[r](i);
+    });
+  };
   for (int round = 0; round < std::max(1, o.repeats); ++round)
     for (std::size_t r = 0; r < runs.size(); ++r) {
+      // Untimed first, unless there is only one run: the run before was another library's, whose
+      // index pushed this one out of the caches. A user querying one index finds it warm.
+      if (runs.size() > 1) run_all(r);
       const auto a = std::chrono::steady_clock::now();
-      parallel_for(n, threads, [&](std::size_t b, std::size_t e, int) {
-        for (std::size_t i = b; i < e; ++i) runs[r](i);
-      });
+      run_all(r);
       seconds[r].push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - a).count());
     }
   std::vector<double> rates;

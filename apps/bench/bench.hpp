@@ -108,7 +108,9 @@ double throughput(const Options& o, std::size_t n, int threads, const std::funct
 /// The throughput of each of `runs` (items per second, as throughput()), with their timed runs
 /// alternating: round r times every run once, and each gets the median of its o.repeats rounds.
 /// A slow spell of a shared machine (seen here: memory-bound kd-trees at half speed for a whole
-/// table) then falls on every library of a comparison alike, not on whichever ran during it.
+/// table) then falls on every library of a comparison alike, not on whichever ran during it. Each
+/// timed run follows an untimed run of the same library, so that its index is in the caches as
+/// it is for one library queried repeatedly, not left cold by the library timed before it.
 std::vector<double> throughputs(const Options& o, std::size_t n, int threads,
                                 const std::vector<std::function<void(std::size_t)>>& runs);
 
