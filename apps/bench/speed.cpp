@@ -205,7 +205,8 @@ Table ray_speed(const Options& o, const std::vector<MeshScene>& scenes, bool& mi
       "(spatial splits); the last two are not robust, and up to 0.1 % of their hits may differ on shared edges. "
       "tinybvh: BVH8_CPU and BVH4_CPU converted from its BuildHQ (SBVH) tree; not watertight either "
       "(0.1 % allowed). "
-      "Ratios above 1: trailbvh faster.",
+      "Ratios above 1: trailbvh faster. Every configuration and peer of a scene is timed round by round (one run "
+      "of each per round, the median of the rounds), each timed run after an untimed run of the same library.",
       o.speed_width, o.speed_height);
   return t;
 }
@@ -284,7 +285,9 @@ Table closest_speed(const Options& o, const std::vector<MeshScene>& scenes, bool
       "10x the mesh's, same centre). Embree and CGAL compute the point on a triangle with trailbvh's "
       "double-precision routine, so that comparison is of the traversal; Mantis computes in float (its distances "
       "are checked to 1e-6 of the box diagonal) and is built only on meshes of at most {} triangles; its build "
-      "time is its preprocessing, on all cores.",
+      "time is its preprocessing, on all cores. Every configuration and peer of a scene and set is timed round by "
+      "round (one run of each per round, the median of the rounds), each timed run after an untimed run of the "
+      "same library.",
       nq, o.slow_build_triangles);
   return t;
 }
@@ -372,7 +375,8 @@ Table point_speed(const Options& o, const std::vector<PointSet>& sets, bool& mis
   t.note =
       "Queries as in the overvisit table. Answers of every peer are compared with trailbvh's on every 7th "
       "query (squared distances, relative 1e-5). Every configuration and peer of a row group is timed round by "
-      "round (one run of each per round, the median of the rounds), so a slow spell of the machine falls on all.";
+      "round (one run of each per round, the median of the rounds), so a slow spell of the machine falls on all; "
+      "each timed run follows an untimed run of the same library.";
   return t;
 }
 
