@@ -73,11 +73,11 @@ TRAILBVH_HOT inline bool edges_pass(const EdgeWeights& e) {
   return e.e0 + e.e1 + e.e2 != 0.0f;
 }
 
-/// The hit of ray r on triangle (v0, v1, v2) with t in [r.tmin, tmax], from the triangle's edge
-/// weights `e` (edge_weights()), if any.
+/// The hit of ray r on triangle (v0, v1, v2) with t in [r.tmin, tmax], if any, from the
+/// triangle's edge weights `e` (edge_weights()), which must pass edges_pass(): what
+/// candidate_triangles() hands on, and what intersect_triangle() checks first.
 TRAILBVH_HOT inline std::optional<TriangleHit> hit_from_edges(const RayData& r, const Vec3& v0, const Vec3& v1,
                                                               const Vec3& v2, const EdgeWeights& e, float tmax) {
-  if (!edges_pass(e)) return std::nullopt;
   const float det = e.e0 + e.e1 + e.e2;
   // t from the triangle's plane, in double. The paper's t, sum(e_i z_i) / det in float, cancels
   // badly when the vertices are far from the hit compared with t: on Conference it came out
@@ -102,7 +102,9 @@ TRAILBVH_HOT inline std::optional<TriangleHit> hit_from_edges(const RayData& r, 
 /// The hit of ray r on triangle (v0, v1, v2) with t in [r.tmin, tmax], if any.
 TRAILBVH_HOT inline std::optional<TriangleHit> intersect_triangle(const RayData& r, const Vec3& v0, const Vec3& v1,
                                                                   const Vec3& v2, float tmax) {
-  return hit_from_edges(r, v0, v1, v2, edge_weights(r, v0, v1, v2), tmax);
+  const EdgeWeights e = edge_weights(r, v0, v1, v2);
+  if (!edges_pass(e)) return std::nullopt;
+  return hit_from_edges(r, v0, v1, v2, e, tmax);
 }
 
 /// A triangle as the traversal reads it: the three vertices, in leaf order, as 9 packed floats
