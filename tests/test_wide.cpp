@@ -373,8 +373,9 @@ TEST(Wide, RuntimeArityAndTraversalSelection) {
       for (const Ray& r : rays)
         ASSERT_EQ(bvh.intersect(r, {.traversal = t, .stats = &s}).prim,
                   ref.intersect(r, {.traversal = Traversal::stack}).prim);
-      // A node test is `arity` box tests, plus one for the root per query; the 2-bit trail skips some.
-      const std::uint64_t tested = s.queries + static_cast<std::uint64_t>(arity) * (s.nodes_visited - s.leaves_visited);
+      // A node test is `arity` box tests (an inner root's own box is not tested: its children's
+      // are); the 2-bit trail skips some.
+      const std::uint64_t tested = static_cast<std::uint64_t>(arity) * (s.nodes_visited - s.leaves_visited);
       if (t == Traversal::trail2) {
         EXPECT_LT(s.box_tests, tested);
       } else {

@@ -100,9 +100,9 @@ class MeshBvh : public IndexTrees {
 
   // The visitors of every mesh query, for single queries and batches alike.
   TRAILBVH_HOT ClosestHitVisitor hit_visitor(const Ray& ray) const {
-    return ClosestHitVisitor(RayData(ray), tris_.data(), bvh().prim_index.data());
+    return ClosestHitVisitor(ray, tris_.data(), bvh().prim_index.data());
   }
-  TRAILBVH_HOT AnyHitVisitor any_hit_visitor(const Ray& ray) const { return AnyHitVisitor(RayData(ray), tris_.data()); }
+  TRAILBVH_HOT AnyHitVisitor any_hit_visitor(const Ray& ray) const { return AnyHitVisitor(ray, tris_.data()); }
   TRAILBVH_HOT ClosestPointVisitor closest_point_visitor(const Vec3& q, double max_distance) const {
     return ClosestPointVisitor(q, max_distance * max_distance, tris_.data(), bvh().prim_index.data());
   }

@@ -98,13 +98,17 @@ class Trees {
   }
 
  private:
+  // Inlined where a query picks its tree (once per query); the throw is kept out of line.
   void check_wide(int n, bool quantized) const {
+    if (arity_ != n || quantized_ != quantized) [[unlikely]]
+      no_such_tree(n);
+  }
+  [[noreturn, gnu::cold, gnu::noinline]] void no_such_tree(int n) const {
     if (arity_ != n)
       throw InvalidInput("this index has no " + std::to_string(n) + "-wide tree (built with arity " +
                          std::to_string(arity_) + ")");
-    if (quantized_ != quantized)
-      throw InvalidInput(std::string("this index's ") + std::to_string(n) + "-wide tree is " +
-                         (quantized_ ? "quantised" : "not quantised"));
+    throw InvalidInput(std::string("this index's ") + std::to_string(n) + "-wide tree is " +
+                       (quantized_ ? "quantised" : "not quantised"));
   }
 
   int arity_ = 2;

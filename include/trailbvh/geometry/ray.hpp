@@ -1,5 +1,6 @@
 #pragma once
 // Rays, and what the traversal precomputes from them.
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <sstream>
@@ -75,11 +76,18 @@ struct RayData {
   /// Precomputes from ray r.
   TRAILBVH_HOT explicit RayData(const Ray& r) : origin(r.origin), direction(r.direction), tmin(r.tmin), tmax(r.tmax) {
     for (int i = 0; i < 3; ++i) inv_direction[i] = 1.0f / direction[i];  // +-inf for a zero component
+    // Selects, not branches: on incoherent rays the branches here mispredicted 0.8 times a ray
+    // (callgrind, Conference's secondary rays), a sixth of an any-hit ray's mispredictions.
+    // The ternaries this was written with compiled to branches, so it is arithmetic.
     const Vec3 a = direction.cwiseAbs();
-    kz = a.x() >= a.y() ? (a.x() >= a.z() ? 0 : 2) : (a.y() >= a.z() ? 1 : 2);
-    kx = kz == 2 ? 0 : kz + 1;
-    ky = kx == 2 ? 0 : kx + 1;
-    if (direction[kz] < 0.0f) std::swap(kx, ky);  // keep the winding of the projected triangle
+    const int y_wins = a.y() > a.x();                   // of x and y, the larger (ties: x)
+    const int z_wins = a.z() > std::max(a.x(), a.y());  // then z (ties: the lower axis)
+    kz = y_wins + z_wins * (2 - y_wins);                // the largest |component|
+    constexpr int kNext[3] = {1, 2, 0};
+    const int x = kNext[kz], y = kNext[x];
+    const int swap = -static_cast<int>(direction[kz] < 0.0f);  // all ones: swap kx and ky, to keep
+    kx = x ^ ((x ^ y) & swap);                                 // the projected triangle's winding
+    ky = y ^ ((x ^ y) & swap);
     sx = direction[kx] / direction[kz];
     sy = direction[ky] / direction[kz];
   }

@@ -1,6 +1,7 @@
 #pragma once
 /// @file
 /// Ray visitors: closest hit and any hit (occlusion) on triangles stored in leaf order.
+#include <concepts>
 #include <cstdint>
 #include <limits>
 
@@ -22,12 +23,18 @@ struct Hit {
   explicit operator bool() const { return prim >= 0; }
 };
 
+/// What a ray visitor is made from: a Ray, whose RayData it then precomputes in place (one
+/// copy of the 64-byte RayData fewer a query than from a RayData), or a RayData made earlier.
+template <class R>
+concept RayInput = std::same_as<R, Ray> || std::same_as<R, RayData>;
+
 /// The ordering keys of every ray query: the entry distance into a box (one box, or all the
 /// boxes of a wide node at once), which does not depend on the current tmax.
 class RayKeys {
  public:
   /// Keys for `ray`.
-  explicit RayKeys(const RayData& ray) : ray_(ray) {}
+  template <RayInput R>
+  explicit RayKeys(const R& ray) : ray_(ray) {}
   /// The ray's entry distance into the box [lo, hi] (ray_box_entry()); NaN when it misses.
   [[nodiscard]] TRAILBVH_HOT float key(const Vec3& lo, const Vec3& hi) const { return ray_box_entry(ray_, lo, hi); }
   /// The entry distances into the N structure-of-arrays boxes of a wide node, written to `out`.
@@ -47,7 +54,8 @@ class RayKeys {
 class ClosestHitVisitor : public RayKeys {
  public:
   /// A query for `ray` over triangles `tris` in leaf order, whose primitive indices are `prims`.
-  ClosestHitVisitor(const RayData& ray, const LeafTriangle* tris, const std::uint32_t* prims)
+  template <RayInput R>
+  ClosestHitVisitor(const R& ray, const LeafTriangle* tris, const std::uint32_t* prims)
       : RayKeys(ray), tris_(tris), prims_(prims), bound_(widen_bound(ray.tmax)) {
     hit_.t = ray.tmax;
   }
@@ -94,8 +102,8 @@ class AnyHitVisitor : public RayKeys {
   /// Any hit ends the query, so children are searched in slot order, unsorted.
   static constexpr bool kUnordered = true;
   /// A query for `ray` over triangles `tris` in leaf order.
-  AnyHitVisitor(const RayData& ray, const LeafTriangle* tris)
-      : RayKeys(ray), tris_(tris), bound_(widen_bound(ray.tmax)) {}
+  template <RayInput R>
+  AnyHitVisitor(const R& ray, const LeafTriangle* tris) : RayKeys(ray), tris_(tris), bound_(widen_bound(ray.tmax)) {}
 
   /// The culling bound: widen_bound() of the ray's tmax; it never changes.
   [[nodiscard]] float bound() const { return bound_; }

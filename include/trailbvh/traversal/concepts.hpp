@@ -145,6 +145,16 @@ concept TraversalPolicy = requires(P& p, NodeId& n, const Children<NodeId, Arity
   { p.finish(n, bound, obs) } -> std::same_as<bool>;
 };
 
+/// Optional policy hook: descend_mask(mask, keys, child, observer) is descend() for an
+/// UnorderedVisitor on a tree whose nodes' keys are computed all at once: the survivors as a mask
+/// of slots (bit i: slot i survives), keys[i] slot i's key and child(i) its reference. It makes the
+/// same choice and the same pushes, in the same order, as descend() on the survivors in slot order,
+/// without the Children list between them (the engine's any-hit path; docs/RESULTS.md, "Any hit").
+template <class P, class NodeId, class O>
+concept MaskDescentPolicy = requires(P& p, unsigned mask, const float* keys, NodeId (*child)(int), O& obs) {
+  { p.descend_mask(mask, keys, child, obs) } -> std::same_as<NodeId>;
+};
+
 /// Optional policy hook: a policy that knows the way down on a restart without testing boxes (the
 /// 2-bit trail) has steer(), called first at each entered inner node: the child slot to enter, or
 /// -1 to have the children tested as usual. Policies without it need not write it.

@@ -45,19 +45,16 @@ TRAILBVH_HOT inline void add_child(Children<NodeId, Arity>& ch, NodeId id, float
   }
 }
 
-}  // namespace detail
+// Whether a node's N child keys are computed at once (a wide tree whose boxes are, or decode to,
+// structure-of-arrays, and a visitor with WideKeys): every slot then has a key, unused ones too.
+template <class Tree, class V>
+inline constexpr bool kAllKeys = WideKeysVisitor<V, Tree::arity> && (SoaNodeTree<Tree> || DecodedSoaTree<Tree>);
 
-/// The children of an inner node `id`, tested against the visitor and sorted (unless the visitor
-/// is unordered). A wide node is tested in one call when the tree stores its boxes
-/// structure-of-arrays, or decodes them so (a quantised tree), and the visitor has WideKeys;
-/// otherwise each child box is keyed in turn.
+// The keys of inner node id's children (count of them) into keys[]: all N at once (kAllKeys), or
+// one box at a time.
 template <TraversalTree Tree, TraversalVisitor V>
-TRAILBVH_HOT inline Children<typename Tree::NodeId, Tree::arity> sorted_children(const Tree& tree,
-                                                                                 typename Tree::NodeId id,
-                                                                                 const V& vis) {
+TRAILBVH_HOT inline void child_keys(const Tree& tree, typename Tree::NodeId id, const V& vis, int count, float* keys) {
   constexpr int N = Tree::arity;
-  alignas(32) float keys[N];
-  const int count = tree.child_count(id);
   if constexpr (SoaNodeTree<Tree> && WideKeysVisitor<V, N>) {
     const auto& n = tree.node(id);
     vis.template keys<N>(n.lo, n.hi, keys);
@@ -71,10 +68,25 @@ TRAILBVH_HOT inline Children<typename Tree::NodeId, Tree::arity> sorted_children
       keys[i] = vis.key(b.min, b.max);
     }
   }
+}
+
+}  // namespace detail
+
+/// The children of an inner node `id`, tested against the visitor and sorted (unless the visitor
+/// is unordered). A wide node is tested in one call when the tree stores its boxes
+/// structure-of-arrays, or decodes them so (a quantised tree), and the visitor has WideKeys;
+/// otherwise each child box is keyed in turn.
+template <TraversalTree Tree, TraversalVisitor V>
+TRAILBVH_HOT inline Children<typename Tree::NodeId, Tree::arity> sorted_children(const Tree& tree,
+                                                                                 typename Tree::NodeId id,
+                                                                                 const V& vis) {
+  constexpr int N = Tree::arity;
+  alignas(32) float keys[N];
+  const int count = tree.child_count(id);
+  detail::child_keys(tree, id, vis, count, keys);
   const float bound = vis.bound();
   Children<typename Tree::NodeId, N> ch;
-  // Whether all N keys were computed at once (every slot has one, unused slots included).
-  constexpr bool all_keys = WideKeysVisitor<V, N> && (SoaNodeTree<Tree> || DecodedSoaTree<Tree>);
+  constexpr bool all_keys = detail::kAllKeys<Tree, V>;
   if constexpr (UnorderedVisitor<V> && all_keys) {
     // The survivors as a mask (one compare of all N keys), walked in slot order: fewer branches
     // than one per slot, on rays whose survivors the branch predictor cannot guess (any hit on
@@ -100,15 +112,24 @@ TRAILBVH_HOT inline Children<typename Tree::NodeId, Tree::arity> sorted_children
   return ch;
 }
 
-/// Starts a query: false when the tree is empty or its root box is culled (nothing to visit),
-/// else begins `policy` and sets `id` to the root, the first node to enter.
+/// Starts a query: false when the tree is empty or is a single leaf whose box is culled (nothing
+/// to visit), else begins `policy` and sets `id` to the root, the first node to enter.
+///
+/// An inner root's own box is not tested: entering the root tests its children's boxes, which lie
+/// inside it, so a query that the root's box would cull finds no survivor there and ends. Testing
+/// it first cost every query a scalar box test (about 70 instructions of the 900 an any-hit
+/// secondary ray takes on Conference; docs/RESULTS.md, "Per-query set-up") to save one node's
+/// test on the queries that miss the whole tree. Only a leaf root, whose primitives would be
+/// tested next, has its box tested.
 template <TraversalTree Tree, TraversalVisitor V, class Policy, TraversalObserver O>
 bool traverse_begin(const Tree& tree, const V& vis, Policy& policy, O& obs, typename Tree::NodeId& id) {
   if (tree.empty()) return false;
-  const Box rb = tree.root_box();
-  obs.box_tests(1);
-  if (culled(vis.key(rb.min, rb.max), vis.bound())) return false;
   id = tree.root();
+  if (tree.is_leaf(id)) {
+    const Box rb = tree.root_box();
+    obs.box_tests(1);
+    if (culled(vis.key(rb.min, rb.max), vis.bound())) return false;
+  }
   policy.begin(id);
   return true;
 }
@@ -136,7 +157,20 @@ requires TraversalPolicy<Policy, typename Tree::NodeId, Tree::arity, O> TRAILBVH
       }
     }
     obs.box_tests(Tree::arity);
-    const auto next = policy.descend(sorted_children(tree, id, vis), obs);
+    typename Tree::NodeId next;
+    if constexpr (UnorderedVisitor<V> && detail::kAllKeys<Tree, V> &&
+                  MaskDescentPolicy<Policy, typename Tree::NodeId, O>) {
+      // The survivors go from the mask to the policy, without a Children list in between.
+      alignas(32) float keys[Tree::arity];
+      const int count = tree.child_count(id);
+      detail::child_keys(tree, id, vis, count, keys);
+      const auto parent = id;
+      next = policy.descend_mask(
+          survivor_mask<Tree::arity>(keys, vis.bound(), count), keys,
+          [&](int slot) { return tree.child(parent, slot); }, obs);
+    } else {
+      next = policy.descend(sorted_children(tree, id, vis), obs);
+    }
     if (next != Policy::kNone) {
       id = next;
       return true;

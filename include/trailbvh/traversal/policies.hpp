@@ -41,6 +41,22 @@ class FullStackPolicy {
     return ch.id[0];
   }
 
+  /// descend() with the survivors as a mask of slots (MaskDescentPolicy): enters the first and
+  /// pushes the others, last slot first, as descend() does with survivors in slot order.
+  template <class Child, class O>
+  TRAILBVH_HOT NodeId descend_mask(unsigned mask, const float* keys, Child&& child, O& obs) {
+    if (mask == 0) return kNone;
+    const int first = std::countr_zero(mask);
+    mask &= mask - 1;
+    while (mask != 0) {
+      const int i = 31 - std::countl_zero(mask);
+      mask ^= 1u << i;
+      stack_[size_++] = Entry{child(i), keys[i]};
+      obs.push(size_);
+    }
+    return child(first);
+  }
+
   /// Pops pending children until one is not culled by `bound` and sets `node` to it; false when the
   /// stack runs empty (traversal over).
   template <class O>
