@@ -10,11 +10,21 @@ namespace {
 template <int N>
 class Collapser {
  public:
-  explicit Collapser(const Bvh& b) : b_(b), height_(b.nodes.size(), 0) {
-    // Heights bottom-up: children always come after their parent in the flat array.
+  Collapser(const Bvh& b, std::uint32_t max_leaf_size)
+      : b_(b), max_leaf_(max_leaf_size), height_(b.nodes.size(), 0), first_(b.nodes.size()), count_(b.nodes.size()) {
+    // Heights and leaf-position ranges bottom-up: children always come after their parent in the
+    // flat array, and a subtree's leaves are consecutive in leaf order.
     for (std::size_t i = b.nodes.size(); i-- > 0;) {
       const BvhNode& n = b.nodes[i];
-      if (!n.is_leaf()) height_[i] = 1 + std::max(height_[n.index], height_[n.index + 1]);
+      if (n.is_leaf()) {
+        first_[i] = n.index;
+        count_[i] = n.count;
+      } else {
+        height_[i] = 1 + std::max(height_[n.index], height_[n.index + 1]);
+        first_[i] = first_[n.index];
+        const bool consecutive = first_[n.index + 1] == first_[n.index] + count_[n.index];
+        count_[i] = consecutive ? count_[n.index] + count_[n.index + 1] : kNotOneRange;
+      }
     }
   }
 
@@ -23,7 +33,7 @@ class Collapser {
   // Builds the wide node for binary inner node `bin` at wide depth `w`; returns its reference.
   std::uint32_t build(WideBvh<N>& out, std::uint32_t bin, int w) {
     const BvhNode& n = b_.nodes[bin];
-    if (n.is_leaf()) return leaf_ref(out, n, w);
+    if (n.is_leaf() || count_[bin] <= max_leaf_) return leaf_ref(out, bin, w);
     const int remaining = WideBvh<N>::kMaxDepth - w;  // wide inner levels left, this one included
     std::vector<std::uint32_t> kids = {n.index, n.index + 1};
     greedy(kids);
@@ -68,9 +78,11 @@ class Collapser {
   }
 
  private:
-  std::uint32_t leaf_ref(WideBvh<N>& out, const BvhNode& n, int w) {
+  // A wide leaf for binary node `bin`: a binary leaf, or a whole subtree of at most max_leaf_
+  // primitives taken as one leaf.
+  std::uint32_t leaf_ref(WideBvh<N>& out, std::uint32_t bin, int w) {
     out.depth = std::max(out.depth, w);
-    out.leaves.push_back({n.index, n.count});
+    out.leaves.push_back({first_[bin], count_[bin]});
     return static_cast<std::uint32_t>(out.leaves.size() - 1) | WideBvh<N>::kLeafBit;
   }
 
@@ -96,26 +108,29 @@ class Collapser {
     }
   }
 
+  static constexpr std::uint32_t kNotOneRange = std::numeric_limits<std::uint32_t>::max();
   const Bvh& b_;
+  std::uint32_t max_leaf_;
   std::vector<int> height_;
+  std::vector<std::uint32_t> first_, count_;  // each binary subtree's leaf positions [first, first + count)
 };
 
 }  // namespace
 
 template <int N>
-WideBvh<N> collapse(const Bvh& binary) {
+WideBvh<N> collapse(const Bvh& binary, std::uint32_t max_leaf_size) {
   WideBvh<N> out;
   if (binary.empty()) return out;
   if (binary.depth > kMaxTrailDepth) throw InvalidInput("collapse: binary tree deeper than the trail allows");
   out.bounds = binary.nodes[0].box();
   out.nodes.reserve(binary.nodes.size() / 2);
-  Collapser<N> c(binary);
+  Collapser<N> c(binary, max_leaf_size);
   out.root_ref = c.build(out, 0, 0);
   if (WideBvh<N>::is_leaf(out.root_ref)) out.depth = 0;
   return out;
 }
 
-template WideBvh<4> collapse<4>(const Bvh&);
-template WideBvh<8> collapse<8>(const Bvh&);
+template WideBvh<4> collapse<4>(const Bvh&, std::uint32_t);
+template WideBvh<8> collapse<8>(const Bvh&, std::uint32_t);
 
 }  // namespace trailbvh

@@ -103,16 +103,23 @@ std::string check_lanes(std::uint64_t seed) {
   return compared;
 }
 
+// Checks a collapsed tree: boxes nested, every leaf position in exactly one leaf, depth within the
+// trail's bound; every wide leaf a union of whole binary leaves, and one holding more than one
+// binary leaf holds at most `max_leaf` primitives (collapse()'s max_leaf_size).
 template <int N>
-void check_collapsed(const Bvh& bin, const WideBvh<N>& w) {
+void check_collapsed(const Bvh& bin, const WideBvh<N>& w, std::uint32_t max_leaf = 0) {
   ASSERT_FALSE(w.empty());
   std::vector<int> seen(bin.prim_index.size(), 0);
+  std::vector<std::uint32_t> owner(bin.prim_index.size());  // the wide leaf holding each position
   int deepest = 0;
   std::function<void(std::uint32_t, int, const Box&)> walk = [&](std::uint32_t id, int depth, const Box& box) {
     deepest = std::max(deepest, depth);
     if (WideBvh<N>::is_leaf(id)) {
       const WideLeaf& l = w.leaf(id);
-      for (std::uint32_t i = l.first; i < l.first + l.count; ++i) ++seen[i];
+      for (std::uint32_t i = l.first; i < l.first + l.count; ++i) {
+        ++seen[i];
+        owner[i] = id;
+      }
       return;
     }
     ASSERT_LE(depth, WideBvh<N>::kMaxDepth - 1) << "an inner node below the trail's last level";
@@ -127,6 +134,18 @@ void check_collapsed(const Bvh& bin, const WideBvh<N>& w) {
   };
   walk(w.root(), 0, w.bounds);
   for (std::size_t i = 0; i < seen.size(); ++i) ASSERT_EQ(seen[i], 1) << "leaf position " << i;
+  std::vector<int> binary_leaves(w.leaves.size(), 0);
+  for (const BvhNode& n : bin.nodes) {
+    if (!n.is_leaf()) continue;
+    const std::uint32_t o = owner[n.index];
+    for (std::uint32_t i = n.index; i < n.index + n.count; ++i) ASSERT_EQ(owner[i], o) << "a binary leaf was cut";
+    ++binary_leaves[o & ~WideBvh<N>::kLeafBit];
+  }
+  for (std::size_t l = 0; l < w.leaves.size(); ++l) {
+    if (binary_leaves[l] > 1) {
+      ASSERT_LE(w.leaves[l].count, max_leaf) << "wide leaf " << l;
+    }
+  }
   EXPECT_EQ(w.depth, deepest);
   EXPECT_LE(w.depth, WideBvh<N>::kMaxDepth);
   EXPECT_LE(w.depth, bin.depth);
@@ -282,11 +301,35 @@ TEST(Wide, CollapsedTreesAreValidAndFitTheTrail) {
   check_collapsed(bin, collapse<4>(bin));
   check_collapsed(bin, collapse<8>(bin));
   EXPECT_LT(collapse<4>(bin).nodes.size(), bin.nodes.size() / 2);
+  // Small subtrees taken as one leaf (BuildOptions::wide_leaf_size): still valid, and the nodes
+  // fuller, so fewer of them.
+  for (const std::uint32_t k : {2u, 4u, 8u, 16u}) {
+    check_collapsed(bin, collapse<4>(bin, k), k);
+    check_collapsed(bin, collapse<8>(bin, k), k);
+  }
+  EXPECT_LT(collapse<8>(bin, 8).nodes.size(), collapse<8>(bin).nodes.size() * 3 / 4);
+  EXPECT_LT(collapse<8>(bin, 8).leaves.size(), collapse<8>(bin).leaves.size());
   // The deepest binary tree the trail allows: a hand-made chain of 62 inner levels.
   const Bvh deep = chain_bvh();
   ASSERT_EQ(deep.depth, kMaxTrailDepth);
   check_collapsed(deep, collapse<4>(deep));
   check_collapsed(deep, collapse<8>(deep));
+}
+
+TEST(Wide, EightWideMeshTreesTakeSmallSubtreesAsLeaves) {
+  // BuildOptions::wide_leaf_size 0 (the default): subtrees of up to 8 triangles become one leaf of
+  // an 8-wide tree; a 4-wide tree, or wide_leaf_size 1, keeps the binary leaves.
+  const TriangleMesh m = scene::random_triangles(20000, 4, 0.02f);
+  const MeshBvh eight(m, test_util::with_arity(8)), four(m, test_util::with_arity(4));
+  BuildOptions as_built = test_util::with_arity(8);
+  as_built.wide_leaf_size = 1;
+  const MeshBvh kept(m, as_built);
+  const std::size_t binary_leaves = eight.bvh().leaf_count();
+  check_collapsed(eight.bvh(), eight.trees().get<8>(), 8);
+  EXPECT_LT(eight.trees().get<8>().leaves.size(), binary_leaves * 9 / 10);
+  EXPECT_LT(eight.trees().get<8>().nodes.size(), kept.trees().get<8>().nodes.size() * 3 / 4);
+  EXPECT_EQ(four.trees().get<4>().leaves.size(), binary_leaves);
+  EXPECT_EQ(kept.trees().get<8>().leaves.size(), binary_leaves);
 }
 
 TEST(Wide, MatrixOnMeshes) {
@@ -386,6 +429,9 @@ TEST(Wide, RuntimeArityAndTraversalSelection) {
   BuildOptions bad;
   bad.arity = 3;
   EXPECT_THROW(MeshBvh(m, bad), InvalidInput);
+  BuildOptions negative;
+  negative.wide_leaf_size = -1;
+  EXPECT_THROW(MeshBvh(m, negative), InvalidInput);
   // A policy of another arity than the one built is an error, not a crash.
   const MeshBvh two(m, test_util::with_arity(2));
   TrailPolicy<4, 0> p4;

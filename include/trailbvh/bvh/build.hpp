@@ -22,6 +22,15 @@ struct BuildOptions {
   /// box, rounded outwards (QuantizedWideBvh): a 4-wide node in one cache line, an 8-wide node in
   /// two. Same answers; the boxes are looser, so more nodes are visited, in less memory.
   bool quantize = false;
+  /// Arity 4 or 8 only: a binary subtree of at most this many primitives becomes one leaf of the
+  /// wide tree; 1 keeps the binary tree's leaves as they are; 0 (the default) picks by arity: 8
+  /// for an 8-wide tree, 1 for a 4-wide one. The binary SAH splits down to leaves of about two
+  /// triangles, which left 8-wide nodes half full (4.3 children on average on the shared scenes);
+  /// taking subtrees of up to 8 triangles (two four-lane triangle tests) as leaves fills them to
+  /// 6.6-7.0 children and halves their number, and made rays 1.00-1.14x as fast (closest points
+  /// 0.95-1.09x). At arity 4 the same with 4 or 8 was no faster (docs/RESULTS.md, "Fuller wide
+  /// nodes"). Ignored for arity 2; negative values are an error.
+  int wide_leaf_size = 0;
 };
 
 /// The most primitives (triangles or points) one tree indexes: 2^31 - 1. Leaf positions and node

@@ -26,13 +26,16 @@ class Trees {
     if (o.arity != 2 && o.arity != 4 && o.arity != 8)
       throw InvalidInput("arity must be 2, 4 or 8 (got " + std::to_string(o.arity) + ")");
     if (o.quantize && o.arity == 2) throw InvalidInput("quantize needs a wide tree: arity 4 or 8 (got arity 2)");
+    if (o.wide_leaf_size < 0)
+      throw InvalidInput("wide_leaf_size must be >= 0 (got " + std::to_string(o.wide_leaf_size) + ")");
     binary_ = build_bvh(bounds, centroids, o);
+    const auto wide_leaf = static_cast<std::uint32_t>(o.wide_leaf_size > 0 ? o.wide_leaf_size : o.arity == 8 ? 8 : 1);
     if (o.arity == 4) {
-      wide4_ = collapse<4>(binary_);
+      wide4_ = collapse<4>(binary_, wide_leaf);
       if (o.quantize) quant4_ = quantize(std::exchange(wide4_, {}));
     }
     if (o.arity == 8) {
-      wide8_ = collapse<8>(binary_);
+      wide8_ = collapse<8>(binary_, wide_leaf);
       if (o.quantize) quant8_ = quantize(std::exchange(wide8_, {}));
     }
   }

@@ -109,10 +109,14 @@ class WideBvh : public WideTreeBase<N, WideNode<N>> {
 /// Where that would leave a child too tall for the N-ary trail's depth limit, the node takes
 /// whole binary levels instead, which shortens every path by log2(N) levels per wide level; a
 /// binary tree of depth <= 62 always fits (62 <= 2 * 31 and <= 3 * 21).
+///
+/// A binary subtree of at most max_leaf_size primitives becomes one wide leaf (its leaves are
+/// consecutive in leaf order, so the wide leaf is one range); 0 or 1 keeps the binary leaves as
+/// they are. BuildOptions::wide_leaf_size says why (MeshBvh and PointBvh pass it).
 template <int N>
-WideBvh<N> collapse(const Bvh& binary);
+WideBvh<N> collapse(const Bvh& binary, std::uint32_t max_leaf_size = 0);
 
-extern template WideBvh<4> collapse<4>(const Bvh&);
-extern template WideBvh<8> collapse<8>(const Bvh&);
+extern template WideBvh<4> collapse<4>(const Bvh&, std::uint32_t);
+extern template WideBvh<8> collapse<8>(const Bvh&, std::uint32_t);
 
 }  // namespace trailbvh
