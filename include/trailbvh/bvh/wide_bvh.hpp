@@ -17,9 +17,10 @@
 namespace trailbvh {
 
 /// An inner node of an N-wide BVH: its children's boxes structure-of-arrays and a child reference
-/// per slot.
+/// per slot. Aligned to a cache line: 128 bytes (two lines) at N = 4, 256 (four) at N = 8. At 32
+/// bytes' alignment a vector's nodes could start mid-line (Sponza's did) and span a line more each.
 template <int N>
-struct alignas(32) WideNode {
+struct alignas(64) WideNode {
   static_assert(N == 4 || N == 8);
   float lo[3][N];          ///< lower corners of the children's boxes, lo[axis][slot] (+inf in unused slots)
   float hi[3][N];          ///< upper corners of the children's boxes, hi[axis][slot] (-inf in unused slots)
