@@ -113,7 +113,7 @@ class WideBvh : public WideTreeBase<N, WideNode<N>> {
 ///
 /// A binary subtree of at most max_leaf_size primitives becomes one wide leaf (its leaves are
 /// consecutive in leaf order, so the wide leaf is one range); 0 or 1 keeps the binary leaves as
-/// they are. BuildOptions::wide_leaf_size says why (MeshBvh and PointBvh pass it).
+/// they are. BuildOptions::wide_leaf_size says why (Trees passes it, for MeshBvh and PointBvh).
 template <int N>
 WideBvh<N> collapse(const Bvh& binary, std::uint32_t max_leaf_size = 0);
 

@@ -76,9 +76,9 @@ struct RayData {
   /// Precomputes from ray r.
   TRAILBVH_HOT explicit RayData(const Ray& r) : origin(r.origin), direction(r.direction), tmin(r.tmin), tmax(r.tmax) {
     for (int i = 0; i < 3; ++i) inv_direction[i] = 1.0f / direction[i];  // +-inf for a zero component
-    // Selects, not branches: on incoherent rays the branches here mispredicted 0.8 times a ray
-    // (callgrind, Conference's secondary rays), a sixth of an any-hit ray's mispredictions.
-    // The ternaries this was written with compiled to branches, so it is arithmetic.
+    // Arithmetic, not branches: the ternaries this was written with compiled to branches, which
+    // mispredicted 0.8 times an incoherent ray (callgrind, Conference's secondary rays), a sixth
+    // of an any-hit ray's mispredictions.
     const Vec3 a = direction.cwiseAbs();
     const int y_wins = a.y() > a.x();                   // of x and y, the larger (ties: x)
     const int z_wins = a.z() > std::max(a.x(), a.y());  // then z (ties: the lower axis)

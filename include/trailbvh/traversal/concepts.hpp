@@ -149,7 +149,8 @@ concept TraversalPolicy = requires(P& p, NodeId& n, const Children<NodeId, Arity
 /// UnorderedVisitor on a tree whose nodes' keys are computed all at once: the survivors as a mask
 /// of slots (bit i: slot i survives), keys[i] slot i's key and child(i) its reference. It makes the
 /// same choice and the same pushes, in the same order, as descend() on the survivors in slot order,
-/// without the Children list between them (the engine's any-hit path; docs/RESULTS.md, "Any hit").
+/// without the Children list between them (the engine's any-hit path; docs/RESULTS.md, "Per-query
+/// set-up, the mask to the stack, fuller wide nodes").
 template <class P, class NodeId, class O>
 concept MaskDescentPolicy = requires(P& p, unsigned mask, const float* keys, NodeId (*child)(int), O& obs) {
   { p.descend_mask(mask, keys, child, obs) } -> std::same_as<NodeId>;
