@@ -7,20 +7,13 @@
 
 namespace trailbvh {
 
-MeshBvh::MeshBvh(const TriangleMesh& mesh, const BuildOptions& options) {
+MeshBvh::MeshBvh(const TriangleMesh& mesh, const BuildOptions& options) : triangles_(mesh.size()) {
   check_primitive_count(mesh.size(), "triangles");
   mesh.validate();
-  std::vector<Box> bounds(mesh.size());
-  std::vector<Vec3> centroids(mesh.size());
-  for (std::size_t i = 0; i < mesh.size(); ++i) {
-    const auto& t = mesh.triangles[i];
-    Box b;
-    for (std::uint32_t idx : t) b.extend(mesh.vertices[idx]);
-    bounds[i] = b;
-    centroids[i] = b.center();
-  }
-  trees_ = Trees(bounds, centroids, options);
-  tris_.resize(mesh.size());
+  Trees::check(options);
+  trees_ = Trees(build_triangle_bvh(mesh.vertices, mesh.triangles, options), options);
+  // One copy of each triangle per leaf position: with spatial splits a triangle has several.
+  tris_.resize(bvh().prim_index.size());
   for (std::size_t i = 0; i < bvh().prim_index.size(); ++i) {
     const auto& t = mesh.triangles[bvh().prim_index[i]];
     tris_[i] = LeafTriangle{mesh.vertices[t[0]], mesh.vertices[t[1]], mesh.vertices[t[2]]};

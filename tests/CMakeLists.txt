@@ -4,6 +4,7 @@ include(GoogleTest)
 add_executable(trailbvh_tests
   test_trail.cpp
   test_build.cpp
+  test_spatial.cpp
   test_raycast.cpp
   test_points.cpp
   test_wide.cpp

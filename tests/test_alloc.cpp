@@ -144,3 +144,32 @@ TEST(Alloc, BuildsAllocateAtMostADocumentedConstantPerPrimitive) {
     }
   }
 }
+
+TEST(Alloc, SpatialSplitBuildsAllocateAtMostADocumentedConstantPerTriangle) {
+  // README, "Memory": with spatial splits the build's peak grows with the references; on this
+  // soup (small triangles that overlap, 1.28-1.36 references a triangle) it stays under 400 bytes
+  // a triangle, on 1 or 2 threads.
+  const TriangleMesh mesh = scene::random_triangles(50000, 8, 0.05f);
+  for (int threads : {1, 2}) {
+    for (float s : {0.5f, 1.0f}) {
+      BuildOptions o = MeshBvh::default_build_options();
+      o.threads = threads;
+      o.spatial_splits = s;
+      heap_count::reset_peak();
+      const std::size_t before = heap_count::bytes.load();
+      std::size_t refs = 0;
+      {
+        MeshBvh index(mesh, o);
+        refs = index.leaf_triangles().size();
+      }
+      const std::size_t m = heap_count::peak.load() - before;
+      std::printf(
+          "spatial-split build peak, spatial_splits %.1f, %d threads: %.1f bytes a triangle (%.2f references "
+          "a triangle)\n",
+          static_cast<double>(s), threads, static_cast<double>(m) / static_cast<double>(mesh.size()),
+          static_cast<double>(refs) / static_cast<double>(mesh.size()));
+      EXPECT_GT(refs, mesh.size());
+      EXPECT_LE(m, 400 * mesh.size()) << threads << " threads";
+    }
+  }
+}

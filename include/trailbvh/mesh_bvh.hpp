@@ -39,9 +39,10 @@ class MeshBvh : public IndexTrees {
   /// Builds the BVH over mesh, validating it first; throws InvalidInput for a bad mesh or bad options.
   explicit MeshBvh(const TriangleMesh& mesh, const BuildOptions& options = default_build_options());
 
-  /// Number of triangles.
-  [[nodiscard]] std::size_t size() const { return tris_.size(); }
-  /// Heap bytes the index holds: the trees and the triangles in leaf order (36 bytes each).
+  /// Number of triangles (of the mesh; with spatial splits the leaves hold more references).
+  [[nodiscard]] std::size_t size() const { return triangles_; }
+  /// Heap bytes the index holds: the trees and the triangles in leaf order (36 bytes each, one
+  /// copy for each leaf position).
   [[nodiscard]] std::size_t memory_bytes() const {
     return trees_.memory_bytes() + tris_.capacity() * sizeof(LeafTriangle);
   }
@@ -128,6 +129,7 @@ class MeshBvh : public IndexTrees {
   }
 
   std::vector<LeafTriangle> tris_;
+  std::size_t triangles_ = 0;
 };
 
 }  // namespace trailbvh

@@ -1,5 +1,6 @@
 #pragma once
-// Binned SAH construction of the binary BVH.
+// Binned SAH construction of the binary BVH, with spatial splits for triangles.
+#include <array>
 #include <cstddef>
 #include <cstdint>
 #include <span>
@@ -31,6 +32,16 @@ struct BuildOptions {
   /// 0.95-1.09x). At arity 4 the same with 4 or 8 was no faster (docs/RESULTS.md, "Fuller wide
   /// nodes"). Ignored for arity 2; negative values are an error.
   int wide_leaf_size = 0;
+  /// Triangle meshes only (MeshBvh, build_triangle_bvh): spatial splits (SBVH, Stich et al.
+  /// 2009), as Embree's HIGH quality and tinybvh's BuildHQ build them. Where two children's boxes
+  /// would overlap, a node may instead be split by a plane, and a triangle that crosses it is
+  /// referenced from both sides, each reference bounding only its part. The value bounds the
+  /// references added, as a fraction of the triangles: 0 (the default) builds no spatial splits,
+  /// 0.5 allows up to 1.5 references a triangle. Slower builds and more memory, for fewer nodes
+  /// and triangles tested a ray where large triangles overlap (architecture); docs/RESULTS.md,
+  /// "Spatial splits", has the measurements. Same answers. Must be finite and >= 0; point indexes
+  /// and build_bvh reject any other value than 0.
+  float spatial_splits = 0.0f;
 };
 
 /// The most primitives (triangles or points) one tree indexes: 2^31 - 1. Leaf positions and node
@@ -54,5 +65,18 @@ void check_primitive_count(std::size_t count, const char* what);
 ///
 /// Throws InvalidInput for mismatched spans, non-finite bounds or centroids, or bad options.
 Bvh build_bvh(std::span<const Box> bounds, std::span<const Vec3> centroids, const BuildOptions& options = {});
+
+/// Builds a BVH over triangles (index triples into `vertices`). Without spatial splits
+/// (options.spatial_splits = 0) it is build_bvh over the triangles' bounds and the centres of
+/// those bounds. With them, a node may also be split by a plane (BuildOptions::spatial_splits);
+/// a triangle may then appear at several leaf positions (prim_index holds it once for each), and
+/// a leaf's box bounds only the part of each of its triangles inside it. Either way every point of
+/// every triangle lies in the box of a leaf that holds the triangle, the depth bound holds, and
+/// the tree does not depend on the thread count.
+///
+/// Throws InvalidInput for an index out of range, a non-finite vertex used by a triangle, or bad
+/// options.
+Bvh build_triangle_bvh(std::span<const Vec3> vertices, std::span<const std::array<std::uint32_t, 3>> triangles,
+                       const BuildOptions& options = {});
 
 }  // namespace trailbvh

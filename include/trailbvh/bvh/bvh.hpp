@@ -35,9 +35,11 @@ class Bvh {
   static constexpr int arity = 2;  ///< branching factor: always 2
   using NodeId = std::uint32_t;    ///< a node's index in `nodes`
 
-  std::vector<BvhNode> nodes;             ///< nodes[0] is the root (absent for an empty tree)
-  std::vector<std::uint32_t> prim_index;  ///< leaf order -> the caller's primitive index
-  int depth = 0;                          ///< depth of the deepest leaf (root alone: 0)
+  std::vector<BvhNode> nodes;  ///< nodes[0] is the root (absent for an empty tree)
+  /// Leaf order -> the caller's primitive index: each primitive once, or, in a tree with spatial
+  /// splits (build_triangle_bvh), a triangle once for each leaf that references it.
+  std::vector<std::uint32_t> prim_index;
+  int depth = 0;  ///< depth of the deepest leaf (root alone: 0)
 
   /// @name The tree contract the traversal engine walks (trailbvh::TraversalTree)
   /// @{

@@ -22,13 +22,11 @@ class Trees {
   /// quantised when o.quantize (the unquantised wide tree is then not kept). Throws InvalidInput
   /// for an arity other than 2, 4 or 8, for quantize at arity 2, and whatever build_bvh throws.
   Trees(std::span<const Box> bounds, std::span<const Vec3> centroids, const BuildOptions& o)
-      : arity_(o.arity), quantized_(o.quantize) {
-    if (o.arity != 2 && o.arity != 4 && o.arity != 8)
-      throw InvalidInput("arity must be 2, 4 or 8 (got " + std::to_string(o.arity) + ")");
-    if (o.quantize && o.arity == 2) throw InvalidInput("quantize needs a wide tree: arity 4 or 8 (got arity 2)");
-    if (o.wide_leaf_size < 0)
-      throw InvalidInput("wide_leaf_size must be >= 0 (got " + std::to_string(o.wide_leaf_size) + ")");
-    binary_ = build_bvh(bounds, centroids, o);
+      : Trees((check(o), build_bvh(bounds, centroids, o)), o) {}
+  /// The same from a binary tree built already (build_triangle_bvh, for spatial splits).
+  Trees(Bvh binary, const BuildOptions& o) : arity_(o.arity), quantized_(o.quantize) {
+    check(o);
+    binary_ = std::move(binary);
     const auto wide_leaf = static_cast<std::uint32_t>(o.wide_leaf_size > 0 ? o.wide_leaf_size : o.arity == 8 ? 8 : 1);
     if (o.arity == 4) {
       wide4_ = collapse<4>(binary_, wide_leaf);
@@ -38,6 +36,15 @@ class Trees {
       wide8_ = collapse<8>(binary_, wide_leaf);
       if (o.quantize) quant8_ = quantize(std::exchange(wide8_, {}));
     }
+  }
+  /// Throws InvalidInput for the tree options Trees checks (arity, quantize, wide_leaf_size);
+  /// call it before a long build to fail first.
+  static void check(const BuildOptions& o) {
+    if (o.arity != 2 && o.arity != 4 && o.arity != 8)
+      throw InvalidInput("arity must be 2, 4 or 8 (got " + std::to_string(o.arity) + ")");
+    if (o.quantize && o.arity == 2) throw InvalidInput("quantize needs a wide tree: arity 4 or 8 (got arity 2)");
+    if (o.wide_leaf_size < 0)
+      throw InvalidInput("wide_leaf_size must be >= 0 (got " + std::to_string(o.wide_leaf_size) + ")");
   }
 
   /// The arity queries use unless a policy type says otherwise.
