@@ -95,11 +95,37 @@ namespace {
 struct Config {
   int arity;
   Traversal traversal;
-  [[nodiscard]] std::string name() const { return fmt::format("trailbvh arity {} {}", arity, to_string(traversal)); }
+  float spatial_splits = 0.0f;  // BuildOptions::spatial_splits (meshes only)
+  [[nodiscard]] std::string name() const {
+    return fmt::format("trailbvh arity {} {}{}", arity, to_string(traversal),
+                       spatial_splits > 0 ? fmt::format(" spatial {}", spatial_splits) : "");
+  }
+  // The build options of this configuration, from the index's defaults.
+  [[nodiscard]] BuildOptions build(BuildOptions b) const {
+    b.arity = arity;
+    b.spatial_splits = spatial_splits;
+    return b;
+  }
 };
 const Config kConfigs[] = {{2, Traversal::stack}, {2, Traversal::short3}, {2, Traversal::trail},
                            {4, Traversal::stack}, {4, Traversal::short3}, {4, Traversal::trail},
                            {8, Traversal::stack}, {8, Traversal::short3}, {8, Traversal::trail}};
+// The mesh tables add the full stack on trees with spatial splits, at a budget of half as many
+// references again as triangles (docs/RESULTS.md, "Spatial splits"). Their answers are checked
+// against the first configuration's.
+constexpr float kBenchSpatialSplits = 0.5f;
+const Config kMeshConfigs[] = {{2, Traversal::stack},
+                               {2, Traversal::short3},
+                               {2, Traversal::trail},
+                               {4, Traversal::stack},
+                               {4, Traversal::short3},
+                               {4, Traversal::trail},
+                               {8, Traversal::stack},
+                               {8, Traversal::short3},
+                               {8, Traversal::trail},
+                               {2, Traversal::stack, kBenchSpatialSplits},
+                               {4, Traversal::stack, kBenchSpatialSplits},
+                               {8, Traversal::stack, kBenchSpatialSplits}};
 
 struct Speeds {
   std::string name;
@@ -156,15 +182,23 @@ Table ray_speed(const Options& o, const std::vector<MeshScene>& scenes, bool& mi
     std::vector<std::function<void(std::size_t)>> hit_runs, any_runs;
     std::vector<Hit> reference;
     std::vector<Ray> secondary;
-    for (const Config& c : kConfigs) {
-      BuildOptions b;
-      b.arity = c.arity;
+    for (const Config& c : kMeshConfigs) {
+      const BuildOptions b = c.build({});
       progress(fmt::format("speed: {} rays, building {}", s.name, c.name()));
       std::unique_ptr<MeshBvh> bvh;
       const double build = median_seconds(1, [&] { bvh = std::make_unique<MeshBvh>(s.mesh, b); });
       if (reference.empty()) {
         reference = bvh->intersect_batch(rays, {.traversal = Traversal::stack, .threads = o.threads});
         secondary = secondary_rays(s, rays, reference);
+      } else if (c.spatial_splits > 0) {
+        // The same triangle at the same t, every ray (the triangles are tested as without splits).
+        const auto hits = bvh->intersect_batch(rays, {.traversal = c.traversal, .threads = o.threads});
+        if (!agree_within(s.name, c.name(), "ray", rays.size(), 0.0, [&](std::size_t i) -> std::string {
+              if (hits[i].prim == reference[i].prim && (hits[i].prim < 0 || hits[i].t == reference[i].t)) return {};
+              return fmt::format("trailbvh prim {} t {} / {} prim {} t {}", reference[i].prim, reference[i].t, c.name(),
+                                 hits[i].prim, hits[i].t);
+            }))
+          mismatch = true;
       }
       hit_ours.push_back(Speeds{c.name(), 0, 0, build});
       any_ours.push_back(Speeds{c.name(), 0, 0, -1});
@@ -230,9 +264,8 @@ Table closest_speed(const Options& o, const std::vector<MeshScene>& scenes, bool
     std::vector<std::function<void(std::size_t)>> runs[2];
     std::vector<std::unique_ptr<MeshBvh>> bvhs;
     std::vector<double> reference[2];
-    for (const Config& c : kConfigs) {
-      BuildOptions b;
-      b.arity = c.arity;
+    for (const Config& c : kMeshConfigs) {
+      const BuildOptions b = c.build({});
       progress(fmt::format("speed: {} closest point, building {}", s.name, c.name()));
       std::unique_ptr<MeshBvh> bvh;
       const double build = median_seconds(1, [&] { bvh = std::make_unique<MeshBvh>(s.mesh, b); });
@@ -240,8 +273,17 @@ Table closest_speed(const Options& o, const std::vector<MeshScene>& scenes, bool
       co.traversal = c.traversal;
       for (int k = 0; k < 2; ++k) {
         const auto& qs = sets[k];
-        if (reference[k].empty())
+        if (reference[k].empty()) {
           for (const auto& q : qs) reference[k].push_back(bvh->closest_point(q, co).distance_squared);
+        } else if (c.spatial_splits > 0) {
+          const bool ok = agree_within(fmt::format("{} {}", s.name, names[k]), c.name(), "query", qs.size(), 0.0,
+                                       [&](std::size_t i) -> std::string {
+                                         const double d2 = bvh->closest_point(qs[i], co).distance_squared;
+                                         if (d2 == reference[k][i]) return {};
+                                         return fmt::format("trailbvh {} / {} {}", reference[k][i], c.name(), d2);
+                                       });
+          if (!ok) mismatch = true;
+        }
         ours[k].push_back(Speeds{c.name(), 0, 0, build});
         runs[k].emplace_back([&qs, b = bvh.get(), co](std::size_t i) { (void)b->closest_point(qs[i], co); });
       }

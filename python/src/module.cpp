@@ -250,7 +250,7 @@ class PointIndex {
 class MeshIndex {
  public:
   MeshIndex(const Points& vertices, const In<std::int64_t, -1, 3>& faces, int arity, int leaf_size, int threads,
-            bool quantize) {
+            bool quantize, float spatial_splits) {
     tb::TriangleMesh mesh;
     const std::span<const tb::Vec3> v = as_points(vertices);
     mesh.vertices.assign(v.begin(), v.end());
@@ -264,8 +264,9 @@ class MeshIndex {
                                  " but there are " + std::to_string(mesh.vertices.size()) + " vertices");
         mesh.triangles[t][c] = static_cast<std::uint32_t>(x);
       }
-    const tb::BuildOptions b =
+    tb::BuildOptions b =
         build_options(tb::MeshBvh::default_build_options(), arity, leaf_size, threads, quantize, false);
+    b.spatial_splits = spatial_splits;
     nb::gil_scoped_release release;
     index_ = std::make_unique<tb::MeshBvh>(mesh, b);
   }
@@ -443,8 +444,9 @@ NB_MODULE(_trailbvh, m) {
       .def("radius", &PointIndex::radius)
       .def("radius_lists", &PointIndex::radius_lists);
   nb::class_<MeshIndex>(m, "MeshIndex")
-      .def(nb::init<const Points&, const In<std::int64_t, -1, 3>&, int, int, int, bool>(), nb::arg("vertices"),
-           nb::arg("faces"), nb::arg("arity"), nb::arg("leaf_size"), nb::arg("threads"), nb::arg("quantize"))
+      .def(nb::init<const Points&, const In<std::int64_t, -1, 3>&, int, int, int, bool, float>(), nb::arg("vertices"),
+           nb::arg("faces"), nb::arg("arity"), nb::arg("leaf_size"), nb::arg("threads"), nb::arg("quantize"),
+           nb::arg("spatial_splits"))
       .def_prop_ro("size", &MeshIndex::size)
       .def_prop_ro("arity", &MeshIndex::arity)
       .def_prop_ro("quantized", &MeshIndex::quantized)

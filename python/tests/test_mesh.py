@@ -159,3 +159,28 @@ def test_quantized_mesh_gives_the_same_answers(arity):
             np.testing.assert_array_equal(got, want)
     with pytest.raises(ValueError, match="quantize"):
         trailbvh.MeshIndex(v, f, arity=2, quantize=True)
+
+
+@pytest.mark.parametrize("arity", [2, 8])
+def test_spatial_splits_give_the_same_answers(arity):
+    v, f = mesh(7)
+    # Large triangles across the grid, so that spatial splits have overlaps to cut.
+    rng = np.random.default_rng(9)
+    big = rng.random((90, 3)) * 1.2 - 0.1
+    v = np.vstack([v, big])
+    f = np.vstack([f, len(v) - 90 + np.arange(90).reshape(30, 3)])
+    plain = trailbvh.MeshIndex(v, f, arity=arity)
+    split = trailbvh.MeshIndex(v, f, arity=arity, spatial_splits=0.5)
+    assert split.size == plain.size == len(f)
+    assert split.memory_bytes > plain.memory_bytes  # triangles referenced from several leaves
+    o = rng.random((500, 3)) * 1.4 - 0.2
+    d = rng.standard_normal((500, 3))
+    q = rng.random((500, 3)) * 1.4 - 0.2
+    for tr in trailbvh.TRAVERSALS:
+        for got, want in zip(split.intersect(o, d, traversal=tr), plain.intersect(o, d, traversal=tr)):
+            np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(split.occluded(o, d, traversal=tr), plain.occluded(o, d, traversal=tr))
+        for got, want in zip(split.closest_point(q, traversal=tr), plain.closest_point(q, traversal=tr)):
+            np.testing.assert_array_equal(got, want)
+    with pytest.raises(ValueError, match="spatial_splits"):
+        trailbvh.MeshIndex(v, f, spatial_splits=-1.0)

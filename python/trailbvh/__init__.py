@@ -325,6 +325,11 @@ class MeshIndex:
         Threads for the build (-1: every core).
     quantize : bool
         As for ``PointIndex`` (default False).
+    spatial_splits : float
+        Spatial splits (SBVH): a triangle may be referenced from several leaves, each reference
+        bounding only its part, up to ``1 + spatial_splits`` references a triangle (default 0: none).
+        A slower build (about 10x) for faster rays and closest points where large triangles
+        overlap; the same answers. See docs/RESULTS.md, "Spatial splits".
 
     Attributes
     ----------
@@ -340,6 +345,7 @@ class MeshIndex:
         leaf_size: int = 4,
         workers: int = -1,
         quantize: bool = False,
+        spatial_splits: float = 0.0,
     ):
         v, lead = _points(vertices, "vertices")
         if len(lead) != 1:
@@ -350,7 +356,9 @@ class MeshIndex:
         if arity not in (2, 4, 8):
             raise ValueError(f"arity must be 2, 4 or 8 (got {arity!r})")
         f = np.ascontiguousarray(f, dtype=np.int64)
-        self._core = _trailbvh.MeshIndex(v, f, int(arity), int(leaf_size), _threads(workers), bool(quantize))
+        self._core = _trailbvh.MeshIndex(
+            v, f, int(arity), int(leaf_size), _threads(workers), bool(quantize), float(spatial_splits)
+        )
         self.arity = int(arity)
         self.quantized = bool(self._core.quantized)
         self.last_stats: Optional[dict] = None
