@@ -23,12 +23,12 @@ struct TmpNode {
   std::uint32_t begin = 0, count = 0;  // leaf range in the reference array
 };
 
-// A node of the spatial-split builder: a leaf keeps its own references (begin unused), since the
-// references are not one array there. A type of its own keeps TmpNode, two a primitive, small.
+// A node of the spatial-split builder: a leaf keeps its own references, since the references are
+// not one array there. A type of its own, so that TmpNode (two of them a primitive) stays small.
 struct SpatialNode {
   Box box;
   SpatialNode* child[2] = {nullptr, nullptr};
-  std::uint32_t begin = 0, count = 0;
+  std::uint32_t count = 0;
   std::vector<std::uint32_t> refs;
 };
 

@@ -11,6 +11,7 @@
 #include "trailbvh/mesh_bvh.hpp"
 #include "trailbvh/random.hpp"
 #include "trailbvh/scene/procedural.hpp"
+#include "test_util.hpp"
 
 using namespace trailbvh;
 
@@ -98,14 +99,7 @@ TEST(Build, SameTreeWhateverTheThreadCount) {
   two.threads = 2;
   const Bvh a = build_bvh(p.bounds, p.centroids, one);
   const Bvh b = build_bvh(p.bounds, p.centroids, two);
-  ASSERT_EQ(a.nodes.size(), b.nodes.size());
-  EXPECT_EQ(a.prim_index, b.prim_index);
-  for (std::size_t i = 0; i < a.nodes.size(); ++i) {
-    ASSERT_EQ(a.nodes[i].index, b.nodes[i].index);
-    ASSERT_EQ(a.nodes[i].count, b.nodes[i].count);
-    ASSERT_EQ(a.nodes[i].lo, b.nodes[i].lo);
-    ASSERT_EQ(a.nodes[i].hi, b.nodes[i].hi);
-  }
+  EXPECT_TRUE(test_util::same_tree(a, b));
 }
 
 TEST(Build, DepthBoundAllPointsIdentical) {

@@ -146,16 +146,8 @@ TEST(Spatial, NoBudgetBuildsTheTreeWithoutSpatialSplits) {
   std::vector<Vec3> centroids;
   const std::vector<Box> bounds = test_util::triangle_bounds(m, centroids);
   const Bvh direct = build_bvh(bounds, centroids);
-  for (const Bvh* b : {&none, &direct}) {
-    ASSERT_EQ(b->nodes.size(), plain.nodes.size());
-    EXPECT_EQ(b->prim_index, plain.prim_index);
-    for (std::size_t i = 0; i < plain.nodes.size(); ++i) {
-      ASSERT_EQ(b->nodes[i].index, plain.nodes[i].index) << i;
-      ASSERT_EQ(b->nodes[i].count, plain.nodes[i].count) << i;
-      ASSERT_EQ(b->nodes[i].lo, plain.nodes[i].lo) << i;
-      ASSERT_EQ(b->nodes[i].hi, plain.nodes[i].hi) << i;
-    }
-  }
+  EXPECT_TRUE(test_util::same_tree(none, plain));
+  EXPECT_TRUE(test_util::same_tree(direct, plain));
 }
 
 TEST(Spatial, SameTreeWhateverTheThreadCount) {
@@ -167,14 +159,7 @@ TEST(Spatial, SameTreeWhateverTheThreadCount) {
   const Bvh a = build_triangle_bvh(m.vertices, m.triangles, one);
   const Bvh b = build_triangle_bvh(m.vertices, m.triangles, two);
   EXPECT_GT(a.prim_index.size(), m.size());
-  ASSERT_EQ(a.nodes.size(), b.nodes.size());
-  EXPECT_EQ(a.prim_index, b.prim_index);
-  for (std::size_t i = 0; i < a.nodes.size(); ++i) {
-    ASSERT_EQ(a.nodes[i].index, b.nodes[i].index);
-    ASSERT_EQ(a.nodes[i].count, b.nodes[i].count);
-    ASSERT_EQ(a.nodes[i].lo, b.nodes[i].lo);
-    ASSERT_EQ(a.nodes[i].hi, b.nodes[i].hi);
-  }
+  EXPECT_TRUE(test_util::same_tree(a, b));
 }
 
 TEST(Spatial, EveryTraversalAndArityAnswersAsBruteForce) {

@@ -1,10 +1,14 @@
 #pragma once
-// What several test files share: an observer that records visits, and brute-force oracles.
+// What several test files share: an observer that records visits, brute-force oracles, and a
+// node-for-node comparison of two trees.
 #include <algorithm>
 #include <limits>
 #include <map>
 #include <vector>
 
+#include <gtest/gtest.h>
+
+#include "trailbvh/bvh/bvh.hpp"
 #include "trailbvh/geometry/distance.hpp"
 #include "trailbvh/geometry/triangle.hpp"
 #include "trailbvh/mesh.hpp"
@@ -104,6 +108,20 @@ inline std::vector<Box> triangle_bounds(const TriangleMesh& m, std::vector<Vec3>
     centroids.push_back(b.center());
   }
   return bounds;
+}
+
+/// Whether two binary trees are the same node for node (boxes, children, leaf ranges) and have
+/// the same leaf order; the first difference is described.
+inline ::testing::AssertionResult same_tree(const Bvh& a, const Bvh& b) {
+  if (a.nodes.size() != b.nodes.size())
+    return ::testing::AssertionFailure() << a.nodes.size() << " nodes against " << b.nodes.size();
+  if (a.prim_index != b.prim_index) return ::testing::AssertionFailure() << "leaf orders differ";
+  for (std::size_t i = 0; i < a.nodes.size(); ++i) {
+    const BvhNode &x = a.nodes[i], &y = b.nodes[i];
+    if (x.index != y.index || x.count != y.count || x.lo != y.lo || x.hi != y.hi)
+      return ::testing::AssertionFailure() << "node " << i << " differs";
+  }
+  return ::testing::AssertionSuccess();
 }
 
 /// Build options of arity a (the rest the defaults given).
