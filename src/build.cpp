@@ -347,9 +347,12 @@ class SpatialBuilder : public BuilderBase<SpatialNode> {
           right.clear();
         }
       }
-      if (left.empty())
+      if (left.empty()) {
+        // No spatial split after all: the leaf may be the cheaper choice against the object split.
+        if (may_be_leaf && !(os.cost < static_cast<float>(n))) return make_leaf();
         mid = os.valid && fits(os.left) && fits(n - os.left) ? partition_by_bin(refs, os, cbox, opt_.bins)
                                                              : median_split(refs, cbox);
+      }
     } else if (may_be_leaf) {
       return make_leaf();
     }
@@ -399,10 +402,11 @@ class SpatialBuilder : public BuilderBase<SpatialNode> {
         const double f = (static_cast<double>(pos) - a[axis]) / (static_cast<double>(b[axis]) - a[axis]);
         Vec3 lo, hi;
         for (int k = 0; k < 3; ++k) {
-          // The crossing lies between a[k] and b[k]; m is at least two float steps of it and far
-          // more than the double's own error.
+          // The crossing lies between a[k] and b[k]; m is at least two float steps of it (one
+          // subnormal step for ends below 2^-126) and far more than the double's own error.
           const auto x = static_cast<float>(a[k] + f * (static_cast<double>(b[k]) - a[k]));
-          const float m = (std::abs(a[k]) + std::abs(b[k])) * 0x1p-22f;
+          const float m = std::max((std::abs(a[k]) + std::abs(b[k])) * 0x1p-22f,
+                                   std::numeric_limits<float>::denorm_min());  // not 0 for subnormal ends
           lo[k] = k == axis ? pos : x - m;
           hi[k] = k == axis ? pos : x + m;
         }

@@ -25,9 +25,6 @@ namespace {
 bool box_contains(const Box& outer, const Box& inner) {
   return (outer.min.array() <= inner.min.array()).all() && (outer.max.array() >= inner.max.array()).all();
 }
-bool box_contains(const Box& b, const Vec3& p) {
-  return (b.min.array() <= p.array()).all() && (b.max.array() >= p.array()).all();
-}
 
 // Large triangles that overlap each other's boxes (where spatial splits pay), the demo room, and
 // long slivers that all cross one another.
@@ -37,7 +34,19 @@ struct NamedMesh {
 };
 std::vector<NamedMesh> meshes() {
   std::vector<NamedMesh> m;
-  m.push_back({"random3000 large", scene::random_triangles(3000, 21, 0.3f)});
+  // Large triangles, with zero-area ones among them (a repeated vertex, three collinear ones).
+  TriangleMesh large = scene::random_triangles(3000, 21, 0.3f);
+  for (std::uint32_t i = 0; i < 20; ++i) {
+    const auto v = static_cast<std::uint32_t>(large.vertices.size());
+    const Vec3 a(0.05f * static_cast<float>(i), 0.3f, 0.7f), d(0.4f, 0.1f * static_cast<float>(i % 3), -0.3f);
+    large.vertices.insert(large.vertices.end(), {a, a + d, a + 2.0f * d});
+    large.triangles.push_back({v, v + 1, i % 2 == 0 ? v + 2 : v});
+  }
+  m.push_back({"random3000 large", large});
+  // Far from the origin: every coordinate near 1e5, where a float step is 2^-7.
+  TriangleMesh far = scene::random_triangles(2000, 23, 0.3f);
+  for (Vec3& v : far.vertices) v = v * 100.0f + Vec3::Constant(1e5f);
+  m.push_back({"far from the origin", far});
   m.push_back({"demo", scene::demo_scene()});
   TriangleMesh slivers;
   Rng rng(5);
@@ -95,26 +104,44 @@ void check_spatial_tree(const Bvh& bvh, const TriangleMesh& m, const BuildOption
   EXPECT_EQ(bvh.depth, deepest) << name;
   EXPECT_LE(bvh.depth, o.max_depth) << name;
   EXPECT_EQ(bvh.nodes.size(), 2 * bvh.leaf_count() - 1) << name;
+  // Coverage, in double: points spread over each triangle (a barycentric grid), and every point
+  // where one of its edges crosses a face plane of a leaf box that holds it (where clipping bounds
+  // the parts, so where the builder's rounding could open a gap), each in the box of some leaf
+  // that holds the triangle, up to 1e-12 of the coordinates (the points' own rounding in double;
+  // the builder widens by 2^-22 of them).
+  using V3 = Eigen::Vector3d;
   constexpr int kSteps = 12;
   for (std::size_t t = 0; t < n; ++t) {
     ASSERT_FALSE(leaf_boxes[t].empty()) << name << ": triangle " << t << " in no leaf";
     const auto& f = m.triangles[t];
-    const Vec3 &a = m.vertices[f[0]], &b = m.vertices[f[1]], &c = m.vertices[f[2]];
+    const V3 corner[3] = {m.vertices[f[0]].cast<double>(), m.vertices[f[1]].cast<double>(),
+                          m.vertices[f[2]].cast<double>()};
+    double scale = 0;
+    for (const V3& v : corner) scale = std::max(scale, v.cwiseAbs().maxCoeff());
+    const double slack = 1e-12 * scale;
+    auto covered = [&](const V3& p) {
+      return std::any_of(leaf_boxes[t].begin(), leaf_boxes[t].end(), [&](const Box& lb) {
+        return (lb.min.cast<double>().array() - slack <= p.array()).all() &&
+               (p.array() <= lb.max.cast<double>().array() + slack).all();
+      });
+    };
     for (int i = 0; i <= kSteps; ++i)
       for (int j = 0; i + j <= kSteps; ++j) {
-        const float u = static_cast<float>(i) / kSteps, v = static_cast<float>(j) / kSteps;
-        // Vertices exactly; other points of the triangle up to their rounding, a few float steps
-        // of the largest coordinate, so they are tested against the boxes grown by 1e-6 of it
-        // (far below the size of any clipped part).
-        const bool vertex = i + j == 0 || i == kSteps || j == kSteps;
-        const Vec3 p = i + j == 0 ? a : i == kSteps ? b : j == kSteps ? c : Vec3((1 - u - v) * a + u * b + v * c);
-        const Vec3 slack = Vec3::Constant(
-            vertex ? 0.0f
-                   : 1e-6f * std::max({a.cwiseAbs().maxCoeff(), b.cwiseAbs().maxCoeff(), c.cwiseAbs().maxCoeff()}));
-        bool inside = false;
-        for (const Box& lb : leaf_boxes[t]) inside = inside || box_contains(Box(lb.min - slack, lb.max + slack), p);
-        ASSERT_TRUE(inside) << name << ": triangle " << t << " point (" << u << ", " << v << ") in no leaf box";
+        const double u = static_cast<double>(i) / kSteps, v = static_cast<double>(j) / kSteps;
+        const V3 p = (1 - u - v) * corner[0] + u * corner[1] + v * corner[2];
+        ASSERT_TRUE(covered(p)) << name << ": triangle " << t << " point (" << u << ", " << v << ") in no leaf box";
       }
+    for (const Box& lb : leaf_boxes[t])
+      for (int k = 0; k < 3; ++k)
+        for (const double x : {static_cast<double>(lb.min[k]), static_cast<double>(lb.max[k])})
+          for (int e = 0; e < 3; ++e) {
+            const V3 &p0 = corner[e], &p1 = corner[(e + 1) % 3];
+            if (!((p0[k] - x) * (p1[k] - x) < 0)) continue;
+            V3 p = p0 + (x - p0[k]) / (p1[k] - p0[k]) * (p1 - p0);
+            p[k] = x;
+            ASSERT_TRUE(covered(p)) << name << ": triangle " << t << " edge " << e << " crossing plane " << x
+                                    << " of axis " << k << " in no leaf box";
+          }
   }
 }
 
@@ -130,11 +157,14 @@ TEST(Spatial, TreesCoverEveryTriangleWithinTheBudgetAndTheDepthBound) {
       EXPECT_GT(bvh.prim_index.size(), nm.mesh.size()) << nm.name;
     }
   }
-  // A tight depth bound still holds with splits duplicating references.
+  // A tight depth bound still holds with splits duplicating references: 400 slivers in leaves
+  // of 4 need 7 levels, so 8 leaves one level for spatial splits (and they are taken).
   BuildOptions shallow = split_options(1.0f);
-  shallow.max_depth = 6;
+  shallow.max_depth = 8;
   const TriangleMesh slivers = meshes().back().mesh;
-  check_spatial_tree(build_triangle_bvh(slivers.vertices, slivers.triangles, shallow), slivers, shallow, "shallow");
+  const Bvh tight = build_triangle_bvh(slivers.vertices, slivers.triangles, shallow);
+  check_spatial_tree(tight, slivers, shallow, "shallow");
+  EXPECT_GT(tight.prim_index.size(), slivers.size());
 }
 
 TEST(Spatial, NoBudgetBuildsTheTreeWithoutSpatialSplits) {

@@ -100,7 +100,7 @@ struct Config {
     return fmt::format("trailbvh arity {} {}{}", arity, to_string(traversal),
                        spatial_splits > 0 ? fmt::format(" spatial {}", spatial_splits) : "");
   }
-  // The build options of this configuration, from the index's defaults.
+  // The build options of this configuration: b with its arity and spatial splits.
   [[nodiscard]] BuildOptions build(BuildOptions b) const {
     b.arity = arity;
     b.spatial_splits = spatial_splits;

@@ -328,7 +328,7 @@ class MeshIndex:
     spatial_splits : float
         Spatial splits (SBVH): a triangle may be referenced from several leaves, each reference
         bounding only its part, up to ``1 + spatial_splits`` references a triangle (default 0: none).
-        A slower build (about 10x) for faster rays and closest points where large triangles
+        A slower build (3-10x) for faster rays and closest points where large triangles
         overlap; the same answers. See docs/RESULTS.md, "Spatial splits".
 
     Attributes
