@@ -28,7 +28,6 @@ struct TmpNode {
 struct SpatialNode {
   Box box;
   SpatialNode* child[2] = {nullptr, nullptr};
-  std::uint32_t count = 0;
   std::vector<std::uint32_t> refs;
 };
 
@@ -188,6 +187,24 @@ class BuilderBase {
     return false;
   }
   void give_thread() { spare_threads_.fetch_add(1); }
+  // node's children: first(arena) and second(arena) build child 0 and child 1. A subtree of n
+  // primitives, when large and a thread is spare, builds child 0 on that thread in an arena of
+  // its own.
+  template <class First, class Second>
+  void build_children(Node* node, std::deque<Node>& arena, std::uint32_t n, First&& first, Second&& second) {
+    if (n >= kParallelMin && take_thread()) {
+      auto fut = std::async(std::launch::async, [&] {
+        Node* r = first(arenas_.make());
+        give_thread();
+        return r;
+      });
+      node->child[1] = second(arena);
+      node->child[0] = fut.get();
+    } else {
+      node->child[0] = first(arena);
+      node->child[1] = second(arena);
+    }
+  }
   void update_depth(int d) {
     int cur = max_depth_seen_.load();
     while (d > cur && !max_depth_seen_.compare_exchange_weak(cur, d)) {
@@ -246,19 +263,9 @@ class Builder : public BuilderBase<TmpNode> {
     }
 
     const int d = depth + 1;
-    if (n >= kParallelMin && take_thread()) {
-      auto fut = std::async(std::launch::async, [&, begin, mid, d] {
-        auto& own = arenas_.make();
-        TmpNode* r = build(own, begin, mid, d);
-        give_thread();
-        return r;
-      });
-      node->child[1] = build(arena, mid, end, d);
-      node->child[0] = fut.get();
-    } else {
-      node->child[0] = build(arena, begin, mid, d);
-      node->child[1] = build(arena, mid, end, d);
-    }
+    build_children(
+        node, arena, n, [&](std::deque<TmpNode>& a) { return build(a, begin, mid, d); },
+        [&](std::deque<TmpNode>& a) { return build(a, mid, end, d); });
     return node;
   }
 
@@ -316,7 +323,6 @@ class SpatialBuilder : public BuilderBase<SpatialNode> {
     const auto n = static_cast<std::uint32_t>(refs.size());
     const int remaining = opt_.max_depth - depth;
     auto make_leaf = [&] {
-      node->count = n;
       node->refs.reserve(n);
       for (const Item& r : refs) node->refs.push_back(r.index);
       refs_.fetch_add(n, std::memory_order_relaxed);
@@ -368,19 +374,9 @@ class SpatialBuilder : public BuilderBase<SpatialNode> {
     const std::size_t rbudget = budget - lbudget;
 
     const int d = depth + 1;
-    if (n >= kParallelMin && take_thread()) {
-      auto fut = std::async(std::launch::async, [&, d, l = std::move(left)]() mutable {
-        auto& own = arenas_.make();
-        SpatialNode* r = build(own, std::move(l), d, lbudget);
-        give_thread();
-        return r;
-      });
-      node->child[1] = build(arena, std::move(right), d, rbudget);
-      node->child[0] = fut.get();
-    } else {
-      node->child[0] = build(arena, std::move(left), d, lbudget);
-      node->child[1] = build(arena, std::move(right), d, rbudget);
-    }
+    build_children(
+        node, arena, n, [&](std::deque<SpatialNode>& a) { return build(a, std::move(left), d, lbudget); },
+        [&](std::deque<SpatialNode>& a) { return build(a, std::move(right), d, rbudget); });
     return node;
   }
 
@@ -526,12 +522,13 @@ void flatten(const Node* t, std::uint32_t slot, std::vector<BvhNode>& out,
   out[slot].lo = t->box.min;
   out[slot].hi = t->box.max;
   if (!t->child[0]) {
-    out[slot].count = t->count;
     if constexpr (requires { t->refs; }) {
       out[slot].index = static_cast<std::uint32_t>(prims->size());
+      out[slot].count = static_cast<std::uint32_t>(t->refs.size());
       prims->insert(prims->end(), t->refs.begin(), t->refs.end());
     } else {
       out[slot].index = t->begin;
+      out[slot].count = t->count;
     }
     return;
   }

@@ -4,7 +4,6 @@
 #include <limits>
 
 #include <cmath>
-#include <functional>
 
 #include "trailbvh/bvh/build.hpp"
 #include "trailbvh/error.hpp"
@@ -17,12 +16,8 @@ using namespace trailbvh;
 
 namespace {
 
-bool box_contains(const Box& outer, const Box& inner) {
-  return (outer.min.array() <= inner.min.array()).all() && (outer.max.array() >= inner.max.array()).all();
-}
-
-// Every primitive exactly once; boxes nest; the recorded depth is the real one; leaves are small
-// unless they sit at the depth bound.
+// Every primitive exactly once, in a leaf whose box holds it; and the structure every tree has
+// (test_util::check_tree_structure).
 void check_tree(const Bvh& bvh, std::span<const Box> bounds, const BuildOptions& opt) {
   ASSERT_EQ(bvh.prim_index.size(), bounds.size());
   if (bounds.empty()) {
@@ -30,33 +25,12 @@ void check_tree(const Bvh& bvh, std::span<const Box> bounds, const BuildOptions&
     return;
   }
   std::vector<int> seen(bounds.size(), 0);
-  int deepest = 0;
-  std::function<void(std::uint32_t, int)> walk = [&](std::uint32_t id, int depth) {
-    ASSERT_LT(id, bvh.nodes.size());
-    const BvhNode& n = bvh.nodes[id];
-    deepest = std::max(deepest, depth);
-    if (n.is_leaf()) {
-      if (depth < opt.max_depth) {
-        ASSERT_LE(n.count, static_cast<std::uint32_t>(opt.max_leaf_size));
-      }
-      for (std::uint32_t i = n.index; i < n.index + n.count; ++i) {
-        ASSERT_LT(i, bvh.prim_index.size());
-        const std::uint32_t p = bvh.prim_index[i];
-        ++seen[p];
-        ASSERT_TRUE(box_contains(n.box(), bounds[p])) << "leaf " << id << " prim " << p;
-      }
-      return;
-    }
-    for (std::uint32_t c = 0; c < 2; ++c) {
-      ASSERT_TRUE(box_contains(n.box(), bvh.nodes[n.index + c].box())) << "node " << id;
-      walk(n.index + c, depth + 1);
-    }
-  };
-  walk(0, 0);
+  test_util::check_tree_structure(bvh, opt, [&](std::uint32_t id, std::uint32_t i) {
+    const std::uint32_t p = bvh.prim_index[i];
+    ++seen[p];
+    ASSERT_TRUE(test_util::box_contains(bvh.nodes[id].box(), bounds[p])) << "leaf " << id << " prim " << p;
+  });
   for (std::size_t p = 0; p < seen.size(); ++p) ASSERT_EQ(seen[p], 1) << "primitive " << p;
-  EXPECT_EQ(bvh.depth, deepest);
-  EXPECT_LE(bvh.depth, opt.max_depth);
-  EXPECT_EQ(bvh.nodes.size(), 2 * bvh.leaf_count() - 1);
 }
 
 struct Prims {

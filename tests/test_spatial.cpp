@@ -6,7 +6,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <functional>
 #include <limits>
 #include <string>
 
@@ -21,10 +20,6 @@
 using namespace trailbvh;
 
 namespace {
-
-bool box_contains(const Box& outer, const Box& inner) {
-  return (outer.min.array() <= inner.min.array()).all() && (outer.max.array() >= inner.max.array()).all();
-}
 
 // Large triangles that overlap each other's boxes (where spatial splits pay), the demo room, and
 // long slivers that all cross one another.
@@ -79,31 +74,13 @@ void check_spatial_tree(const Bvh& bvh, const TriangleMesh& m, const BuildOption
   ASSERT_LE(static_cast<double>(bvh.prim_index.size()), std::floor(static_cast<double>(n) * (1.0 + o.spatial_splits)))
       << name;
   std::vector<std::vector<Box>> leaf_boxes(n);
-  int deepest = 0;
-  std::function<void(std::uint32_t, int)> walk = [&](std::uint32_t id, int depth) {
-    ASSERT_LT(id, bvh.nodes.size());
-    const BvhNode& node = bvh.nodes[id];
-    deepest = std::max(deepest, depth);
-    if (node.is_leaf()) {
-      if (depth < o.max_depth) {
-        ASSERT_LE(node.count, static_cast<std::uint32_t>(o.max_leaf_size)) << name;
-      }
-      for (std::uint32_t i = node.index; i < node.index + node.count; ++i) {
-        ASSERT_LT(i, bvh.prim_index.size());
-        ASSERT_LT(bvh.prim_index[i], n);
-        leaf_boxes[bvh.prim_index[i]].push_back(node.box());
-      }
-      return;
-    }
-    for (std::uint32_t c = 0; c < 2; ++c) {
-      ASSERT_TRUE(box_contains(node.box(), bvh.nodes[node.index + c].box())) << name << " node " << id;
-      walk(node.index + c, depth + 1);
-    }
-  };
-  walk(0, 0);
-  EXPECT_EQ(bvh.depth, deepest) << name;
-  EXPECT_LE(bvh.depth, o.max_depth) << name;
-  EXPECT_EQ(bvh.nodes.size(), 2 * bvh.leaf_count() - 1) << name;
+  test_util::check_tree_structure(
+      bvh, o,
+      [&](std::uint32_t id, std::uint32_t i) {
+        ASSERT_LT(bvh.prim_index[i], n) << name;
+        leaf_boxes[bvh.prim_index[i]].push_back(bvh.nodes[id].box());
+      },
+      name);
   // Coverage, in double: points spread over each triangle (a barycentric grid), and every point
   // where one of its edges crosses a face plane of a leaf box that holds it (where clipping bounds
   // the parts, so where the builder's rounding could open a gap), each in the box of some leaf

@@ -2,12 +2,15 @@
 // What several test files share: an observer that records visits, brute-force oracles, and a
 // node-for-node comparison of two trees.
 #include <algorithm>
+#include <functional>
 #include <limits>
 #include <map>
+#include <string>
 #include <vector>
 
 #include <gtest/gtest.h>
 
+#include "trailbvh/bvh/build.hpp"
 #include "trailbvh/bvh/bvh.hpp"
 #include "trailbvh/geometry/distance.hpp"
 #include "trailbvh/geometry/triangle.hpp"
@@ -108,6 +111,45 @@ inline std::vector<Box> triangle_bounds(const TriangleMesh& m, std::vector<Vec3>
     centroids.push_back(b.center());
   }
   return bounds;
+}
+
+/// Whether box `inner` lies in box `outer` (closed boxes).
+inline bool box_contains(const Box& outer, const Box& inner) {
+  return (outer.min.array() <= inner.min.array()).all() && (outer.max.array() >= inner.max.array()).all();
+}
+
+/// What every binary tree built with `opt` must be: node ids in range, each child's box inside
+/// its parent's, leaves of at most opt.max_leaf_size primitives unless at opt.max_depth, the
+/// recorded depth the real one and within the bound, 2 * leaves - 1 nodes. Calls
+/// leaf(node id, leaf position) for every position of every leaf (the position checked to be
+/// within prim_index). `label` prefixes the failure messages.
+inline void check_tree_structure(const Bvh& bvh, const BuildOptions& opt,
+                                 const std::function<void(std::uint32_t, std::uint32_t)>& leaf,
+                                 const std::string& label = "") {
+  int deepest = 0;
+  std::function<void(std::uint32_t, int)> walk = [&](std::uint32_t id, int depth) {
+    ASSERT_LT(id, bvh.nodes.size()) << label;
+    const BvhNode& n = bvh.nodes[id];
+    deepest = std::max(deepest, depth);
+    if (n.is_leaf()) {
+      if (depth < opt.max_depth) {
+        ASSERT_LE(n.count, static_cast<std::uint32_t>(opt.max_leaf_size)) << label << " leaf " << id;
+      }
+      for (std::uint32_t i = n.index; i < n.index + n.count; ++i) {
+        ASSERT_LT(i, bvh.prim_index.size()) << label << " leaf " << id;
+        leaf(id, i);
+      }
+      return;
+    }
+    for (std::uint32_t c = 0; c < 2; ++c) {
+      ASSERT_TRUE(box_contains(n.box(), bvh.nodes[n.index + c].box())) << label << " node " << id;
+      walk(n.index + c, depth + 1);
+    }
+  };
+  walk(0, 0);
+  EXPECT_EQ(bvh.depth, deepest) << label;
+  EXPECT_LE(bvh.depth, opt.max_depth) << label;
+  EXPECT_EQ(bvh.nodes.size(), 2 * bvh.leaf_count() - 1) << label;
 }
 
 /// Whether two binary trees are the same node for node (boxes, children, leaf ranges) and have

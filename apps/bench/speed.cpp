@@ -114,18 +114,15 @@ const Config kConfigs[] = {{2, Traversal::stack}, {2, Traversal::short3}, {2, Tr
 // references again as triangles (docs/RESULTS.md, "Spatial splits"). Their answers are checked
 // against the first configuration's.
 constexpr float kBenchSpatialSplits = 0.5f;
-const Config kMeshConfigs[] = {{2, Traversal::stack},
-                               {2, Traversal::short3},
-                               {2, Traversal::trail},
-                               {4, Traversal::stack},
-                               {4, Traversal::short3},
-                               {4, Traversal::trail},
-                               {8, Traversal::stack},
-                               {8, Traversal::short3},
-                               {8, Traversal::trail},
-                               {2, Traversal::stack, kBenchSpatialSplits},
-                               {4, Traversal::stack, kBenchSpatialSplits},
-                               {8, Traversal::stack, kBenchSpatialSplits}};
+const Config kSpatialConfigs[] = {{2, Traversal::stack, kBenchSpatialSplits},
+                                  {4, Traversal::stack, kBenchSpatialSplits},
+                                  {8, Traversal::stack, kBenchSpatialSplits}};
+// The mesh tables' configurations: kConfigs, then kSpatialConfigs.
+std::vector<Config> mesh_configs() {
+  std::vector<Config> v(std::begin(kConfigs), std::end(kConfigs));
+  v.insert(v.end(), std::begin(kSpatialConfigs), std::end(kSpatialConfigs));
+  return v;
+}
 
 struct Speeds {
   std::string name;
@@ -182,7 +179,7 @@ Table ray_speed(const Options& o, const std::vector<MeshScene>& scenes, bool& mi
     std::vector<std::function<void(std::size_t)>> hit_runs, any_runs;
     std::vector<Hit> reference;
     std::vector<Ray> secondary;
-    for (const Config& c : kMeshConfigs) {
+    for (const Config& c : mesh_configs()) {
       const BuildOptions b = c.build({});
       progress(fmt::format("speed: {} rays, building {}", s.name, c.name()));
       std::unique_ptr<MeshBvh> bvh;
@@ -264,7 +261,7 @@ Table closest_speed(const Options& o, const std::vector<MeshScene>& scenes, bool
     std::vector<std::function<void(std::size_t)>> runs[2];
     std::vector<std::unique_ptr<MeshBvh>> bvhs;
     std::vector<double> reference[2];
-    for (const Config& c : kMeshConfigs) {
+    for (const Config& c : mesh_configs()) {
       const BuildOptions b = c.build({});
       progress(fmt::format("speed: {} closest point, building {}", s.name, c.name()));
       std::unique_ptr<MeshBvh> bvh;

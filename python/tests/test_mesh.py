@@ -141,6 +141,20 @@ def test_mesh_stats_and_errors():
         index.closest_point(np.array([[np.inf, 0, 0]]))
 
 
+def assert_same_answers(index, reference, rng):
+    """index answers 500 random rays (closest hit, any hit) and closest-point queries exactly as
+    reference does, under every traversal."""
+    o = rng.random((500, 3)) * 1.4 - 0.2
+    d = rng.standard_normal((500, 3))
+    q = rng.random((500, 3)) * 1.4 - 0.2
+    for tr in trailbvh.TRAVERSALS:
+        for got, want in zip(index.intersect(o, d, traversal=tr), reference.intersect(o, d, traversal=tr)):
+            np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(index.occluded(o, d, traversal=tr), reference.occluded(o, d, traversal=tr))
+        for got, want in zip(index.closest_point(q, traversal=tr), reference.closest_point(q, traversal=tr)):
+            np.testing.assert_array_equal(got, want)
+
+
 @pytest.mark.parametrize("arity", [4, 8])
 def test_quantized_mesh_gives_the_same_answers(arity):
     v, f = mesh(6)
@@ -148,15 +162,7 @@ def test_quantized_mesh_gives_the_same_answers(arity):
     quant = trailbvh.MeshIndex(v, f, arity=arity, quantize=True)
     assert quant.quantized and not plain.quantized
     assert quant.memory_bytes < plain.memory_bytes
-    rng = np.random.default_rng(8)
-    o = rng.random((500, 3)) * 1.4 - 0.2
-    d = rng.standard_normal((500, 3))
-    q = rng.random((500, 3)) * 1.4 - 0.2
-    for tr in trailbvh.TRAVERSALS:
-        for got, want in zip(quant.intersect(o, d, traversal=tr), plain.intersect(o, d, traversal=tr)):
-            np.testing.assert_array_equal(got, want)
-        for got, want in zip(quant.closest_point(q, traversal=tr), plain.closest_point(q, traversal=tr)):
-            np.testing.assert_array_equal(got, want)
+    assert_same_answers(quant, plain, np.random.default_rng(8))
     with pytest.raises(ValueError, match="quantize"):
         trailbvh.MeshIndex(v, f, arity=2, quantize=True)
 
@@ -173,14 +179,6 @@ def test_spatial_splits_give_the_same_answers(arity):
     split = trailbvh.MeshIndex(v, f, arity=arity, spatial_splits=0.5)
     assert split.size == plain.size == len(f)
     assert split.memory_bytes > plain.memory_bytes  # triangles referenced from several leaves
-    o = rng.random((500, 3)) * 1.4 - 0.2
-    d = rng.standard_normal((500, 3))
-    q = rng.random((500, 3)) * 1.4 - 0.2
-    for tr in trailbvh.TRAVERSALS:
-        for got, want in zip(split.intersect(o, d, traversal=tr), plain.intersect(o, d, traversal=tr)):
-            np.testing.assert_array_equal(got, want)
-        np.testing.assert_array_equal(split.occluded(o, d, traversal=tr), plain.occluded(o, d, traversal=tr))
-        for got, want in zip(split.closest_point(q, traversal=tr), plain.closest_point(q, traversal=tr)):
-            np.testing.assert_array_equal(got, want)
+    assert_same_answers(split, plain, rng)
     with pytest.raises(ValueError, match="spatial_splits"):
         trailbvh.MeshIndex(v, f, spatial_splits=-1.0)
