@@ -1,5 +1,7 @@
 #include <algorithm>
 #include <limits>
+#include <stdexcept>
+#include <string>
 
 #include "trailbvh/bvh/wide_bvh.hpp"
 #include "trailbvh/error.hpp"
@@ -132,5 +134,50 @@ WideBvh<N> collapse(const Bvh& binary, std::uint32_t max_leaf_size) {
 
 template WideBvh<4> collapse<4>(const Bvh&, std::uint32_t);
 template WideBvh<8> collapse<8>(const Bvh&, std::uint32_t);
+
+void pack_leaves(Bvh& binary, std::vector<WideLeaf>* wide, std::uint32_t block) {
+  const std::size_t n = binary.prim_index.size();
+  if (n == 0 || block <= 1) return;
+  // The packed leaves, in leaf order: together they hold every position once.
+  std::vector<WideLeaf> order;
+  if (wide != nullptr) {
+    order = *wide;
+  } else {
+    for (const BvhNode& node : binary.nodes)
+      if (node.is_leaf()) order.push_back({node.index, node.count});
+  }
+  std::sort(order.begin(), order.end(), [](const WideLeaf& a, const WideLeaf& b) { return a.first < b.first; });
+  std::vector<std::uint32_t> moved(n);  // each position's new place
+  std::uint64_t next = 0, expect = 0;
+  for (const WideLeaf& l : order) {
+    if (l.first != expect || l.count == 0) throw std::logic_error("pack_leaves: the leaves do not cover the positions");
+    if (l.count > block || next % block + l.count > block) next = (next + block - 1) / block * block;
+    for (std::uint32_t k = 0; k < l.count; ++k) moved[l.first + k] = static_cast<std::uint32_t>(next + k);
+    next += l.count;
+    expect += l.count;
+    if (next > std::numeric_limits<std::uint32_t>::max() - block)
+      throw InvalidInput("too many leaf positions once leaves are packed into blocks of " + std::to_string(block));
+  }
+  if (expect != n) throw std::logic_error("pack_leaves: the leaves do not cover the positions");
+  // The new leaf order; a gap repeats the entry before it (gaps lie in no leaf), and the last
+  // block is filled out the same way.
+  std::vector<std::uint32_t> prims(static_cast<std::size_t>((next + block - 1) / block * block));
+  std::size_t q = 0;
+  for (std::size_t p = 0; p < n; ++p) {
+    for (; q < moved[p]; ++q) prims[q] = prims[q - 1];  // q > 0: position 0 is never a gap
+    prims[q++] = binary.prim_index[p];
+  }
+  for (; q < prims.size(); ++q) prims[q] = prims[q - 1];
+  binary.prim_index = std::move(prims);
+  for (BvhNode& node : binary.nodes) {
+    if (!node.is_leaf()) continue;
+    // Each binary leaf lies in one packed leaf, so it moves as one range.
+    if (moved[node.index + node.count - 1] - moved[node.index] != node.count - 1)
+      throw std::logic_error("pack_leaves: a binary leaf spans two wide leaves");
+    node.index = moved[node.index];
+  }
+  if (wide != nullptr)
+    for (WideLeaf& l : *wide) l.first = moved[l.first];
+}
 
 }  // namespace trailbvh

@@ -12,11 +12,19 @@ MeshBvh::MeshBvh(const TriangleMesh& mesh, const BuildOptions& options) : triang
   mesh.validate();
   Trees::check(options);
   trees_ = Trees(build_triangle_bvh(mesh.vertices, mesh.triangles, options), options);
-  // One copy of each triangle per leaf position: with spatial splits a triangle has several.
-  tris_.resize(bvh().prim_index.size());
-  for (std::size_t i = 0; i < bvh().prim_index.size(); ++i) {
-    const auto& t = mesh.triangles[bvh().prim_index[i]];
-    tris_[i] = LeafTriangle{mesh.vertices[t[0]], mesh.vertices[t[1]], mesh.vertices[t[2]]};
+  references_ = bvh().prim_index.size();
+  // Leaves of up to four triangles each in one TriangleBlock (docs/RESULTS.md, "Triangles four
+  // to a block": 1.05-1.2x on rays against triangles stored one after another).
+  trees_.pack_leaves(4);
+  // One copy of each triangle per leaf position: with spatial splits a triangle has several. The
+  // gaps between packed leaves repeat a neighbour (prim_index does), so every lane is a finite
+  // triangle, though no query reads a gap.
+  const auto& order = bvh().prim_index;
+  blocks_.resize(order.size() / 4);
+  for (std::size_t i = 0; i < order.size(); ++i) {
+    const auto& t = mesh.triangles[order[i]];
+    blocks_[i / 4].set(static_cast<int>(i % 4),
+                       LeafTriangle{mesh.vertices[t[0]], mesh.vertices[t[1]], mesh.vertices[t[2]]});
   }
 }
 

@@ -160,7 +160,7 @@ TEST(Alloc, SpatialSplitBuildsAllocateAtMostADocumentedConstantPerTriangle) {
       std::size_t refs = 0;
       {
         MeshBvh index(mesh, o);
-        refs = index.leaf_triangles().size();
+        refs = index.references();
       }
       const std::size_t m = heap_count::peak.load() - before;
       std::printf(

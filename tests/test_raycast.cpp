@@ -280,10 +280,12 @@ TEST(RayCast, HitDistanceIsThePlanesRoundedOnce) {
 }
 
 TEST(RayCast, FourTrianglesAtOnceEqualTheOneTriangleTest) {
-  // candidate_triangles() weighs a leaf's triangles four at a time (SSE). Lane by lane it must
-  // give the one-triangle test's edge weights bit for bit, and pass the same triangles, in order:
-  // random triangles and rays, and grid triangles with axis-aligned and diagonal rays through
-  // their vertices and edges, where float weights are exactly zero and the double fallback runs.
+  // candidate_triangles() weighs a leaf's triangles a TriangleBlock at a time (SSE). Lane by lane
+  // it must give the one-triangle test's edge weights bit for bit, and pass the same triangles, in
+  // order: random triangles and rays, and grid triangles with axis-aligned and diagonal rays
+  // through their vertices and edges, where float weights are exactly zero and the double
+  // fallback runs. The ranges start at every lane and cross blocks; the lanes around them hold
+  // other triangles, which must never be reported.
   Rng rng(47);
   std::size_t compared = 0, passed = 0, zero_lanes = 0;
   for (int trial = 0; trial < 4000; ++trial) {
@@ -303,6 +305,14 @@ TEST(RayCast, FourTrianglesAtOnceEqualTheOneTriangleTest) {
       if (dir.isZero()) continue;
     }
     const RayData r(Ray(origin, dir));
+    const auto first = static_cast<std::uint32_t>(trial / 9 % 4);
+    std::vector<TriangleBlock> blocks((first + count + 3) / 4 + 1);
+    for (std::uint32_t i = 0; i < blocks.size() * 4; ++i) {  // a triangle the ray crosses, outside the range
+      const Vec3 p = r.origin + 5.0f * r.direction, u = r.direction.unitOrthogonal();
+      blocks[i / 4].set(static_cast<int>(i % 4),
+                        LeafTriangle{p + u, p + r.direction.cross(u) - u, p - r.direction.cross(u) - u});
+    }
+    for (std::uint32_t i = 0; i < count; ++i) blocks[(first + i) / 4].set(static_cast<int>((first + i) % 4), tris[i]);
     std::vector<std::pair<std::uint32_t, EdgeWeights>> expected, got;
     for (std::uint32_t i = 0; i < count; ++i) {
       const EdgeWeights e = edge_weights(r, tris[i].v0, tris[i].v1, tris[i].v2);
@@ -312,10 +322,11 @@ TEST(RayCast, FourTrianglesAtOnceEqualTheOneTriangleTest) {
       zero_lanes += e0 == 0.0f;
       if (edges_pass(e)) expected.emplace_back(i, e);
     }
-    const std::uint32_t stop = candidate_triangles(r, tris.data(), count, [&](std::uint32_t i, const EdgeWeights& e) {
-      got.emplace_back(i, e);
-      return false;
-    });
+    const std::uint32_t stop =
+        candidate_triangles(r, blocks.data(), first, count, [&](std::uint32_t i, const EdgeWeights& e) {
+          got.emplace_back(i, e);
+          return false;
+        });
     ASSERT_EQ(stop, count);
     ASSERT_EQ(got.size(), expected.size()) << "trial " << trial;
     for (std::size_t k = 0; k < got.size(); ++k) {
@@ -326,9 +337,9 @@ TEST(RayCast, FourTrianglesAtOnceEqualTheOneTriangleTest) {
     }
     // Stopping early: f returning true ends the walk at that triangle.
     if (!expected.empty()) {
-      const std::uint32_t first =
-          candidate_triangles(r, tris.data(), count, [](std::uint32_t, const EdgeWeights&) { return true; });
-      ASSERT_EQ(first, expected.front().first);
+      const std::uint32_t stopped =
+          candidate_triangles(r, blocks.data(), first, count, [](std::uint32_t, const EdgeWeights&) { return true; });
+      ASSERT_EQ(stopped, expected.front().first);
     }
     compared += count;
     passed += expected.size();

@@ -220,7 +220,7 @@ TEST(Spatial, EveryTraversalAndArityAnswersAsBruteForce) {
         o.quantize = quantize;
         const MeshBvh split(m, o);
         EXPECT_EQ(split.size(), m.size());
-        EXPECT_GT(split.leaf_triangles().size(), m.size()) << nm.name;
+        EXPECT_GT(split.references(), m.size()) << nm.name;
         const std::string label = nm.name + " arity " + std::to_string(arity) + (quantize ? " quantised" : "");
         for (Traversal t : kAllTraversals) {
           for (std::size_t i = 0; i < rays.size(); ++i) {

@@ -133,7 +133,16 @@ void check_collapsed(const Bvh& bin, const WideBvh<N>& w, std::uint32_t max_leaf
     }
   };
   walk(w.root(), 0, w.bounds);
-  for (std::size_t i = 0; i < seen.size(); ++i) ASSERT_EQ(seen[i], 1) << "leaf position " << i;
+  // Every position of a binary leaf in exactly one wide leaf; the gaps a packed index leaves
+  // between its leaves (pack_leaves()) in none.
+  std::vector<int> in_binary(bin.prim_index.size(), 0);
+  for (const BvhNode& n : bin.nodes)
+    if (n.is_leaf())
+      for (std::uint32_t i = n.index; i < n.index + n.count; ++i) ++in_binary[i];
+  for (std::size_t i = 0; i < seen.size(); ++i) {
+    ASSERT_LE(in_binary[i], 1) << "leaf position " << i << " in two binary leaves";
+    ASSERT_EQ(seen[i], in_binary[i]) << "leaf position " << i;
+  }
   std::vector<int> binary_leaves(w.leaves.size(), 0);
   for (const BvhNode& n : bin.nodes) {
     if (!n.is_leaf()) continue;
@@ -330,6 +339,71 @@ TEST(Wide, EightWideMeshTreesTakeSmallSubtreesAsLeaves) {
   EXPECT_LT(eight.trees().get<8>().nodes.size(), kept.trees().get<8>().nodes.size() * 3 / 4);
   EXPECT_EQ(four.trees().get<4>().leaves.size(), binary_leaves);
   EXPECT_EQ(kept.trees().get<8>().leaves.size(), binary_leaves);
+}
+
+TEST(Wide, MeshLeavesArePackedIntoBlocks) {
+  // MeshBvh packs its leaf positions (pack_leaves()) so that every leaf of the tree it queries by
+  // default lies in one TriangleBlock of four, or starts one when it holds more: the same
+  // leaves as the unpacked trees', in the same order with the same triangles, and gaps between
+  // them that no leaf holds. The blocks hold each position's triangle, gaps included.
+  const TriangleMesh m = scene::random_triangles(20000, 4, 0.02f);
+  for (int arity : {2, 4, 8})
+    for (bool quantize : {false, true}) {
+      if (quantize && arity == 2) continue;
+      BuildOptions o = test_util::with_arity(arity);
+      o.quantize = quantize;
+      const std::string label = "arity " + std::to_string(arity) + (quantize ? " quantised" : "");
+      const MeshBvh index(m, o);
+      const Trees plain(build_triangle_bvh(m.vertices, m.triangles, o), o);
+      auto packed_leaves = [&](const Trees& t) {
+        std::vector<WideLeaf> out;
+        if (arity == 2) {
+          for (const BvhNode& n : t.binary().nodes)
+            if (n.is_leaf()) out.push_back({n.index, n.count});
+        } else if (arity == 4) {
+          out = quantize ? t.get_quantized<4>().leaves : t.get<4>().leaves;
+        } else {
+          out = quantize ? t.get_quantized<8>().leaves : t.get<8>().leaves;
+        }
+        return out;
+      };
+      const Bvh &b = index.bvh(), &pb = plain.binary();
+      EXPECT_EQ(index.references(), pb.prim_index.size()) << label;
+      ASSERT_EQ(b.prim_index.size() % 4, 0u) << label;
+      ASSERT_EQ(index.leaf_blocks().size() * 4, b.prim_index.size()) << label;
+      const std::vector<WideLeaf> got = packed_leaves(index.trees()), want = packed_leaves(plain);
+      ASSERT_EQ(got.size(), want.size()) << label;
+      std::size_t gaps = b.prim_index.size();
+      for (std::size_t l = 0; l < got.size(); ++l) {
+        const WideLeaf &g = got[l], &w = want[l];
+        ASSERT_EQ(g.count, w.count) << label << " leaf " << l;
+        if (g.count <= 4)
+          ASSERT_EQ(g.first / 4, (g.first + g.count - 1) / 4) << label << " leaf " << l << " crosses a block";
+        else
+          ASSERT_EQ(g.first % 4, 0u) << label << " leaf " << l << " does not start a block";
+        for (std::uint32_t k = 0; k < g.count; ++k)
+          ASSERT_EQ(b.prim_index[g.first + k], pb.prim_index[w.first + k]) << label << " leaf " << l;
+        gaps -= g.count;
+      }
+      ASSERT_EQ(b.nodes.size(), pb.nodes.size()) << label;
+      for (std::size_t i = 0; i < b.nodes.size(); ++i) {
+        const BvhNode &x = b.nodes[i], &y = pb.nodes[i];
+        ASSERT_EQ(x.count, y.count) << label << " node " << i;
+        if (!x.is_leaf()) continue;
+        for (std::uint32_t k = 0; k < x.count; ++k)
+          ASSERT_EQ(b.prim_index[x.index + k], pb.prim_index[y.index + k]) << label << " binary leaf " << i;
+      }
+      for (std::uint32_t i = 0; i < b.prim_index.size(); ++i) {
+        const LeafTriangle t = block_triangle(index.leaf_blocks().data(), i);
+        const auto& f = m.triangles[b.prim_index[i]];
+        ASSERT_TRUE(t.v0 == m.vertices[f[0]] && t.v1 == m.vertices[f[1]] && t.v2 == m.vertices[f[2]])
+            << label << " position " << i;
+      }
+      if (arity == 8 && !quantize) check_collapsed(b, index.trees().get<8>(), 8);
+      std::printf("%s: %zu leaf positions for %zu references (%zu gaps)\n", label.c_str(), b.prim_index.size(),
+                  index.references(), gaps);
+      EXPECT_LT(gaps, index.references() / 2) << label;
+    }
 }
 
 TEST(Wide, MatrixOnMeshes) {

@@ -41,10 +41,12 @@ class MeshBvh : public IndexTrees {
 
   /// Number of triangles (of the mesh; with spatial splits the leaves hold more references).
   [[nodiscard]] std::size_t size() const { return triangles_; }
-  /// Heap bytes the index holds: the trees and the triangles in leaf order (36 bytes each, one
-  /// copy for each leaf position).
+  /// Number of triangle references the leaves hold: size(), or more with spatial splits.
+  [[nodiscard]] std::size_t references() const { return references_; }
+  /// Heap bytes the index holds: the trees and the triangles in leaf order (a 144-byte
+  /// TriangleBlock for every four leaf positions, gaps between packed leaves included).
   [[nodiscard]] std::size_t memory_bytes() const {
-    return trees_.memory_bytes() + tris_.capacity() * sizeof(LeafTriangle);
+    return trees_.memory_bytes() + blocks_.capacity() * sizeof(TriangleBlock);
   }
 
   /// The closest hit in [ray.tmin, ray.tmax]; `prim = -1` for a miss.
@@ -93,19 +95,22 @@ class MeshBvh : public IndexTrees {
     return with_tree<Policy::kArity>([&](const auto& tree) { return closest_point_on(tree, q, options, policy, obs); });
   }
 
-  /// Triangles in leaf order (what visitors read); bvh().prim_index maps them to mesh triangles.
-  [[nodiscard]] const std::vector<LeafTriangle>& leaf_triangles() const { return tris_; }
+  /// The triangles in leaf order, four to a block (what visitors read): leaf position i is
+  /// block_triangle(leaf_blocks().data(), i), and bvh().prim_index[i] its mesh triangle. The
+  /// leaves are packed so that a leaf of up to four triangles lies in one block
+  /// (pack_leaves()); positions between leaves are gaps that no leaf holds.
+  [[nodiscard]] const std::vector<TriangleBlock>& leaf_blocks() const { return blocks_; }
 
  private:
   static void check_closest_point(const Vec3& q, const ClosestPointOptions& options);
 
   // The visitors of every mesh query, for single queries and batches alike.
   TRAILBVH_HOT ClosestHitVisitor hit_visitor(const Ray& ray) const {
-    return ClosestHitVisitor(ray, tris_.data(), bvh().prim_index.data());
+    return ClosestHitVisitor(ray, blocks_.data(), bvh().prim_index.data());
   }
-  TRAILBVH_HOT AnyHitVisitor any_hit_visitor(const Ray& ray) const { return AnyHitVisitor(ray, tris_.data()); }
+  TRAILBVH_HOT AnyHitVisitor any_hit_visitor(const Ray& ray) const { return AnyHitVisitor(ray, blocks_.data()); }
   TRAILBVH_HOT ClosestPointVisitor closest_point_visitor(const Vec3& q, double max_distance) const {
-    return ClosestPointVisitor(q, max_distance * max_distance, tris_.data(), bvh().prim_index.data());
+    return ClosestPointVisitor(q, max_distance * max_distance, blocks_.data(), bvh().prim_index.data());
   }
 
   template <class Tree, class Policy, class Observer>
@@ -128,8 +133,9 @@ class MeshBvh : public IndexTrees {
     return v.result();
   }
 
-  std::vector<LeafTriangle> tris_;
+  std::vector<TriangleBlock> blocks_;
   std::size_t triangles_ = 0;
+  std::size_t references_ = 0;
 };
 
 }  // namespace trailbvh

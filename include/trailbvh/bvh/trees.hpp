@@ -47,6 +47,15 @@ class Trees {
       throw InvalidInput("wide_leaf_size must be >= 0 (got " + std::to_string(o.wide_leaf_size) + ")");
   }
 
+  /// Packs the leaf positions into blocks of `block` (pack_leaves()), by the leaves of the tree
+  /// the index queries by default: the wide one when there is one, else the binary tree's.
+  void pack_leaves(std::uint32_t block) {
+    std::vector<WideLeaf>* wide = nullptr;
+    if (arity_ == 4) wide = quantized_ ? &quant4_.leaves : &wide4_.leaves;
+    if (arity_ == 8) wide = quantized_ ? &quant8_.leaves : &wide8_.leaves;
+    trailbvh::pack_leaves(binary_, wide, block);
+  }
+
   /// The arity queries use unless a policy type says otherwise.
   [[nodiscard]] int arity() const { return arity_; }
   /// Whether the wide tree is quantised (BuildOptions::quantize).

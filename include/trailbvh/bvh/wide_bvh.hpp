@@ -120,4 +120,13 @@ WideBvh<N> collapse(const Bvh& binary, std::uint32_t max_leaf_size = 0);
 extern template WideBvh<4> collapse<4>(const Bvh&, std::uint32_t);
 extern template WideBvh<8> collapse<8>(const Bvh&, std::uint32_t);
 
+/// Renumbers leaf positions so that the leaves of `wide` (a wide tree's, collapsed from
+/// `binary`), or of `binary` itself when `wide` is null, fit blocks of `block` positions: a leaf
+/// of at most `block` primitives lies in one block, a larger one starts a block. Leaves keep their
+/// order and their primitives; the positions between them are gaps that lie in no leaf, and
+/// `binary.prim_index` (grown to a whole number of blocks) repeats the entry before each gap
+/// there. Every binary leaf moves with the wide leaf that holds it. MeshBvh packs its leaves into
+/// blocks of 4, one TriangleBlock each (geometry/triangle.hpp).
+void pack_leaves(Bvh& binary, std::vector<WideLeaf>* wide, std::uint32_t block);
+
 }  // namespace trailbvh

@@ -9,9 +9,10 @@
 //
 // The test is in two parts: the edge weights (where the ray's line crosses the triangle's
 // projection), and the hit from them (the sign test, then t from the triangle's plane). A leaf's
-// triangles have their edge weights computed four at a time (SSE, candidate_triangles()), lane by
-// lane the same floats as the one-triangle test, so only the few triangles whose weights pass
-// the sign test go on to the plane.
+// triangles, stored four to a TriangleBlock, have their edge weights computed a block at a time
+// (SSE, candidate_triangles()), lane by lane the same floats as the one-triangle test, so only
+// the few triangles whose weights pass the sign test go on to the plane.
+#include <algorithm>
 #include <bit>
 #include <cmath>
 #include <cstdint>
@@ -107,58 +108,103 @@ TRAILBVH_HOT inline std::optional<TriangleHit> intersect_triangle(const RayData&
   return hit_from_edges(r, v0, v1, v2, e, tmax);
 }
 
-/// A triangle as the traversal reads it: the three vertices, in leaf order, as 9 packed floats
-/// (candidate_triangles() reads them so).
+/// A triangle by its three vertices: what block_triangle() returns.
 struct LeafTriangle {
   Vec3 v0,  ///< first vertex
       v1,   ///< second vertex
       v2;   ///< third vertex
 };
-static_assert(sizeof(LeafTriangle) == 9 * sizeof(float), "candidate_triangles() reads 9 packed floats a triangle");
+
+/// Four triangles structure-of-arrays, as the traversal reads them: v[vertex][axis][lane], each
+/// row of four lanes 16-byte aligned (144 bytes a block). A mesh index stores its leaf positions
+/// in blocks: position i is lane i % 4 of block i / 4, and its leaves are laid out so that a leaf
+/// of at most four triangles lies in one block (pack_leaves()). The triangles of a leaf are then
+/// weighed in one go (candidate_triangles()), without the transposes and per-lane loads that
+/// triangles stored one after another need.
+struct alignas(16) TriangleBlock {
+  float v[3][3][4];  ///< v[vertex][axis][lane]
+
+  /// The triangle in lane `lane` (0 to 3).
+  [[nodiscard]] LeafTriangle triangle(int lane) const {
+    return {Vec3(v[0][0][lane], v[0][1][lane], v[0][2][lane]), Vec3(v[1][0][lane], v[1][1][lane], v[1][2][lane]),
+            Vec3(v[2][0][lane], v[2][1][lane], v[2][2][lane])};
+  }
+  /// Sets lane `lane` (0 to 3) to triangle t.
+  void set(int lane, const LeafTriangle& t) {
+    const Vec3* p[3] = {&t.v0, &t.v1, &t.v2};
+    for (int k = 0; k < 3; ++k)
+      for (int a = 0; a < 3; ++a) v[k][a][lane] = (*p[k])[a];
+  }
+};
+static_assert(sizeof(TriangleBlock) == 144, "three vertices by three axes by four lanes");
+
+/// The boxes of a block's four triangles, structure-of-arrays as a 4-wide node stores its
+/// children's (lo[axis][lane], hi[axis][lane]): exact, each the min and max of three floats.
+TRAILBVH_HOT inline void block_boxes(const TriangleBlock& b, float (&lo)[3][4], float (&hi)[3][4]) {
+  for (int a = 0; a < 3; ++a) {
+#if defined(TRAILBVH_USE_SSE)
+    const __m128 p = _mm_load_ps(b.v[0][a]), q = _mm_load_ps(b.v[1][a]), r = _mm_load_ps(b.v[2][a]);
+    _mm_storeu_ps(lo[a], _mm_min_ps(_mm_min_ps(p, q), r));
+    _mm_storeu_ps(hi[a], _mm_max_ps(_mm_max_ps(p, q), r));
+#else
+    for (int j = 0; j < 4; ++j) {
+      lo[a][j] = std::min(std::min(b.v[0][a][j], b.v[1][a][j]), b.v[2][a][j]);
+      hi[a][j] = std::max(std::max(b.v[0][a][j], b.v[1][a][j]), b.v[2][a][j]);
+    }
+#endif
+  }
+}
+
+/// The lanes of block b that hold leaf positions [first, end) (b * 4 < end): a mask of 4 bits.
+inline unsigned block_lanes(std::uint32_t b, std::uint32_t first, std::uint32_t end) {
+  const std::uint32_t base = b * 4u;
+  const std::uint32_t lo = first > base ? first - base : 0u, hi = end - base < 4u ? end - base : 4u;
+  return (0xfu >> (4u - hi)) & (0xfu << lo);
+}
+
+/// The triangle at leaf position i of `blocks` (lane i % 4 of block i / 4).
+[[nodiscard]] inline LeafTriangle block_triangle(const TriangleBlock* blocks, std::uint32_t i) {
+  return blocks[i >> 2].triangle(static_cast<int>(i & 3u));
+}
 
 #if defined(TRAILBVH_USE_SSE)
 namespace detail {
 
-// candidate_triangles() for two or more triangles: four at a time.
+// candidate_triangles() with SSE: each block's lanes at once, the same float operations as
+// edge_weights() lane by lane (a = v - origin per axis, then the shear), rows picked by the
+// ray's axis permutation straight from the block.
 template <class F>
-TRAILBVH_HOT inline std::uint32_t candidate_triangles_sse(const RayData& r, const LeafTriangle* tris,
-                                                          std::uint32_t count, F&& f) {
-  const __m128 o = _mm_setr_ps(r.origin.x(), r.origin.y(), r.origin.z(), 0.0f);
+TRAILBVH_HOT inline std::uint32_t candidate_triangles_sse(const RayData& r, const TriangleBlock* blocks,
+                                                          std::uint32_t first, std::uint32_t count, F&& f) {
+  const __m128 ox = _mm_set1_ps(r.origin[r.kx]), oy = _mm_set1_ps(r.origin[r.ky]), oz = _mm_set1_ps(r.origin[r.kz]);
   const __m128 sx = _mm_set1_ps(r.sx), sy = _mm_set1_ps(r.sy), zero = _mm_setzero_ps();
-  for (std::uint32_t g = 0; g < count; g += 4) {
-    const std::uint32_t n = count - g < 4 ? count - g : 4;
-    // Lane j: triangle g + j (lanes past the end repeat the first, and are masked off).
-    __m128 a[4], b[4], c[4];
-    for (std::uint32_t j = 0; j < 4; ++j) {
-      const float* p = tris[g + (j < n ? j : 0)].v0.data();
-      a[j] = _mm_sub_ps(_mm_loadu_ps(p), o);      // x0 y0 z0 (x1)
-      b[j] = _mm_sub_ps(_mm_loadu_ps(p + 3), o);  // x1 y1 z1 (x2)
-      const __m128 q = _mm_loadu_ps(p + 5);       // z1 x2 y2 z2: the last four floats, never past them
-      c[j] = _mm_sub_ps(_mm_shuffle_ps(q, q, _MM_SHUFFLE(0, 3, 2, 1)), o);
-    }
-    // Structure of arrays: axis rows over the four lanes, picked by the ray's permutation.
-    _MM_TRANSPOSE4_PS(a[0], a[1], a[2], a[3]);
-    _MM_TRANSPOSE4_PS(b[0], b[1], b[2], b[3]);
-    _MM_TRANSPOSE4_PS(c[0], c[1], c[2], c[3]);
-    const __m128 ax = _mm_sub_ps(a[r.kx], _mm_mul_ps(sx, a[r.kz])), ay = _mm_sub_ps(a[r.ky], _mm_mul_ps(sy, a[r.kz]));
-    const __m128 bx = _mm_sub_ps(b[r.kx], _mm_mul_ps(sx, b[r.kz])), by = _mm_sub_ps(b[r.ky], _mm_mul_ps(sy, b[r.kz]));
-    const __m128 cx = _mm_sub_ps(c[r.kx], _mm_mul_ps(sx, c[r.kz])), cy = _mm_sub_ps(c[r.ky], _mm_mul_ps(sy, c[r.kz]));
+  const std::uint32_t end = first + count;
+  for (std::uint32_t b = first >> 2; b <= (end - 1) >> 2; ++b) {
+    const TriangleBlock& t = blocks[b];
+    const unsigned lanes = block_lanes(b, first, end);
+    const __m128 az = _mm_sub_ps(_mm_load_ps(t.v[0][r.kz]), oz), bz = _mm_sub_ps(_mm_load_ps(t.v[1][r.kz]), oz),
+                 cz = _mm_sub_ps(_mm_load_ps(t.v[2][r.kz]), oz);
+    const __m128 ax = _mm_sub_ps(_mm_sub_ps(_mm_load_ps(t.v[0][r.kx]), ox), _mm_mul_ps(sx, az));
+    const __m128 ay = _mm_sub_ps(_mm_sub_ps(_mm_load_ps(t.v[0][r.ky]), oy), _mm_mul_ps(sy, az));
+    const __m128 bx = _mm_sub_ps(_mm_sub_ps(_mm_load_ps(t.v[1][r.kx]), ox), _mm_mul_ps(sx, bz));
+    const __m128 by = _mm_sub_ps(_mm_sub_ps(_mm_load_ps(t.v[1][r.ky]), oy), _mm_mul_ps(sy, bz));
+    const __m128 cx = _mm_sub_ps(_mm_sub_ps(_mm_load_ps(t.v[2][r.kx]), ox), _mm_mul_ps(sx, cz));
+    const __m128 cy = _mm_sub_ps(_mm_sub_ps(_mm_load_ps(t.v[2][r.ky]), oy), _mm_mul_ps(sy, cz));
     __m128 e0 = _mm_sub_ps(_mm_mul_ps(cx, by), _mm_mul_ps(cy, bx));
     __m128 e1 = _mm_sub_ps(_mm_mul_ps(ax, cy), _mm_mul_ps(ay, cx));
     __m128 e2 = _mm_sub_ps(_mm_mul_ps(bx, ay), _mm_mul_ps(by, ax));
-    const unsigned lanes = (1u << n) - 1u;
     alignas(16) float w[3][4];
-    _mm_store_ps(w[0], e0);
-    _mm_store_ps(w[1], e1);
-    _mm_store_ps(w[2], e2);
     unsigned zeros = static_cast<unsigned>(_mm_movemask_ps(_mm_or_ps(
                          _mm_or_ps(_mm_cmpeq_ps(e0, zero), _mm_cmpeq_ps(e1, zero)), _mm_cmpeq_ps(e2, zero)))) &
                      lanes;
-    if (zeros != 0) {  // on an edge in float: the one-triangle test's double fallback
+    if (zeros != 0) [[unlikely]] {  // on an edge in float: the one-triangle test's double fallback
+      _mm_store_ps(w[0], e0);
+      _mm_store_ps(w[1], e1);
+      _mm_store_ps(w[2], e2);
       for (; zeros != 0; zeros &= zeros - 1) {
         const int j = std::countr_zero(zeros);
-        const LeafTriangle& t = tris[g + static_cast<std::uint32_t>(j)];
-        const EdgeWeights e = edge_weights(r, t.v0, t.v1, t.v2);
+        const LeafTriangle tri = t.triangle(j);
+        const EdgeWeights e = edge_weights(r, tri.v0, tri.v1, tri.v2);
         w[0][j] = e.e0;
         w[1][j] = e.e1;
         w[2][j] = e.e2;
@@ -172,9 +218,14 @@ TRAILBVH_HOT inline std::uint32_t candidate_triangles_sse(const RayData& r, cons
     const __m128 pos = _mm_or_ps(_mm_or_ps(_mm_cmpgt_ps(e0, zero), _mm_cmpgt_ps(e1, zero)), _mm_cmpgt_ps(e2, zero));
     const __m128 det = _mm_add_ps(_mm_add_ps(e0, e1), e2);
     const __m128 pass = _mm_andnot_ps(_mm_and_ps(neg, pos), _mm_cmpneq_ps(det, zero));
-    for (unsigned m = static_cast<unsigned>(_mm_movemask_ps(pass)) & lanes; m != 0; m &= m - 1) {
+    unsigned m = static_cast<unsigned>(_mm_movemask_ps(pass)) & lanes;
+    if (m == 0) continue;
+    _mm_store_ps(w[0], e0);
+    _mm_store_ps(w[1], e1);
+    _mm_store_ps(w[2], e2);
+    for (; m != 0; m &= m - 1) {
       const int j = std::countr_zero(m);
-      const std::uint32_t i = g + static_cast<std::uint32_t>(j);
+      const std::uint32_t i = b * 4u + static_cast<std::uint32_t>(j) - first;
       if (f(i, EdgeWeights{w[0][j], w[1][j], w[2][j]})) return i;
     }
   }
@@ -184,25 +235,26 @@ TRAILBVH_HOT inline std::uint32_t candidate_triangles_sse(const RayData& r, cons
 }  // namespace detail
 #endif
 
-/// Calls f(i, weights) for each triangle i of tris[0, count) whose edge weights pass the sign test
-/// (edges_pass()), in ascending i, until f returns true; returns the i it stopped at, or count.
-/// The weights are those edge_weights() gives. Two or more triangles are weighed four at a time
-/// with SSE, with the same float operations lane by lane; a lane with a zero weight is weighed
-/// again by edge_weights() (the double fallback). A single triangle is weighed alone: four lanes
-/// for it too cost primary rays (coherent, whose branches the one-triangle test predicts well)
-/// about 3 % on the architectural scenes (docs/RESULTS.md, "Any hit").
+/// Calls f(i, weights) for each triangle at leaf position first + i, for i in [0, count), whose
+/// edge weights pass the sign test (edges_pass()), in ascending i, until f returns true; returns
+/// the i it stopped at, or count. The weights are those edge_weights() gives. With SSE a block's
+/// lanes are weighed at once, with the same float operations lane by lane; a lane with a zero
+/// weight is weighed again by edge_weights() (the double fallback). Any range works; one that
+/// lies in one block (every leaf of up to four triangles, after pack_leaves()) takes one pass.
 template <class F>
-TRAILBVH_HOT inline std::uint32_t candidate_triangles(const RayData& r, const LeafTriangle* tris, std::uint32_t count,
-                                                      F&& f) {
+TRAILBVH_HOT inline std::uint32_t candidate_triangles(const RayData& r, const TriangleBlock* blocks,
+                                                      std::uint32_t first, std::uint32_t count, F&& f) {
+  if (count == 0) return 0;
 #if defined(TRAILBVH_USE_SSE)
-  if (count >= 2) return detail::candidate_triangles_sse(r, tris, count, f);
-#endif
+  return detail::candidate_triangles_sse(r, blocks, first, count, f);
+#else
   for (std::uint32_t i = 0; i < count; ++i) {
-    const LeafTriangle& t = tris[i];
+    const LeafTriangle t = block_triangle(blocks, first + i);
     const EdgeWeights e = edge_weights(r, t.v0, t.v1, t.v2);
     if (edges_pass(e) && f(i, e)) return i;
   }
   return count;
+#endif
 }
 
 }  // namespace trailbvh

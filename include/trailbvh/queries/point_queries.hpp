@@ -4,6 +4,7 @@
 /// A point query is a ball whose radius only shrinks, as a ray's tmax does; children are ordered by
 /// squared distance to the query point, ties by child index.
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <cstdint>
 #include <limits>
@@ -223,15 +224,16 @@ struct ClosestPoint {
   explicit operator bool() const { return prim >= 0; }
 };
 
-/// Closest point on triangles in leaf order. Distances are computed in double; the culling bound
+/// Closest point on triangles in leaf order, four to a TriangleBlock. Distances are computed in double; the culling bound
 /// is widen_bound() of the best distance so far, so the box of the best triangle is never culled
 /// by rounding (the trail's guarantee). Equal distances keep the lowest primitive index.
 class ClosestPointVisitor : public PointKeys {
  public:
-  /// A query for `q` within max_distance_squared over triangles `tris` in leaf order, whose
-  /// primitive indices are `prims`.
-  ClosestPointVisitor(const Vec3& q, double max_distance_squared, const LeafTriangle* tris, const std::uint32_t* prims)
-      : PointKeys(q), qd_(q.cast<double>()), tris_(tris), prims_(prims) {
+  /// A query for `q` within max_distance_squared over the triangles in `blocks` (leaf position i:
+  /// block_triangle(blocks, i)), whose primitive indices are `prims` (one per leaf position).
+  ClosestPointVisitor(const Vec3& q, double max_distance_squared, const TriangleBlock* blocks,
+                      const std::uint32_t* prims)
+      : PointKeys(q), qd_(q.cast<double>()), blocks_(blocks), prims_(prims) {
     best_.distance_squared = max_distance_squared;
     bound_ = widen_bound(max_distance_squared);
   }
@@ -240,21 +242,30 @@ class ClosestPointVisitor : public PointKeys {
   /// Always false: the search needs the whole traversal.
   [[nodiscard]] bool done() const { return false; }
   /// Prefetches the triangles at leaf positions [first, first + count) (trailbvh::PrefetchVisitor).
-  void prefetch(std::uint32_t first, std::uint32_t count) const {
-    prefetch_bytes(tris_ + first, count * sizeof(LeafTriangle));
-  }
+  void prefetch(std::uint32_t first, std::uint32_t count) const { prefetch_blocks(blocks_, first, count); }
   /// Finds the closest points on the triangles at leaf positions [first, first + count); returns count.
+  ///
+  /// Each block's four triangle boxes are keyed first, as a 4-wide node's children are, and a
+  /// triangle whose box the bound culls is not measured: it cannot be nearer than the best so
+  /// far, nor tie with it (the bound's widening covers the key's rounding, as for nodes).
   TRAILBVH_HOT std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {
-    for (std::uint32_t i = first; i < first + count; ++i) {
-      const LeafTriangle& t = tris_[i];
-      const TrianglePoint c =
-          closest_point_on_triangle(qd_, t.v0.cast<double>(), t.v1.cast<double>(), t.v2.cast<double>());
-      const auto prim = static_cast<std::int32_t>(prims_[i]);
-      if (c.distance_squared < best_.distance_squared ||
-          (c.distance_squared == best_.distance_squared && (best_.prim < 0 || prim < best_.prim))) {
-        best_ = ClosestPoint{prim, c.point.cast<float>(), static_cast<float>(c.u), static_cast<float>(c.v),
-                             c.distance_squared};
-        bound_ = widen_bound(c.distance_squared);
+    const std::uint32_t end = first + count;
+    for (std::uint32_t b = first >> 2; b <= (end - 1) >> 2; ++b) {
+      alignas(16) float lo[3][4], hi[3][4], keys[4];
+      block_boxes(blocks_[b], lo, hi);
+      point_box_distances<4>(q_, lo, hi, keys);
+      for (unsigned m = survivor_mask<4>(keys, bound_, 4) & block_lanes(b, first, end); m != 0; m &= m - 1) {
+        const std::uint32_t i = b * 4u + static_cast<std::uint32_t>(std::countr_zero(m));
+        const LeafTriangle t = block_triangle(blocks_, i);
+        const TrianglePoint c =
+            closest_point_on_triangle(qd_, t.v0.cast<double>(), t.v1.cast<double>(), t.v2.cast<double>());
+        const auto prim = static_cast<std::int32_t>(prims_[i]);
+        if (c.distance_squared < best_.distance_squared ||
+            (c.distance_squared == best_.distance_squared && (best_.prim < 0 || prim < best_.prim))) {
+          best_ = ClosestPoint{prim, c.point.cast<float>(), static_cast<float>(c.u), static_cast<float>(c.v),
+                               c.distance_squared};
+          bound_ = widen_bound(c.distance_squared);
+        }
       }
     }
     return count;
@@ -264,7 +275,7 @@ class ClosestPointVisitor : public PointKeys {
 
  private:
   Eigen::Vector3d qd_;
-  const LeafTriangle* tris_;
+  const TriangleBlock* blocks_;
   const std::uint32_t* prims_;
   ClosestPoint best_;
   float bound_;

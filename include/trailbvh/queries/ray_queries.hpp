@@ -1,6 +1,7 @@
 #pragma once
 /// @file
-/// Ray visitors: closest hit and any hit (occlusion) on triangles stored in leaf order.
+/// Ray visitors: closest hit and any hit (occlusion) on triangles stored in leaf order, four to a
+/// TriangleBlock.
 #include <concepts>
 #include <cstdint>
 #include <limits>
@@ -12,6 +13,12 @@
 #include "trailbvh/traversal/concepts.hpp"
 
 namespace trailbvh {
+
+/// Prefetches the blocks that hold leaf positions [first, first + count) (count > 0).
+inline void prefetch_blocks(const TriangleBlock* blocks, std::uint32_t first, std::uint32_t count) {
+  const std::uint32_t b = first >> 2, last = (first + count - 1) >> 2;
+  prefetch_bytes(blocks + b, (last - b + 1) * sizeof(TriangleBlock));
+}
 
 /// The closest hit of a ray: prim = -1 for a miss.
 struct Hit {
@@ -53,10 +60,11 @@ class RayKeys {
 /// disappears on a restart).
 class ClosestHitVisitor : public RayKeys {
  public:
-  /// A query for `ray` over triangles `tris` in leaf order, whose primitive indices are `prims`.
+  /// A query for `ray` over the triangles in `blocks` (leaf position i: block_triangle(blocks,
+  /// i)), whose primitive indices are `prims` (one per leaf position).
   template <RayInput R>
-  ClosestHitVisitor(const R& ray, const LeafTriangle* tris, const std::uint32_t* prims)
-      : RayKeys(ray), tris_(tris), prims_(prims), bound_(widen_bound(ray.tmax)) {
+  ClosestHitVisitor(const R& ray, const TriangleBlock* blocks, const std::uint32_t* prims)
+      : RayKeys(ray), blocks_(blocks), prims_(prims), bound_(widen_bound(ray.tmax)) {
     hit_.t = ray.tmax;
   }
 
@@ -66,14 +74,12 @@ class ClosestHitVisitor : public RayKeys {
   [[nodiscard]] bool done() const { return false; }
 
   /// Prefetches the triangles at leaf positions [first, first + count) (trailbvh::PrefetchVisitor).
-  void prefetch(std::uint32_t first, std::uint32_t count) const {
-    prefetch_bytes(tris_ + first, count * sizeof(LeafTriangle));
-  }
+  void prefetch(std::uint32_t first, std::uint32_t count) const { prefetch_blocks(blocks_, first, count); }
   /// Intersects the triangles at leaf positions [first, first + count); returns count.
   TRAILBVH_HOT std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {
-    candidate_triangles(ray_, tris_ + first, count, [&](std::uint32_t k, const EdgeWeights& e) {
+    candidate_triangles(ray_, blocks_, first, count, [&](std::uint32_t k, const EdgeWeights& e) {
       const std::uint32_t i = first + k;
-      const LeafTriangle& tri = tris_[i];
+      const LeafTriangle tri = block_triangle(blocks_, i);
       const auto h = hit_from_edges(ray_, tri.v0, tri.v1, tri.v2, e, hit_.t);
       if (!h) return false;
       const auto prim = static_cast<std::int32_t>(prims_[i]);
@@ -90,7 +96,7 @@ class ClosestHitVisitor : public RayKeys {
   [[nodiscard]] const Hit& hit() const { return hit_; }
 
  private:
-  const LeafTriangle* tris_;
+  const TriangleBlock* blocks_;
   const std::uint32_t* prims_;
   Hit hit_;
   float bound_;
@@ -101,9 +107,10 @@ class AnyHitVisitor : public RayKeys {
  public:
   /// Any hit ends the query, so children are searched in slot order, unsorted.
   static constexpr bool kUnordered = true;
-  /// A query for `ray` over triangles `tris` in leaf order.
+  /// A query for `ray` over the triangles in `blocks` (leaf position i: block_triangle(blocks, i)).
   template <RayInput R>
-  AnyHitVisitor(const R& ray, const LeafTriangle* tris) : RayKeys(ray), tris_(tris), bound_(widen_bound(ray.tmax)) {}
+  AnyHitVisitor(const R& ray, const TriangleBlock* blocks)
+      : RayKeys(ray), blocks_(blocks), bound_(widen_bound(ray.tmax)) {}
 
   /// The culling bound: widen_bound() of the ray's tmax; it never changes.
   [[nodiscard]] float bound() const { return bound_; }
@@ -111,16 +118,15 @@ class AnyHitVisitor : public RayKeys {
   [[nodiscard]] bool done() const { return found_; }
 
   /// Prefetches the triangles at leaf positions [first, first + count) (trailbvh::PrefetchVisitor).
-  void prefetch(std::uint32_t first, std::uint32_t count) const {
-    prefetch_bytes(tris_ + first, count * sizeof(LeafTriangle));
-  }
+  void prefetch(std::uint32_t first, std::uint32_t count) const { prefetch_blocks(blocks_, first, count); }
   /// Intersects the triangles at leaf positions [first, first + count) up to the first hit;
   /// returns the number tested.
   TRAILBVH_HOT std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {
-    const std::uint32_t k = candidate_triangles(ray_, tris_ + first, count, [&](std::uint32_t j, const EdgeWeights& e) {
-      const LeafTriangle& tri = tris_[first + j];
-      return hit_from_edges(ray_, tri.v0, tri.v1, tri.v2, e, ray_.tmax).has_value();
-    });
+    const std::uint32_t k =
+        candidate_triangles(ray_, blocks_, first, count, [&](std::uint32_t j, const EdgeWeights& e) {
+          const LeafTriangle tri = block_triangle(blocks_, first + j);
+          return hit_from_edges(ray_, tri.v0, tri.v1, tri.v2, e, ray_.tmax).has_value();
+        });
     if (k == count) return count;
     found_ = true;
     return k + 1;
@@ -130,7 +136,7 @@ class AnyHitVisitor : public RayKeys {
   [[nodiscard]] bool found() const { return found_; }
 
  private:
-  const LeafTriangle* tris_;
+  const TriangleBlock* blocks_;
   float bound_;
   bool found_ = false;
 };
