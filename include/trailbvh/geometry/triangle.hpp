@@ -12,7 +12,6 @@
 // triangles, stored four to a TriangleBlock, have their edge weights computed a block at a time
 // (SSE, candidate_triangles()), lane by lane the same floats as the one-triangle test, so only
 // the few triangles whose weights pass the sign test go on to the plane.
-#include <algorithm>
 #include <bit>
 #include <cmath>
 #include <cstdint>
@@ -137,23 +136,6 @@ struct alignas(16) TriangleBlock {
   }
 };
 static_assert(sizeof(TriangleBlock) == 144, "three vertices by three axes by four lanes");
-
-/// The boxes of a block's four triangles, structure-of-arrays as a 4-wide node stores its
-/// children's (lo[axis][lane], hi[axis][lane]): exact, each the min and max of three floats.
-TRAILBVH_HOT inline void block_boxes(const TriangleBlock& b, float (&lo)[3][4], float (&hi)[3][4]) {
-  for (int a = 0; a < 3; ++a) {
-#if defined(TRAILBVH_USE_SSE)
-    const __m128 p = _mm_load_ps(b.v[0][a]), q = _mm_load_ps(b.v[1][a]), r = _mm_load_ps(b.v[2][a]);
-    _mm_storeu_ps(lo[a], _mm_min_ps(_mm_min_ps(p, q), r));
-    _mm_storeu_ps(hi[a], _mm_max_ps(_mm_max_ps(p, q), r));
-#else
-    for (int j = 0; j < 4; ++j) {
-      lo[a][j] = std::min(std::min(b.v[0][a][j], b.v[1][a][j]), b.v[2][a][j]);
-      hi[a][j] = std::max(std::max(b.v[0][a][j], b.v[1][a][j]), b.v[2][a][j]);
-    }
-#endif
-  }
-}
 
 /// The lanes of block b that hold leaf positions [first, end) (b * 4 < end): a mask of 4 bits.
 inline unsigned block_lanes(std::uint32_t b, std::uint32_t first, std::uint32_t end) {

@@ -4,7 +4,6 @@
 /// A point query is a ball whose radius only shrinks, as a ray's tmax does; children are ordered by
 /// squared distance to the query point, ties by child index.
 #include <algorithm>
-#include <bit>
 #include <cmath>
 #include <cstdint>
 #include <limits>
@@ -244,28 +243,17 @@ class ClosestPointVisitor : public PointKeys {
   /// Prefetches the triangles at leaf positions [first, first + count) (trailbvh::PrefetchVisitor).
   void prefetch(std::uint32_t first, std::uint32_t count) const { prefetch_blocks(blocks_, first, count); }
   /// Finds the closest points on the triangles at leaf positions [first, first + count); returns count.
-  ///
-  /// Each block's four triangle boxes are keyed first, as a 4-wide node's children are, and a
-  /// triangle whose box the bound culls is not measured: it cannot be nearer than the best so
-  /// far, nor tie with it (the bound's widening covers the key's rounding, as for nodes).
   TRAILBVH_HOT std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {
-    const std::uint32_t end = first + count;
-    for (std::uint32_t b = first >> 2; b <= (end - 1) >> 2; ++b) {
-      alignas(16) float lo[3][4], hi[3][4], keys[4];
-      block_boxes(blocks_[b], lo, hi);
-      point_box_distances<4>(q_, lo, hi, keys);
-      for (unsigned m = survivor_mask<4>(keys, bound_, 4) & block_lanes(b, first, end); m != 0; m &= m - 1) {
-        const std::uint32_t i = b * 4u + static_cast<std::uint32_t>(std::countr_zero(m));
-        const LeafTriangle t = block_triangle(blocks_, i);
-        const TrianglePoint c =
-            closest_point_on_triangle(qd_, t.v0.cast<double>(), t.v1.cast<double>(), t.v2.cast<double>());
-        const auto prim = static_cast<std::int32_t>(prims_[i]);
-        if (c.distance_squared < best_.distance_squared ||
-            (c.distance_squared == best_.distance_squared && (best_.prim < 0 || prim < best_.prim))) {
-          best_ = ClosestPoint{prim, c.point.cast<float>(), static_cast<float>(c.u), static_cast<float>(c.v),
-                               c.distance_squared};
-          bound_ = widen_bound(c.distance_squared);
-        }
+    for (std::uint32_t i = first; i < first + count; ++i) {
+      const LeafTriangle t = block_triangle(blocks_, i);
+      const TrianglePoint c =
+          closest_point_on_triangle(qd_, t.v0.cast<double>(), t.v1.cast<double>(), t.v2.cast<double>());
+      const auto prim = static_cast<std::int32_t>(prims_[i]);
+      if (c.distance_squared < best_.distance_squared ||
+          (c.distance_squared == best_.distance_squared && (best_.prim < 0 || prim < best_.prim))) {
+        best_ = ClosestPoint{prim, c.point.cast<float>(), static_cast<float>(c.u), static_cast<float>(c.v),
+                             c.distance_squared};
+        bound_ = widen_bound(c.distance_squared);
       }
     }
     return count;
