@@ -223,9 +223,10 @@ struct ClosestPoint {
   explicit operator bool() const { return prim >= 0; }
 };
 
-/// Closest point on triangles in leaf order, four to a TriangleBlock. Distances are computed in double; the culling bound
-/// is widen_bound() of the best distance so far, so the box of the best triangle is never culled
-/// by rounding (the trail's guarantee). Equal distances keep the lowest primitive index.
+/// Closest point on triangles in leaf order, four to a TriangleBlock. Distances are computed in
+/// double; the culling bound is widen_bound() of the best distance so far, so the box of the best
+/// triangle is never culled by rounding (the trail's guarantee). Equal distances keep the lowest
+/// primitive index.
 class ClosestPointVisitor : public PointKeys {
  public:
   /// A query for `q` within max_distance_squared over the triangles in `blocks` (leaf position i:
