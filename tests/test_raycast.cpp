@@ -307,11 +307,9 @@ TEST(RayCast, FourTrianglesAtOnceEqualTheOneTriangleTest) {
     const RayData r(Ray(origin, dir));
     const auto first = static_cast<std::uint32_t>(trial / 9 % 4);
     std::vector<TriangleBlock> blocks((first + count + 3) / 4 + 1);
-    for (std::uint32_t i = 0; i < blocks.size() * 4; ++i) {  // a triangle the ray crosses, outside the range
-      const Vec3 p = r.origin + 5.0f * r.direction, u = r.direction.unitOrthogonal();
-      blocks[i / 4].set(static_cast<int>(i % 4),
-                        LeafTriangle{p + u, p + r.direction.cross(u) - u, p - r.direction.cross(u) - u});
-    }
+    const Vec3 p = r.origin + 5.0f * r.direction, u = r.direction.unitOrthogonal(), w = r.direction.cross(u);
+    const LeafTriangle crossed{p + u, p + w - u, p - w - u};  // the ray crosses it, outside the range
+    for (std::uint32_t i = 0; i < blocks.size() * 4; ++i) blocks[i / 4].set(static_cast<int>(i % 4), crossed);
     for (std::uint32_t i = 0; i < count; ++i) blocks[(first + i) / 4].set(static_cast<int>((first + i) % 4), tris[i]);
     std::vector<std::pair<std::uint32_t, EdgeWeights>> expected, got;
     for (std::uint32_t i = 0; i < count; ++i) {
