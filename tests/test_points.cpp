@@ -375,6 +375,70 @@ TEST(ClosestPoint, TriangleRoutineBeatsEverySample) {
   }
 }
 
+// block_closest_points() measures four triangles at once without branches; the closest-point
+// visitor ranks triangles by it and every answer must stay the one-triangle routine's, so each lane
+// must equal closest_point_on_triangle()'s point, barycentrics and squared distance exactly. The
+// triangles cover every region of the test (points all around them), zero-area ones (a repeated
+// vertex, three collinear vertices, one point), slivers, and small triangles far from the origin.
+TEST(ClosestPoint, FourTrianglesAtOnceEqualTheTriangleRoutine) {
+  Rng rng(3);
+  std::uint64_t flat = 0, checked = 0;
+  for (int trial = 0; trial < 20000; ++trial) {
+    TriangleBlock block;
+    LeafTriangle tris[4];
+    const Vec3 centre =
+        trial % 7 == 0 ? Vec3(rng.uniform(-1e4, 1e4), rng.uniform(-1e4, 1e4), rng.uniform(-1e4, 1e4)) : Vec3::Zero();
+    const float size = trial % 5 == 0 ? 1e-3f : 1.0f;
+    for (int lane = 0; lane < 4; ++lane) {
+      auto point = [&] {
+        return Vec3(centre + size * Vec3(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1)));
+      };
+      LeafTriangle& t = tris[lane];
+      t = {point(), point(), point()};
+      switch ((trial + lane) % 9) {
+        case 0:
+          t.v2 = t.v0;
+          break;  // a repeated vertex
+        case 1:
+          t.v2 = Vec3(0.5f * (t.v0 + t.v1));
+          break;  // collinear (or nearly, in float)
+        case 2:
+          t.v1 = t.v0;
+          t.v2 = t.v0;
+          break;  // one point
+        case 3:
+          t.v2 = Vec3(t.v0 + 1e-4f * (t.v2 - t.v0));
+          break;  // a sliver
+        default:
+          break;
+      }
+      block.set(lane, t);
+    }
+    for (int s = 0; s < 8; ++s) {
+      const Eigen::Vector3d q =
+          (centre + 2.0f * size * Vec3(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1))).cast<double>();
+      BlockPoints got;
+      block_closest_points(q, block, 0xfu, got);
+      for (int lane = 0; lane < 4; ++lane) {
+        const LeafTriangle& t = tris[lane];
+        const TrianglePoint c =
+            closest_point_on_triangle(q, t.v0.cast<double>(), t.v1.cast<double>(), t.v2.cast<double>());
+        ASSERT_EQ(got.distance_squared[lane], c.distance_squared) << "trial " << trial << " lane " << lane;
+        ASSERT_EQ(got.x[lane], c.point.x()) << "trial " << trial << " lane " << lane;
+        ASSERT_EQ(got.y[lane], c.point.y()) << "trial " << trial << " lane " << lane;
+        ASSERT_EQ(got.z[lane], c.point.z()) << "trial " << trial << " lane " << lane;
+        ASSERT_EQ(got.u[lane], c.u) << "trial " << trial << " lane " << lane;
+        ASSERT_EQ(got.v[lane], c.v) << "trial " << trial << " lane " << lane;
+        ++checked;
+        const Eigen::Vector3d u = (t.v1 - t.v0).cast<double>(), w = (t.v2 - t.v0).cast<double>();
+        flat += u.cross(w).squaredNorm() == 0.0;
+      }
+    }
+  }
+  EXPECT_EQ(checked, 20000u * 8u * 4u);
+  EXPECT_GT(flat, checked / 10);  // the zero-area cases were reached
+}
+
 TEST(ClosestPoint, EveryPolicyMatchesBruteForce) {
   std::vector<std::pair<std::string, TriangleMesh>> meshes = {
       {"demo", scene::demo_scene()}, {"soup", scene::random_triangles(4000, 5, 0.05f)}, {"slivers", slivers()}};

@@ -15,6 +15,7 @@
 #include <bit>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <optional>
 
 #include "trailbvh/geometry/ray.hpp"
@@ -236,6 +237,154 @@ TRAILBVH_HOT inline std::uint32_t candidate_triangles(const RayData& r, const Tr
     if (edges_pass(e) && f(i, e)) return i;
   }
   return count;
+#endif
+}
+
+/// The closest points of a query on the four triangles of a block, lane by lane
+/// (block_closest_points()): what closest_point_on_triangle() returns for each, structure-of-arrays.
+struct alignas(32) BlockPoints {
+  double distance_squared[4];  ///< squared distance from the query to each lane's closest point
+  double x[4],                 ///< the closest points' x
+      y[4],                    ///< the closest points' y
+      z[4];                    ///< the closest points' z
+  double u[4],                 ///< barycentric weight of each triangle's second vertex
+      v[4];                    ///< barycentric weight of each triangle's third vertex
+};
+
+#if defined(TRAILBVH_USE_AVX) && defined(__GNUC__)
+namespace detail {
+
+// block_closest_points() with AVX: the four lanes in one vector of doubles (GCC / Clang vector
+// types). Every region of Ericson's test is computed in every lane and the first that holds is
+// selected, in closest_point_on_triangle()'s order and with its operations (one division a lane,
+// of the winning region's quotient), so each lane's value is that function's, bit for bit.
+// Returns the lanes whose triangle has zero area, which that function measures by its edges.
+using Double4 = double __attribute__((vector_size(32)));
+using Mask4 = long long __attribute__((vector_size(32)));
+using Float4 = float __attribute__((vector_size(16)));
+
+TRAILBVH_HOT inline unsigned block_points_lanes(const Eigen::Vector3d& p, const TriangleBlock& t, BlockPoints& out) {
+  Double4 v[3][3];
+  for (int k = 0; k < 3; ++k)
+    for (int a = 0; a < 3; ++a) {
+      Float4 f;
+      std::memcpy(&f, t.v[k][a], sizeof(f));
+      v[k][a] = __builtin_convertvector(f, Double4);
+    }
+  const Double4 zero = {}, one = zero + 1.0;
+  const Double4 px = p.x() + zero, py = p.y() + zero, pz = p.z() + zero;
+  const Double4 abx = v[1][0] - v[0][0], aby = v[1][1] - v[0][1], abz = v[1][2] - v[0][2];
+  const Double4 acx = v[2][0] - v[0][0], acy = v[2][1] - v[0][1], acz = v[2][2] - v[0][2];
+  const Double4 apx = px - v[0][0], apy = py - v[0][1], apz = pz - v[0][2];
+  const Double4 nx = aby * acz - abz * acy, ny = abz * acx - abx * acz, nz = abx * acy - aby * acx;
+  const Mask4 flat = (nx * nx + ny * ny) + nz * nz == 0.0;
+  const Double4 d1 = (abx * apx + aby * apy) + abz * apz, d2 = (acx * apx + acy * apy) + acz * apz;
+  const Double4 bpx = px - v[1][0], bpy = py - v[1][1], bpz = pz - v[1][2];
+  const Double4 d3 = (abx * bpx + aby * bpy) + abz * bpz, d4 = (acx * bpx + acy * bpy) + acz * bpz;
+  const Double4 vc = d1 * d4 - d3 * d2;
+  const Double4 cpx = px - v[2][0], cpy = py - v[2][1], cpz = pz - v[2][2];
+  const Double4 d5 = (abx * cpx + aby * cpy) + abz * cpz, d6 = (acx * cpx + acy * cpy) + acz * cpz;
+  const Double4 vb = d5 * d2 - d1 * d6;
+  const Double4 va = d3 * d6 - d5 * d4;
+  const Double4 e = d4 - d3, f = d5 - d6;
+  const Mask4 r1 = (d1 <= 0.0) & (d2 <= 0.0), r2 = (d3 >= 0.0) & (d4 <= d3),
+              r3 = (vc <= 0.0) & (d1 >= 0.0) & (d3 <= 0.0);
+  const Mask4 r4 = (d6 >= 0.0) & (d5 <= d6), r5 = (vb <= 0.0) & (d2 >= 0.0) & (d6 <= 0.0);
+  const Mask4 r6 = (va <= 0.0) & (e >= 0.0) & (f >= 0.0);
+  // One division a lane, of the region that wins: an edge's parameter, or the face's reciprocal
+  // (the first region to hold wins, so the selects go from the last to the first).
+  Double4 num = one, den = (va + vb) + vc;
+  num = r6 ? e : num;
+  den = r6 ? e + f : den;
+  num = r5 ? d2 : num;
+  den = r5 ? d2 - d6 : den;
+  num = r3 ? d1 : num;
+  den = r3 ? d1 - d3 : den;
+  const Double4 q = num / den;
+  const Double4 fv = vb * q, fw = vc * q;
+  Double4 x = (v[0][0] + abx * fv) + acx * fw, y = (v[0][1] + aby * fv) + acy * fw, z = (v[0][2] + abz * fv) + acz * fw;
+  x = r6 ? v[1][0] + q * (v[2][0] - v[1][0]) : x;
+  y = r6 ? v[1][1] + q * (v[2][1] - v[1][1]) : y;
+  z = r6 ? v[1][2] + q * (v[2][2] - v[1][2]) : z;
+  x = r5 ? v[0][0] + q * acx : x;
+  y = r5 ? v[0][1] + q * acy : y;
+  z = r5 ? v[0][2] + q * acz : z;
+  x = r4 ? v[2][0] : x;
+  y = r4 ? v[2][1] : y;
+  z = r4 ? v[2][2] : z;
+  x = r3 ? v[0][0] + q * abx : x;
+  y = r3 ? v[0][1] + q * aby : y;
+  z = r3 ? v[0][2] + q * abz : z;
+  x = r2 ? v[1][0] : x;
+  y = r2 ? v[1][1] : y;
+  z = r2 ? v[1][2] : z;
+  x = r1 ? v[0][0] : x;
+  y = r1 ? v[0][1] : y;
+  z = r1 ? v[0][2] : z;
+  // The barycentrics of the winning region, as closest_point_on_triangle() makes them.
+  const Double4 qv = one - q;
+  Double4 u = fv, w = fw;
+  u = r6 ? qv : u;
+  w = r6 ? q : w;
+  u = r5 ? zero : u;
+  w = r5 ? q : w;
+  u = r4 ? zero : u;
+  w = r4 ? one : w;
+  u = r3 ? q : u;
+  w = r3 ? zero : w;
+  u = r2 ? one : u;
+  w = r2 ? zero : w;
+  u = r1 ? zero : u;
+  w = r1 ? zero : w;
+  const Double4 dx = px - x, dy = py - y, dz = pz - z;
+  const Double4 d = (dx * dx + dy * dy) + dz * dz;
+  std::memcpy(out.distance_squared, &d, sizeof(d));
+  std::memcpy(out.x, &x, sizeof(x));
+  std::memcpy(out.y, &y, sizeof(y));
+  std::memcpy(out.z, &z, sizeof(z));
+  std::memcpy(out.u, &u, sizeof(u));
+  std::memcpy(out.v, &w, sizeof(w));
+  unsigned flat_lanes = 0;
+  for (int l = 0; l < 4; ++l) flat_lanes |= static_cast<unsigned>(flat[l] != 0) << l;
+  return flat_lanes;
+}
+
+}  // namespace detail
+#endif
+
+/// Whether block_closest_points() measures a block's four lanes at once in this build (AVX, with
+/// GCC or Clang), and the closest-point visitor therefore measures triangles a block at a time.
+#if defined(TRAILBVH_USE_AVX) && defined(__GNUC__)
+inline constexpr bool kBlockClosestPoints = true;
+#else
+inline constexpr bool kBlockClosestPoints = false;
+#endif
+
+/// The closest points of p on the triangles of block t in the lanes of mask `lanes` (bit l: lane
+/// l), into `out`: equal, bit for bit, to closest_point_on_triangle(p, ...) of each lane's
+/// triangle in double (what the closest-point visitor ranks triangles by). With AVX all four
+/// lanes are measured together, without the region test's branches (a lane whose triangle has
+/// zero area is measured by that function); otherwise each lane in `lanes` is measured by that
+/// function. (Two SSE2 lanes of doubles, which have no blend instruction, ran 0.6-1.1x as fast as
+/// that function's branches: docs/RESULTS.md, "Closest points four at once".)
+TRAILBVH_HOT inline void block_closest_points(const Eigen::Vector3d& p, const TriangleBlock& t, unsigned lanes,
+                                              BlockPoints& out) {
+  auto one_lane = [&](int l) {
+    const LeafTriangle tri = t.triangle(l);
+    const TrianglePoint c =
+        closest_point_on_triangle(p, tri.v0.cast<double>(), tri.v1.cast<double>(), tri.v2.cast<double>());
+    out.distance_squared[l] = c.distance_squared;
+    out.x[l] = c.point.x();
+    out.y[l] = c.point.y();
+    out.z[l] = c.point.z();
+    out.u[l] = c.u;
+    out.v[l] = c.v;
+  };
+#if defined(TRAILBVH_USE_AVX) && defined(__GNUC__)
+  for (unsigned flat = detail::block_points_lanes(p, t, out) & lanes; flat != 0; flat &= flat - 1)
+    one_lane(std::countr_zero(flat));
+#else
+  for (; lanes != 0; lanes &= lanes - 1) one_lane(std::countr_zero(lanes));
 #endif
 }
 

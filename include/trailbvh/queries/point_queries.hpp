@@ -4,6 +4,7 @@
 /// A point query is a ball whose radius only shrinks, as a ray's tmax does; children are ordered by
 /// squared distance to the query point, ties by child index.
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <cstdint>
 #include <limits>
@@ -244,17 +245,27 @@ class ClosestPointVisitor : public PointKeys {
   /// Prefetches the triangles at leaf positions [first, first + count) (trailbvh::PrefetchVisitor).
   void prefetch(std::uint32_t first, std::uint32_t count) const { prefetch_blocks(blocks_, first, count); }
   /// Finds the closest points on the triangles at leaf positions [first, first + count); returns count.
+  /// Where the build has AVX, each block's triangles are measured at once (block_closest_points());
+  /// otherwise one at a time.
   TRAILBVH_HOT std::uint32_t leaf(std::uint32_t first, std::uint32_t count) {
-    for (std::uint32_t i = first; i < first + count; ++i) {
-      const LeafTriangle t = block_triangle(blocks_, i);
-      const TrianglePoint c =
-          closest_point_on_triangle(qd_, t.v0.cast<double>(), t.v1.cast<double>(), t.v2.cast<double>());
-      const auto prim = static_cast<std::int32_t>(prims_[i]);
-      if (c.distance_squared < best_.distance_squared ||
-          (c.distance_squared == best_.distance_squared && (best_.prim < 0 || prim < best_.prim))) {
-        best_ = ClosestPoint{prim, c.point.cast<float>(), static_cast<float>(c.u), static_cast<float>(c.v),
-                             c.distance_squared};
-        bound_ = widen_bound(c.distance_squared);
+    const std::uint32_t end = first + count;
+    if constexpr (kBlockClosestPoints) {
+      for (std::uint32_t b = first >> 2; b <= (end - 1) >> 2; ++b) {
+        const unsigned in_leaf = block_lanes(b, first, end);
+        BlockPoints c;
+        block_closest_points(qd_, blocks_[b], in_leaf, c);
+        for (unsigned lanes = in_leaf; lanes != 0; lanes &= lanes - 1) {
+          const int l = std::countr_zero(lanes);
+          consider(b * 4u + static_cast<std::uint32_t>(l), c.distance_squared[l],
+                   Eigen::Vector3d(c.x[l], c.y[l], c.z[l]), c.u[l], c.v[l]);
+        }
+      }
+    } else {
+      for (std::uint32_t i = first; i < end; ++i) {
+        const LeafTriangle t = block_triangle(blocks_, i);
+        const TrianglePoint c =
+            closest_point_on_triangle(qd_, t.v0.cast<double>(), t.v1.cast<double>(), t.v2.cast<double>());
+        consider(i, c.distance_squared, c.point, c.u, c.v);
       }
     }
     return count;
@@ -263,6 +274,15 @@ class ClosestPointVisitor : public PointKeys {
   [[nodiscard]] const ClosestPoint& result() const { return best_; }
 
  private:
+  // Keeps leaf position i's closest point if it beats the best so far (ties: the lower index).
+  TRAILBVH_HOT void consider(std::uint32_t i, double d2, const Eigen::Vector3d& point, double u, double v) {
+    const auto prim = static_cast<std::int32_t>(prims_[i]);
+    if (d2 < best_.distance_squared || (d2 == best_.distance_squared && (best_.prim < 0 || prim < best_.prim))) {
+      best_ = ClosestPoint{prim, point.cast<float>(), static_cast<float>(u), static_cast<float>(v), d2};
+      bound_ = widen_bound(d2);
+    }
+  }
+
   Eigen::Vector3d qd_;
   const TriangleBlock* blocks_;
   const std::uint32_t* prims_;
