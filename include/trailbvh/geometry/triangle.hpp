@@ -302,40 +302,24 @@ TRAILBVH_HOT inline unsigned block_points_lanes(const Eigen::Vector3d& p, const 
   den = r3 ? d1 - d3 : den;
   const Double4 q = num / den;
   const Double4 fv = vb * q, fw = vc * q;
+  // The face's point and barycentrics, then each region's where it holds, from the last region to
+  // the first, so the first to hold wins; each as closest_point_on_triangle() makes it.
   Double4 x = (v[0][0] + abx * fv) + acx * fw, y = (v[0][1] + aby * fv) + acy * fw, z = (v[0][2] + abz * fv) + acz * fw;
-  x = r6 ? v[1][0] + q * (v[2][0] - v[1][0]) : x;
-  y = r6 ? v[1][1] + q * (v[2][1] - v[1][1]) : y;
-  z = r6 ? v[1][2] + q * (v[2][2] - v[1][2]) : z;
-  x = r5 ? v[0][0] + q * acx : x;
-  y = r5 ? v[0][1] + q * acy : y;
-  z = r5 ? v[0][2] + q * acz : z;
-  x = r4 ? v[2][0] : x;
-  y = r4 ? v[2][1] : y;
-  z = r4 ? v[2][2] : z;
-  x = r3 ? v[0][0] + q * abx : x;
-  y = r3 ? v[0][1] + q * aby : y;
-  z = r3 ? v[0][2] + q * abz : z;
-  x = r2 ? v[1][0] : x;
-  y = r2 ? v[1][1] : y;
-  z = r2 ? v[1][2] : z;
-  x = r1 ? v[0][0] : x;
-  y = r1 ? v[0][1] : y;
-  z = r1 ? v[0][2] : z;
-  // The barycentrics of the winning region, as closest_point_on_triangle() makes them.
-  const Double4 qv = one - q;
   Double4 u = fv, w = fw;
-  u = r6 ? qv : u;
-  w = r6 ? q : w;
-  u = r5 ? zero : u;
-  w = r5 ? q : w;
-  u = r4 ? zero : u;
-  w = r4 ? one : w;
-  u = r3 ? q : u;
-  w = r3 ? zero : w;
-  u = r2 ? one : u;
-  w = r2 ? zero : w;
-  u = r1 ? zero : u;
-  w = r1 ? zero : w;
+  auto take = [&](Mask4 r, Double4 rx, Double4 ry, Double4 rz, Double4 ru, Double4 rw) {
+    x = r ? rx : x;
+    y = r ? ry : y;
+    z = r ? rz : z;
+    u = r ? ru : u;
+    w = r ? rw : w;
+  };
+  take(r6, v[1][0] + q * (v[2][0] - v[1][0]), v[1][1] + q * (v[2][1] - v[1][1]), v[1][2] + q * (v[2][2] - v[1][2]),
+       one - q, q);
+  take(r5, v[0][0] + q * acx, v[0][1] + q * acy, v[0][2] + q * acz, zero, q);
+  take(r4, v[2][0], v[2][1], v[2][2], zero, one);
+  take(r3, v[0][0] + q * abx, v[0][1] + q * aby, v[0][2] + q * abz, q, zero);
+  take(r2, v[1][0], v[1][1], v[1][2], one, zero);
+  take(r1, v[0][0], v[0][1], v[0][2], zero, zero);
   const Double4 dx = px - x, dy = py - y, dz = pz - z;
   const Double4 d = (dx * dx + dy * dy) + dz * dz;
   std::memcpy(out.distance_squared, &d, sizeof(d));
