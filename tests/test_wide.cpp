@@ -3,7 +3,10 @@
 // x {closest hit, any hit, closest point, kNN, radius} against brute force, no leaf twice.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <bit>
 #include <functional>
+#include <limits>
 #include <map>
 
 #include "trailbvh/bvh/quantized_bvh.hpp"
@@ -623,3 +626,43 @@ TEST(Wide, ShortStackWithTheRecordedPathRefillsOnRestarts) {
   check.template operator()<4>();
   check.template operator()<8>();
 }
+
+#if defined(TRAILBVH_USE_AVX2)
+// The network that sorts an 8-wide node's children for point queries under the full stack: every
+// 0-1 input sorted (which proves a comparator network sorts everything), random inputs equal to
+// std::sort, and the children it makes: the survivors first, ordered by key with three bits
+// dropped and then slot, each with its own reference and exact key.
+TEST(Wide, ChildrenSortingNetworkSorts) {
+  alignas(32) int v[8];
+  for (int m = 0; m < 256; ++m) {
+    for (int i = 0; i < 8; ++i) v[i] = (m >> i) & 1;
+    _mm256_store_si256(reinterpret_cast<__m256i*>(v),
+                       detail::sort8_network(_mm256_load_si256(reinterpret_cast<const __m256i*>(v))));
+    ASSERT_TRUE(std::is_sorted(v, v + 8)) << m;
+  }
+  Rng rng(8);
+  for (int trial = 0; trial < 20000; ++trial) {
+    alignas(32) float keys[8];
+    std::uint32_t refs[8];
+    const int count = 2 + trial % 7;
+    for (int i = 0; i < 8; ++i) {
+      keys[i] = trial % 3 == 0 && i % 2 == 0 ? 0.0f : rng.uniform(0.0f, 4.0f);  // many zero keys, as point queries see
+      if (i >= count) keys[i] = std::numeric_limits<float>::infinity();
+      refs[i] = 100u + static_cast<std::uint32_t>(i);
+    }
+    const float bound = rng.uniform(0.0f, 4.0f);
+    const Children<std::uint32_t, 8> ch = detail::network_sorted_children(keys, bound, count, refs);
+    std::vector<std::pair<std::uint32_t, int>> want;
+    for (int i = 0; i < count; ++i)
+      if (!culled(keys[i], bound)) want.push_back({std::bit_cast<std::uint32_t>(keys[i]) >> 3, i});
+    std::sort(want.begin(), want.end());
+    ASSERT_EQ(ch.count, static_cast<int>(want.size())) << trial;
+    for (int k = 0; k < ch.count; ++k) {
+      const int s = want[static_cast<std::size_t>(k)].second;
+      ASSERT_EQ(ch.slot[k], s) << trial;
+      ASSERT_EQ(ch.id[k], refs[s]) << trial;
+      ASSERT_EQ(ch.key[k], keys[s]) << trial;
+    }
+  }
+}
+#endif

@@ -19,6 +19,9 @@
 #if defined(__AVX__)
 #define TRAILBVH_USE_AVX 1
 #endif
+#if defined(__AVX2__)
+#define TRAILBVH_USE_AVX2 1  // integer lanes: the children's sorting network (traversal/engine.hpp)
+#endif
 #endif
 
 namespace trailbvh {

@@ -230,6 +230,9 @@ struct ClosestPoint {
 /// primitive index.
 class ClosestPointVisitor : public PointKeys {
  public:
+  /// Its child order defeats branch prediction: sorted by a network where it can be
+  /// (NetworkSortVisitor).
+  static constexpr bool kSortByNetwork = true;
   /// A query for `q` within max_distance_squared over the triangles in `blocks` (leaf position i:
   /// block_triangle(blocks, i)), whose primitive indices are `prims` (one per leaf position).
   ClosestPointVisitor(const Vec3& q, double max_distance_squared, const TriangleBlock* blocks,

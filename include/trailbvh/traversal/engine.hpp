@@ -8,6 +8,7 @@
 #include <cstdint>
 #include <optional>
 #include <span>
+#include <type_traits>
 
 #include "trailbvh/geometry/wide_box.hpp"
 #include "trailbvh/traversal/concepts.hpp"
@@ -112,6 +113,56 @@ TRAILBVH_HOT inline Children<typename Tree::NodeId, Tree::arity> sorted_children
   return ch;
 }
 
+#if defined(TRAILBVH_USE_AVX2)
+namespace detail {
+
+// Sorts eight 32-bit signed integers ascending: Batcher's odd-even merge sort, 19 comparators in
+// six layers of permute, min, max and blend.
+TRAILBVH_HOT inline __m256i sort8_network(__m256i v) {
+  auto layer = [&v](__m256i partner, auto take_max) {
+    const __m256i p = _mm256_permutevar8x32_epi32(v, partner);
+    v = _mm256_blend_epi32(_mm256_min_epi32(v, p), _mm256_max_epi32(v, p), decltype(take_max)::value);
+  };
+  layer(_mm256_setr_epi32(1, 0, 3, 2, 5, 4, 7, 6), std::integral_constant<int, 0xAA>{});
+  layer(_mm256_setr_epi32(2, 3, 0, 1, 6, 7, 4, 5), std::integral_constant<int, 0xCC>{});
+  layer(_mm256_setr_epi32(0, 2, 1, 3, 4, 6, 5, 7), std::integral_constant<int, 0x44>{});
+  layer(_mm256_setr_epi32(4, 5, 6, 7, 0, 1, 2, 3), std::integral_constant<int, 0xF0>{});
+  layer(_mm256_setr_epi32(0, 1, 4, 5, 2, 3, 6, 7), std::integral_constant<int, 0x30>{});
+  layer(_mm256_setr_epi32(0, 2, 1, 4, 3, 6, 5, 7), std::integral_constant<int, 0x54>{});
+  return v;
+}
+
+// The survivors of an 8-wide node's keys, sorted by a network without a branch: each key's bits
+// (made to order as integers) with its slot in the lowest three, a culled child's replaced by the
+// largest value, so survivors come first. Dropping three bits makes keys within 8 ulps of each
+// other tie (ties by slot): near enough to sorted for a policy that takes any order
+// (AnyOrderPolicy), not for the trail, which needs the exact order.
+template <class NodeId>
+TRAILBVH_HOT inline Children<NodeId, 8> network_sorted_children(const float* keys, float bound, int count,
+                                                                const NodeId* children) {
+  const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+  const __m256 kv = _mm256_load_ps(keys);
+  const __m256i live =
+      _mm256_castps_si256(_mm256_and_ps(_mm256_cmp_ps(kv, _mm256_set1_ps(bound), _CMP_LE_OQ),
+                                        _mm256_castsi256_ps(_mm256_cmpgt_epi32(_mm256_set1_epi32(count), lane))));
+  __m256i bits = _mm256_castps_si256(kv);
+  bits = _mm256_xor_si256(bits, _mm256_and_si256(_mm256_srai_epi32(bits, 31), _mm256_set1_epi32(0x7fffffff)));
+  bits = _mm256_or_si256(_mm256_and_si256(bits, _mm256_set1_epi32(~7)), lane);
+  bits = _mm256_blendv_epi8(_mm256_or_si256(_mm256_set1_epi32(0x7ffffff8), lane), bits, live);
+  const __m256i slot = _mm256_and_si256(sort8_network(bits), _mm256_set1_epi32(7));
+  Children<NodeId, 8> ch;
+  _mm256_storeu_si256(
+      reinterpret_cast<__m256i*>(ch.id),
+      _mm256_permutevar8x32_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(children)), slot));
+  _mm256_storeu_ps(ch.key, _mm256_permutevar8x32_ps(kv, slot));
+  _mm256_storeu_si256(reinterpret_cast<__m256i*>(ch.slot), slot);
+  ch.count = std::popcount(static_cast<unsigned>(_mm256_movemask_ps(_mm256_castsi256_ps(live))));
+  return ch;
+}
+
+}  // namespace detail
+#endif
+
 /// Starts a query: false when the tree is empty or is a single leaf whose box is culled (nothing
 /// to visit), else begins `policy` and sets `id` to the root, the first node to enter.
 ///
@@ -169,7 +220,16 @@ requires TraversalPolicy<Policy, typename Tree::NodeId, Tree::arity, O> TRAILBVH
           survivor_mask<Tree::arity>(keys, vis.bound(), count), keys,
           [&](int slot) { return tree.child(parent, slot); }, obs);
     } else {
-      next = policy.descend(sorted_children(tree, id, vis), obs);
+#if defined(TRAILBVH_USE_AVX2)
+      if constexpr (Tree::arity == 8 && SoaNodeTree<Tree> && detail::kAllKeys<Tree, V> && NetworkSortVisitor<V> &&
+                    AnyOrderPolicy<Policy> && sizeof(typename Tree::NodeId) == 4) {
+        alignas(32) float keys[8];
+        const int count = tree.child_count(id);
+        detail::child_keys(tree, id, vis, count, keys);
+        next = policy.descend(detail::network_sorted_children(keys, vis.bound(), count, tree.node(id).child), obs);
+      } else
+#endif
+        next = policy.descend(sorted_children(tree, id, vis), obs);
     }
     if (next != Policy::kNone) {
       id = next;

@@ -21,6 +21,7 @@ class FullStackPolicy {
  public:
   static constexpr NodeId kNone = std::numeric_limits<NodeId>::max();  ///< "no node": descend() found none
   static constexpr int kArity = Arity;                                 ///< the branching factor it is written for
+  static constexpr bool kAnyChildOrder = true;                         ///< correct in any child order (AnyOrderPolicy)
   /// Entries: (Arity - 1) a level, over the deepest tree the builders make.
   static constexpr int kCapacity = (Arity - 1) * max_inner_levels(Arity) + 1;
   /// Bytes of traversal state a query keeps (the stack at its deepest is what matters; this is
