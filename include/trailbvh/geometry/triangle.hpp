@@ -251,7 +251,12 @@ struct alignas(32) BlockPoints {
       v[4];                    ///< barycentric weight of each triangle's third vertex
 };
 
+// Where block_closest_points() measures four lanes at once: AVX, with GCC or Clang (vector types).
 #if defined(TRAILBVH_USE_AVX) && defined(__GNUC__)
+#define TRAILBVH_BLOCK_CLOSEST_POINTS 1
+#endif
+
+#if defined(TRAILBVH_BLOCK_CLOSEST_POINTS)
 namespace detail {
 
 // block_closest_points() with AVX: the four lanes in one vector of doubles (GCC / Clang vector
@@ -338,7 +343,7 @@ TRAILBVH_HOT inline unsigned block_points_lanes(const Eigen::Vector3d& p, const 
 
 /// Whether block_closest_points() measures a block's four lanes at once in this build (AVX, with
 /// GCC or Clang), and the closest-point visitor therefore measures triangles a block at a time.
-#if defined(TRAILBVH_USE_AVX) && defined(__GNUC__)
+#if defined(TRAILBVH_BLOCK_CLOSEST_POINTS)
 inline constexpr bool kBlockClosestPoints = true;
 #else
 inline constexpr bool kBlockClosestPoints = false;
@@ -364,7 +369,7 @@ TRAILBVH_HOT inline void block_closest_points(const Eigen::Vector3d& p, const Tr
     out.u[l] = c.u;
     out.v[l] = c.v;
   };
-#if defined(TRAILBVH_USE_AVX) && defined(__GNUC__)
+#if defined(TRAILBVH_BLOCK_CLOSEST_POINTS)
   for (unsigned flat = detail::block_points_lanes(p, t, out) & lanes; flat != 0; flat &= flat - 1)
     one_lane(std::countr_zero(flat));
 #else
