@@ -1,4 +1,5 @@
 #include <algorithm>
+#include <cmath>
 #include <limits>
 #include <stdexcept>
 #include <string>
@@ -134,6 +135,85 @@ WideBvh<N> collapse(const Bvh& binary, std::uint32_t max_leaf_size) {
 
 template WideBvh<4> collapse<4>(const Bvh&, std::uint32_t);
 template WideBvh<8> collapse<8>(const Bvh&, std::uint32_t);
+
+namespace {
+
+// What order_for_occlusion() estimates of a subtree (wide_bvh.hpp says how).
+struct OcclusionEstimate {
+  double alpha;  // the chance that a ray entering the subtree's box hits one of its primitives
+  double cost;   // the expected node visits and leaf blocks of an any-hit walk through it
+};
+
+double surface_area(const Vec3& lo, const Vec3& hi) {
+  const Eigen::Vector3d e = (hi.cast<double>() - lo.cast<double>()).cwiseMax(0.0);
+  return 2.0 * (e.x() * e.y() + e.y() * e.z() + e.z() * e.x());
+}
+
+template <int N>
+class OcclusionOrder {
+ public:
+  OcclusionOrder(WideBvh<N>& t, const Bvh& b, std::span<const float> area) : t_(t), b_(b), area_(area) {}
+
+  // Orders the subtree under reference id, whose box has surface area s, and estimates it.
+  OcclusionEstimate order(std::uint32_t id, double s) {
+    if (WideBvh<N>::is_leaf(id)) {
+      const WideLeaf& l = t_.leaf(id);
+      double miss = 1.0;
+      for (std::uint32_t i = l.first; i < l.first + l.count; ++i) {
+        const std::uint32_t p = b_.prim_index[i];
+        if (p >= area_.size())
+          throw InvalidInput("order_for_occlusion: no area for primitive " + std::to_string(p) + " (" +
+                             std::to_string(area_.size()) + " given)");
+        const double a = area_[p];
+        miss *= 1.0 - (s > 0.0 ? std::min(1.0, 2.0 * a / s) : (a > 0.0 ? 1.0 : 0.0));
+      }
+      return {1.0 - miss, 1.0 + (l.count + 3) / 4};
+    }
+    WideNode<N>& n = t_.nodes[id];
+    const int m = static_cast<int>(n.count);
+    OcclusionEstimate e[N];
+    double p[N], key[N];
+    int slots[N];
+    for (int i = 0; i < m; ++i) {
+      const Vec3 lo(n.lo[0][i], n.lo[1][i], n.lo[2][i]), hi(n.hi[0][i], n.hi[1][i], n.hi[2][i]);
+      const double si = surface_area(lo, hi);
+      e[i] = order(n.child[i], si);
+      p[i] = s > 0.0 ? si / s : 1.0;
+      key[i] = e[i].alpha / std::sqrt(e[i].cost);
+      slots[i] = i;
+    }
+    std::stable_sort(slots, slots + m, [&key](int a, int b) { return key[a] > key[b]; });
+    const WideNode<N> old = n;
+    double reach = 1.0, cost = 1.0;
+    for (int k = 0; k < m; ++k) {
+      const int i = slots[k];
+      for (int a = 0; a < 3; ++a) {
+        n.lo[a][k] = old.lo[a][i];
+        n.hi[a][k] = old.hi[a][i];
+      }
+      n.child[k] = old.child[i];
+      cost += reach * p[i] * e[i].cost;
+      reach *= 1.0 - p[i] * e[i].alpha;
+    }
+    return {1.0 - reach, cost};
+  }
+
+ private:
+  WideBvh<N>& t_;
+  const Bvh& b_;
+  std::span<const float> area_;
+};
+
+}  // namespace
+
+template <int N>
+void order_for_occlusion(WideBvh<N>& wide, const Bvh& binary, std::span<const float> prim_area) {
+  if (wide.empty() || WideBvh<N>::is_leaf(wide.root_ref)) return;
+  OcclusionOrder<N>(wide, binary, prim_area).order(wide.root_ref, surface_area(wide.bounds.min, wide.bounds.max));
+}
+
+template void order_for_occlusion<4>(WideBvh<4>&, const Bvh&, std::span<const float>);
+template void order_for_occlusion<8>(WideBvh<8>&, const Bvh&, std::span<const float>);
 
 void pack_leaves(Bvh& binary, std::vector<WideLeaf>* wide, std::uint32_t block) {
   const std::size_t n = binary.prim_index.size();

@@ -1,4 +1,5 @@
 #include <cmath>
+#include <vector>
 
 #include "batch.hpp"
 #include "dispatch.hpp"
@@ -11,7 +12,19 @@ MeshBvh::MeshBvh(const TriangleMesh& mesh, const BuildOptions& options) : triang
   check_primitive_count(mesh.size(), "triangles");
   mesh.validate();
   Trees::check(options);
-  trees_ = Trees(build_triangle_bvh(mesh.vertices, mesh.triangles, options), options);
+  // Each triangle's area, from which the wide tree's children are ordered for any-hit queries
+  // (BuildOptions::occlusion_order).
+  std::vector<float> area;
+  if (options.occlusion_order && options.arity > 2) {
+    area.resize(mesh.size());
+    for (std::size_t i = 0; i < mesh.size(); ++i) {
+      const auto& t = mesh.triangles[i];
+      const Eigen::Vector3d a = mesh.vertices[t[0]].cast<double>(), b = mesh.vertices[t[1]].cast<double>(),
+                            c = mesh.vertices[t[2]].cast<double>();
+      area[i] = static_cast<float>(0.5 * (b - a).cross(c - a).norm());
+    }
+  }
+  trees_ = Trees(build_triangle_bvh(mesh.vertices, mesh.triangles, options), options, area);
   references_ = bvh().prim_index.size();
   // Leaves of up to four triangles each in one TriangleBlock (docs/RESULTS.md, "Triangles four
   // to a block": 1.05-1.2x on rays against triangles stored one after another).

@@ -666,3 +666,102 @@ TEST(Wide, ChildrenSortingNetworkSorts) {
   }
 }
 #endif
+
+TEST(Wide, ChildrenInOcclusionOrder) {
+  // BuildOptions::occlusion_order (the default): each wide node's children are stored likeliest
+  // occluder first. A wall of large triangles behind a cloud of tiny ones, rays through the cloud
+  // onto the wall: any hit in the binary tree's order walks the cloud (lower x: the SAH's first
+  // child) before the wall, in occlusion order the wall first. The trees differ only in the slots'
+  // order, and every answer is the same.
+  TriangleMesh m;
+  auto add = [&m](const Vec3& a, const Vec3& b, const Vec3& c) {
+    const auto i = static_cast<std::uint32_t>(m.vertices.size());
+    m.vertices.insert(m.vertices.end(), {a, b, c});
+    m.triangles.push_back({i, i + 1, i + 2});
+  };
+  constexpr int kCells = 40;
+  for (int y = 0; y < kCells; ++y)
+    for (int z = 0; z < kCells; ++z) {
+      const float y0 = -1.0f + 2.0f * y / kCells, y1 = y0 + 2.0f / kCells;
+      const float z0 = -1.0f + 2.0f * z / kCells, z1 = z0 + 2.0f / kCells;
+      add(Vec3(1, y0, z0), Vec3(1, y1, z0), Vec3(1, y1, z1));
+      add(Vec3(1, y0, z0), Vec3(1, y1, z1), Vec3(1, y0, z1));
+    }
+  Rng rng(31);
+  for (int i = 0; i < 4000; ++i) {
+    const Vec3 c(rng.uniform(-1.0f, 0.9f), rng.uniform(-1.0f, 1.0f), rng.uniform(-1.0f, 1.0f));
+    add(c, c + Vec3(0.004f, 0, 0), c + Vec3(0, 0.004f, 0.002f));
+  }
+  std::vector<Ray> rays;
+  std::vector<Vec3> points;
+  for (int i = 0; i < 500; ++i) {
+    const Vec3 o(-1.5f, rng.uniform(-0.7f, 0.7f), rng.uniform(-0.7f, 0.7f));  // every forward ray meets the wall
+    rays.emplace_back(o, Vec3(1.0f, rng.uniform(-0.1f, 0.1f), rng.uniform(-0.1f, 0.1f)));
+    rays.emplace_back(o, Vec3(-1.0f, rng.uniform(-1.0f, 1.0f), rng.uniform(-1.0f, 1.0f)));  // misses everything
+    points.emplace_back(rng.uniform(-1.2f, 1.2f), rng.uniform(-1.2f, 1.2f), rng.uniform(-1.2f, 1.2f));
+  }
+  auto check = [&]<int N>(std::integral_constant<int, N>, bool quantize) {
+    const std::string label = "arity " + std::to_string(N) + (quantize ? " quantised" : "");
+    BuildOptions on = test_util::with_arity(N), off = on;
+    on.quantize = off.quantize = quantize;
+    off.occlusion_order = false;
+    const MeshBvh a(m, on), b(m, off);
+    if (!quantize) {
+      // The same nodes, each with the same children in some order.
+      const WideBvh<N>&ta = a.trees().get<N>(), &tb = b.trees().get<N>();
+      ASSERT_EQ(ta.nodes.size(), tb.nodes.size()) << label;
+      std::size_t moved = 0;
+      for (std::size_t i = 0; i < ta.nodes.size(); ++i) {
+        const WideNode<N>&x = ta.nodes[i], &y = tb.nodes[i];
+        ASSERT_EQ(x.count, y.count) << label;
+        std::vector<std::array<float, 7>> cx, cy;
+        for (std::uint32_t s = 0; s < x.count; ++s) {
+          cx.push_back(
+              {x.lo[0][s], x.lo[1][s], x.lo[2][s], x.hi[0][s], x.hi[1][s], x.hi[2][s], static_cast<float>(x.child[s])});
+          cy.push_back(
+              {y.lo[0][s], y.lo[1][s], y.lo[2][s], y.hi[0][s], y.hi[1][s], y.hi[2][s], static_cast<float>(y.child[s])});
+        }
+        moved += cx != cy;
+        std::sort(cx.begin(), cx.end());
+        std::sort(cy.begin(), cy.end());
+        ASSERT_EQ(cx, cy) << label << " node " << i;
+      }
+      EXPECT_GT(moved, 0u) << label;
+    }
+    // The same answers under every traversal; fewer nodes for any hit.
+    for (Traversal t : {Traversal::stack, Traversal::short3, Traversal::trail, Traversal::trail2}) {
+      for (const Ray& r : rays) {
+        const RayOptions o{.traversal = t};
+        ASSERT_EQ(a.occluded(r, o), b.occluded(r, o)) << label;
+        const Hit ha = a.intersect(r, o), hb = b.intersect(r, o);
+        ASSERT_EQ(ha.prim, hb.prim) << label;
+        ASSERT_EQ(ha.t, hb.t) << label;
+      }
+      for (const Vec3& q : points) {
+        const ClosestPoint pa = a.closest_point(q, {.traversal = t}), pb = b.closest_point(q, {.traversal = t});
+        ASSERT_EQ(pa.prim, pb.prim) << label;
+        ASSERT_EQ(pa.distance_squared, pb.distance_squared) << label;
+      }
+    }
+    Stats sa, sb;
+    FullStackPolicy<N> pa, pb;
+    int blocked = 0;
+    for (const Ray& r : rays) {
+      blocked += a.occluded(r, pa, sa);
+      (void)b.occluded(r, pb, sb);
+    }
+    EXPECT_EQ(blocked, 500) << label;
+    std::printf("%s: any hit enters %.2f nodes a ray in occlusion order, %.2f in the binary tree's\n", label.c_str(),
+                sa.s.nodes_visited / 1000.0, sb.s.nodes_visited / 1000.0);
+    EXPECT_LT(sa.s.nodes_visited * 10, sb.s.nodes_visited * 8) << label;
+  };
+  check(std::integral_constant<int, 4>{}, false);
+  check(std::integral_constant<int, 8>{}, false);
+  check(std::integral_constant<int, 4>{}, true);
+  check(std::integral_constant<int, 8>{}, true);
+  // Areas too few for the tree's primitives: an error, not a read past the end.
+  const MeshBvh small(m, test_util::with_arity(2));
+  WideBvh<8> w = collapse<8>(small.bvh());
+  const std::vector<float> few(10, 1.0f);
+  EXPECT_THROW(order_for_occlusion(w, small.bvh(), few), InvalidInput);
+}

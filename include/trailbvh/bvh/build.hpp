@@ -42,6 +42,13 @@ struct BuildOptions {
   /// "Spatial splits", has the measurements. Same answers. Must be finite and >= 0; point indexes
   /// and build_bvh reject any other value than 0.
   float spatial_splits = 0.0f;
+  /// Triangle meshes at arity 4 or 8 (MeshBvh): store each wide node's children in the order
+  /// any-hit queries should enter them, the likeliest to stop a ray soonest first, estimated from
+  /// the triangles' areas (order_for_occlusion()). Any-hit queries enter survivors in slot order,
+  /// so this changes which nodes they visit (fewer: 0.62 / 0.94 / 0.62 / 0.98 of the nodes on the
+  /// shared scenes' secondary rays, docs/RESULTS.md, "Children in occlusion order"); every answer,
+  /// and every sorted query's walk, stays the same. false keeps the binary tree's order.
+  bool occlusion_order = true;
 };
 
 /// The most primitives (triangles or points) one tree indexes: 2^31 - 1. Leaf positions and node

@@ -23,17 +23,24 @@ class Trees {
   /// for an arity other than 2, 4 or 8, for quantize at arity 2, and whatever build_bvh throws.
   Trees(std::span<const Box> bounds, std::span<const Vec3> centroids, const BuildOptions& o)
       : Trees((check(o), build_bvh(bounds, centroids, o)), o) {}
-  /// The same from a binary tree built already (build_triangle_bvh, for spatial splits).
-  Trees(Bvh binary, const BuildOptions& o) : arity_(o.arity), quantized_(o.quantize) {
+  /// The same from a binary tree built already (build_triangle_bvh, for spatial splits). With
+  /// `prim_area` (each primitive's area, for a triangle mesh) and o.occlusion_order, the wide
+  /// tree's children are ordered for any-hit queries (order_for_occlusion()) before it is
+  /// quantised.
+  Trees(Bvh binary, const BuildOptions& o, std::span<const float> prim_area = {})
+      : arity_(o.arity), quantized_(o.quantize) {
     check(o);
     binary_ = std::move(binary);
     const auto wide_leaf = static_cast<std::uint32_t>(o.wide_leaf_size > 0 ? o.wide_leaf_size : o.arity == 8 ? 8 : 1);
+    const bool order = o.occlusion_order && !prim_area.empty();
     if (o.arity == 4) {
       wide4_ = collapse<4>(binary_, wide_leaf);
+      if (order) order_for_occlusion(wide4_, binary_, prim_area);
       if (o.quantize) quant4_ = quantize(std::exchange(wide4_, {}));
     }
     if (o.arity == 8) {
       wide8_ = collapse<8>(binary_, wide_leaf);
+      if (order) order_for_occlusion(wide8_, binary_, prim_area);
       if (o.quantize) quant8_ = quantize(std::exchange(wide8_, {}));
     }
   }

@@ -6,6 +6,7 @@
 // child reference per slot. A reference with the high bit set names a leaf (an index into
 // `leaves`: a range of leaf positions, as in the binary tree, whose primitive order it shares).
 #include <cstdint>
+#include <span>
 #include <utility>
 #include <vector>
 
@@ -119,6 +120,33 @@ WideBvh<N> collapse(const Bvh& binary, std::uint32_t max_leaf_size = 0);
 
 extern template WideBvh<4> collapse<4>(const Bvh&, std::uint32_t);
 extern template WideBvh<8> collapse<8>(const Bvh&, std::uint32_t);
+
+/// Orders each inner node's children for any-hit (occlusion) queries, which enter a node's
+/// surviving children in slot order and stop at the first hit: the child likeliest to stop a ray
+/// soonest goes first (after Ize and Hansen, "RTSAH Traversal Order for Occlusion Rays", 2011).
+/// Bottom up, each subtree gets an estimate of the chance `alpha` that a ray entering its box hits
+/// one of its primitives and of the expected cost `C` of an any-hit walk through it:
+///  - a leaf: alpha = 1 - prod(1 - min(1, 2 a / S)) over its primitives of area a, S its box's
+///    surface area (a random line through a convex box crosses a flat triangle inside it with
+///    probability 2a / S); C = 1 + its blocks of four primitives;
+///  - an inner node, children in their new order with P = S_child / S_node: alpha = 1 -
+///    prod(1 - P alpha_child), C = 1 + sum(P C_child, each times the chance that no child before it
+///    stopped the ray).
+/// Children are sorted by alpha / sqrt(C), largest first, ties keeping their order. (Ordering by
+/// alpha / C minimises the expected cost if the children's chances were independent; on the
+/// shared scenes alpha / sqrt(C) visited fewer nodes than either alpha / C or alpha alone:
+/// docs/RESULTS.md, "Children in occlusion order".) Only the slots move: boxes, leaves and the
+/// answers of every query stay as they are; sorted queries (closest hit, closest point) order the
+/// children by their keys whatever the slots.
+///
+/// `prim_area[p]` is the area of primitive p (the values of binary.prim_index index it); `wide`
+/// must be collapsed from `binary`, before pack_leaves(). Throws InvalidInput when prim_area is too
+/// short for a primitive a leaf holds.
+template <int N>
+void order_for_occlusion(WideBvh<N>& wide, const Bvh& binary, std::span<const float> prim_area);
+
+extern template void order_for_occlusion<4>(WideBvh<4>&, const Bvh&, std::span<const float>);
+extern template void order_for_occlusion<8>(WideBvh<8>&, const Bvh&, std::span<const float>);
 
 /// Renumbers leaf positions so that the leaves of `wide` (a wide tree's, collapsed from
 /// `binary`), or of `binary` itself when `wide` is null, fit blocks of `block` positions: a leaf
