@@ -45,9 +45,11 @@ struct BuildOptions {
   /// Triangle meshes at arity 4 or 8 (MeshBvh): store each wide node's children in the order
   /// any-hit queries should enter them, the likeliest to stop a ray soonest first, estimated from
   /// the triangles' areas (order_for_occlusion()). Any-hit queries enter survivors in slot order,
-  /// so this changes which nodes they visit (fewer: 0.62 / 0.94 / 0.62 / 0.98 of the nodes on the
-  /// shared scenes' secondary rays, docs/RESULTS.md, "Children in occlusion order"); every answer,
-  /// and every sorted query's walk, stays the same. false keeps the binary tree's order.
+  /// so this changes which nodes they visit (fewer: 0.60 / 0.94 / 0.62 / 0.98 of the nodes on the
+  /// shared scenes' secondary rays, docs/RESULTS.md, "Children in occlusion order"). Every answer
+  /// stays the same. Sorted queries (closest hit, closest point) break ties between equal keys by
+  /// slot, so their walks change a little: closest point near the surface, inside several boxes
+  /// whose keys tie at 0, enters fewer nodes. false keeps the binary tree's order.
   bool occlusion_order = true;
 };
 

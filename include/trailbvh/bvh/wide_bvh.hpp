@@ -137,7 +137,7 @@ extern template WideBvh<8> collapse<8>(const Bvh&, std::uint32_t);
 /// shared scenes alpha / sqrt(C) visited fewer nodes than either alpha / C or alpha alone:
 /// docs/RESULTS.md, "Children in occlusion order".) Only the slots move: boxes, leaves and the
 /// answers of every query stay as they are; sorted queries (closest hit, closest point) order the
-/// children by their keys whatever the slots.
+/// children by their keys, and only ties between equal keys go by slot.
 ///
 /// `prim_area[p]` is the area of primitive p (the values of binary.prim_index index it); `wide`
 /// must be collapsed from `binary`, before pack_leaves(). Throws InvalidInput when prim_area is too
