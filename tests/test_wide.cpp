@@ -5,6 +5,8 @@
 
 #include <algorithm>
 #include <bit>
+#include <cmath>
+#include <cstdint>
 #include <functional>
 #include <limits>
 #include <map>
@@ -627,11 +629,76 @@ TEST(Wide, ShortStackWithTheRecordedPathRefillsOnRestarts) {
   check.template operator()<8>();
 }
 
+// A policy without descend_mask(): the engine then hands it the survivors as a Children list.
+template <class P>
+struct ListOnly : P {
+  template <class... A>
+  void descend_mask(A&&...) = delete;
+};
+
+TEST(Wide, TrailTakesTheSurvivorMaskAsTheListWouldBe) {
+  // Any hit on a wide tree gives the trail policies the survivors as a mask (descend_mask()), not
+  // as a list: the same answers, and the same nodes, box tests, restarts, pushes and pops as the
+  // list in slot order, for short stacks (with and without the recorded path) and the stackless
+  // trails, quantised or not.
+  TriangleMesh m = scene::random_triangles(6000, 41, 0.05f);
+  scene::append(m, scene::demo_scene());
+  Rng rng(42);
+  std::vector<Ray> rays;
+  for (int i = 0; i < 1500; ++i) {
+    const Vec3 o(rng.uniform(0.0f, 1.0f), rng.uniform(0.0f, 1.0f), rng.uniform(0.0f, 1.0f));
+    const Vec3 d(rng.uniform(-1.0f, 1.0f), rng.uniform(-1.0f, 1.0f), rng.uniform(-1.0f, 1.0f));
+    rays.emplace_back(o, d, 0.0f, rng.uniform(0.05f, 2.0f));
+  }
+  auto check = [&]<int N, class P>(const MeshBvh& bvh, const std::string& label) {
+    static_assert(MaskDescentPolicy<P, std::uint32_t, Stats>);
+    static_assert(!MaskDescentPolicy<ListOnly<P>, std::uint32_t, Stats>);
+    Stats sm, sl;
+    P pm;
+    ListOnly<P> pl;
+    int blocked = 0;
+    for (const Ray& r : rays) {
+      const bool a = bvh.occluded(r, pm, sm), b = bvh.occluded(r, pl, sl);
+      ASSERT_EQ(a, b) << label;
+      ASSERT_EQ(a, bvh.occluded(r, {.traversal = Traversal::stack})) << label;
+      blocked += a;
+    }
+    EXPECT_GT(blocked, 100) << label;
+    EXPECT_LT(blocked, 1400) << label;
+    EXPECT_EQ(sm.s.nodes_visited, sl.s.nodes_visited) << label;
+    EXPECT_EQ(sm.s.box_tests, sl.s.box_tests) << label;
+    EXPECT_EQ(sm.s.restarts, sl.s.restarts) << label;
+    EXPECT_EQ(sm.s.stack_pushes, sl.s.stack_pushes) << label;
+    EXPECT_EQ(sm.s.stack_pops, sl.s.stack_pops) << label;
+    EXPECT_EQ(sm.s.max_stack_depth, sl.s.max_stack_depth) << label;
+    if constexpr (P::kStackSize < 2) {
+      EXPECT_GT(sm.s.restarts, 0u) << label;  // restarts are exercised
+    }
+  };
+  auto each = [&]<int N>(bool quantize) {
+    BuildOptions o = test_util::with_arity(N);
+    o.quantize = quantize;
+    const MeshBvh bvh(m, o);
+    const std::string label = "arity " + std::to_string(N) + (quantize ? " quantised" : "");
+    check.template operator()<N, TrailPolicy<N, 0>>(bvh, label + " trail");
+    check.template operator()<N, TrailPolicy<N, 1>>(bvh, label + " short1");
+    check.template operator()<N, TrailPolicy<N, 3>>(bvh, label + " short3");
+    check.template operator()<N, PathTrail<N>>(bvh, label + " trail2");
+    check.template operator()<N, TrailPolicy<N, 3, std::uint32_t, true, true>>(bvh, label + " short3 + path");
+  };
+  each.template operator()<4>(false);
+  each.template operator()<8>(false);
+  each.template operator()<4>(true);
+  each.template operator()<8>(true);
+}
+
 #if defined(TRAILBVH_USE_AVX2)
-// The network that sorts an 8-wide node's children for point queries under the full stack: every
-// 0-1 input sorted (which proves a comparator network sorts everything), random inputs equal to
-// std::sort, and the children it makes: the survivors first, ordered by key with three bits
-// dropped and then slot, each with its own reference and exact key.
+// The network that sorts an 8-wide node's children for point queries: every 0-1 input sorted
+// (which proves a comparator network sorts everything), random inputs equal to std::sort, and the
+// children it makes: the survivors (rounded key within the bound) first, ordered by the key
+// rounded down to a multiple of 8 ulps and then slot, each with its own reference and the rounded
+// key, never above the exact one; and a shrinking bound culls a suffix of that order (what the
+// trail needs).
 TEST(Wide, ChildrenSortingNetworkSorts) {
   alignas(32) int v[8];
   for (int m = 0; m < 256; ++m) {
@@ -650,19 +717,34 @@ TEST(Wide, ChildrenSortingNetworkSorts) {
       if (i >= count) keys[i] = std::numeric_limits<float>::infinity();
       refs[i] = 100u + static_cast<std::uint32_t>(i);
     }
+    if (trial % 5 == 1) keys[trial % count] = -rng.uniform(0.0f, 1.0f);  // a ray's entry behind its origin
+    if (trial % 11 == 2) keys[(trial + 1) % count] = std::numeric_limits<float>::quiet_NaN();
+    // The key rounded down to a multiple of 8 in the order of the floats as integers.
+    auto rounded = [](float k) {
+      const auto b = std::bit_cast<std::int32_t>(k);
+      const std::int32_t flip = b < 0 ? 0x7fffffff : 0;
+      return std::bit_cast<float>(((b ^ flip) & ~7) ^ flip);
+    };
     const float bound = rng.uniform(0.0f, 4.0f);
     const Children<std::uint32_t, 8> ch = detail::network_sorted_children(keys, bound, count, refs);
-    std::vector<std::pair<std::uint32_t, int>> want;
+    std::vector<std::pair<float, int>> want;
     for (int i = 0; i < count; ++i)
-      if (!culled(keys[i], bound)) want.push_back({std::bit_cast<std::uint32_t>(keys[i]) >> 3, i});
+      if (!std::isnan(keys[i]) && !culled(rounded(keys[i]), bound)) want.push_back({rounded(keys[i]), i});
     std::sort(want.begin(), want.end());
     ASSERT_EQ(ch.count, static_cast<int>(want.size())) << trial;
     for (int k = 0; k < ch.count; ++k) {
       const int s = want[static_cast<std::size_t>(k)].second;
       ASSERT_EQ(ch.slot[k], s) << trial;
       ASSERT_EQ(ch.id[k], refs[s]) << trial;
-      ASSERT_EQ(ch.key[k], keys[s]) << trial;
+      ASSERT_EQ(ch.key[k], rounded(keys[s])) << trial;
+      ASSERT_LE(ch.key[k], keys[s]) << trial;
     }
+    // A smaller bound keeps a prefix of the same order.
+    const float less = bound * 0.5f;
+    const Children<std::uint32_t, 8> fewer = detail::network_sorted_children(keys, less, count, refs);
+    ASSERT_LE(fewer.count, ch.count) << trial;
+    for (int k = 0; k < fewer.count; ++k) ASSERT_EQ(fewer.slot[k], ch.slot[k]) << trial;
+    for (int k = fewer.count; k < ch.count; ++k) ASSERT_TRUE(culled(ch.key[k], less)) << trial;
   }
 }
 #endif

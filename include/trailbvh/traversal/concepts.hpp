@@ -158,19 +158,11 @@ concept MaskDescentPolicy = requires(P& p, unsigned mask, const float* keys, Nod
 
 /// Optional visitor hook: `static constexpr bool kSortByNetwork = true` says that the branches of
 /// an insertion sort cannot guess the visitor's child order (point queries: many children hold
-/// the query point, key 0). With a policy that takes its children in any order (AnyOrderPolicy)
-/// the engine then sorts an 8-wide node's children with a sorting network in AVX2 registers.
+/// the query point, key 0). The engine then sorts an 8-wide node's children with a sorting
+/// network in AVX2 registers, under every policy.
 template <class V>
 concept NetworkSortVisitor = TraversalVisitor<V> && requires {
   requires V::kSortByNetwork;
-};
-
-/// Optional policy hook: `static constexpr bool kAnyChildOrder = true` says that the policy is
-/// correct whatever the order of the children it is given (the full stack, which tests each key
-/// against the bound when it pops it); the trail policies need the exact sorted order.
-template <class P>
-concept AnyOrderPolicy = requires {
-  requires P::kAnyChildOrder;
 };
 
 /// Optional policy hook: a policy that knows the way down on a restart without testing boxes (the

@@ -133,28 +133,36 @@ TRAILBVH_HOT inline __m256i sort8_network(__m256i v) {
 }
 
 // The survivors of an 8-wide node's keys, sorted by a network without a branch: each key's bits
-// (made to order as integers) with its slot in the lowest three, a culled child's replaced by the
-// largest value, so survivors come first. Dropping three bits makes keys within 8 ulps of each
-// other tie (ties by slot): near enough to sorted for a policy that takes any order
-// (AnyOrderPolicy), not for the trail, which needs the exact order.
+// (made to order as integers) with its slot in the lowest three, so keys within 8 ulps of each
+// other tie and go by slot. The order and the culling use that same rounded key, which is the
+// key rounded down by up to 7 ulps (a bound it never exceeds, so nothing is culled that the exact
+// key keeps) and is what ch.key[] holds: survivors are the children whose rounded key is within
+// the bound, culled ones sort last, and a shrinking bound culls a suffix of the order. That is
+// all the trail needs (a fixed order per node, culling from the back), so every policy takes it.
 template <class NodeId>
 TRAILBVH_HOT inline Children<NodeId, 8> network_sorted_children(const float* keys, float bound, int count,
                                                                 const NodeId* children) {
   const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
   const __m256 kv = _mm256_load_ps(keys);
+  // To ordered integers and back: the same xor (an involution; the sign bit is kept).
+  const __m256i raw = _mm256_castps_si256(kv);
+  const __m256i flip = _mm256_and_si256(_mm256_srai_epi32(raw, 31), _mm256_set1_epi32(0x7fffffff));
+  const __m256i rounded = _mm256_and_si256(_mm256_xor_si256(raw, flip), _mm256_set1_epi32(~7));
+  const __m256 rk = _mm256_castsi256_ps(_mm256_xor_si256(rounded, flip));
+  // Live: the rounded key within the bound, the exact key a number (rounding never makes a NaN
+  // one), and a used slot.
+  const __m256 within =
+      _mm256_and_ps(_mm256_cmp_ps(rk, _mm256_set1_ps(bound), _CMP_LE_OQ), _mm256_cmp_ps(kv, kv, _CMP_ORD_Q));
   const __m256i live =
-      _mm256_castps_si256(_mm256_and_ps(_mm256_cmp_ps(kv, _mm256_set1_ps(bound), _CMP_LE_OQ),
-                                        _mm256_castsi256_ps(_mm256_cmpgt_epi32(_mm256_set1_epi32(count), lane))));
-  __m256i bits = _mm256_castps_si256(kv);
-  bits = _mm256_xor_si256(bits, _mm256_and_si256(_mm256_srai_epi32(bits, 31), _mm256_set1_epi32(0x7fffffff)));
-  bits = _mm256_or_si256(_mm256_and_si256(bits, _mm256_set1_epi32(~7)), lane);
-  bits = _mm256_blendv_epi8(_mm256_or_si256(_mm256_set1_epi32(0x7ffffff8), lane), bits, live);
+      _mm256_and_si256(_mm256_castps_si256(within), _mm256_cmpgt_epi32(_mm256_set1_epi32(count), lane));
+  const __m256i bits =
+      _mm256_blendv_epi8(_mm256_or_si256(_mm256_set1_epi32(0x7ffffff8), lane), _mm256_or_si256(rounded, lane), live);
   const __m256i slot = _mm256_and_si256(sort8_network(bits), _mm256_set1_epi32(7));
   Children<NodeId, 8> ch;
   _mm256_storeu_si256(
       reinterpret_cast<__m256i*>(ch.id),
       _mm256_permutevar8x32_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(children)), slot));
-  _mm256_storeu_ps(ch.key, _mm256_permutevar8x32_ps(kv, slot));
+  _mm256_storeu_ps(ch.key, _mm256_permutevar8x32_ps(rk, slot));
   _mm256_storeu_si256(reinterpret_cast<__m256i*>(ch.slot), slot);
   ch.count = std::popcount(static_cast<unsigned>(_mm256_movemask_ps(_mm256_castsi256_ps(live))));
   return ch;
@@ -222,7 +230,7 @@ requires TraversalPolicy<Policy, typename Tree::NodeId, Tree::arity, O> TRAILBVH
     } else {
 #if defined(TRAILBVH_USE_AVX2)
       if constexpr (Tree::arity == 8 && SoaNodeTree<Tree> && detail::kAllKeys<Tree, V> && NetworkSortVisitor<V> &&
-                    AnyOrderPolicy<Policy> && sizeof(typename Tree::NodeId) == 4) {
+                    sizeof(typename Tree::NodeId) == 4) {
         alignas(32) float keys[8];
         const int count = tree.child_count(id);
         detail::child_keys(tree, id, vis, count, keys);

@@ -21,7 +21,6 @@ class FullStackPolicy {
  public:
   static constexpr NodeId kNone = std::numeric_limits<NodeId>::max();  ///< "no node": descend() found none
   static constexpr int kArity = Arity;                                 ///< the branching factor it is written for
-  static constexpr bool kAnyChildOrder = true;                         ///< correct in any child order (AnyOrderPolicy)
   /// Entries: (Arity - 1) a level, over the deepest tree the builders make.
   static constexpr int kCapacity = (Arity - 1) * max_inner_levels(Arity) + 1;
   /// Bytes of traversal state a query keeps (the stack at its deepest is what matters; this is
@@ -185,6 +184,51 @@ class TrailPolicy {
     return ch.id[pick];
   }
 
+  /// descend() with the survivors as a mask of slots (MaskDescentPolicy; an unordered visitor's
+  /// children are in slot order): survivor c is the c-th set bit, and an entry holds the node's
+  /// keys by slot, the pending survivors' ids at their slots and the mask of those still pending.
+  /// The same choice, the same entries and the same restarts as descend() on the survivors in slot
+  /// order, without building that list (or copying a whole one into the entry).
+  template <class Child, class O>
+  requires(Arity > 2) TRAILBVH_HOT NodeId descend_mask(unsigned mask, const float* keys, Child&& child, O& obs) {
+    const Word cl = Code::child_level(level_);
+    const unsigned c = Code::field(trail_, cl);
+    int slot;
+    unsigned rest;
+    if (c == Code::kLast && !(FixShrunkBound && cl == pop_)) {
+      if (mask == 0) return kNone;
+      slot = 31 - std::countl_zero(mask);  // the last survivor
+      rest = 0;
+    } else {
+      // Survivor c (at the pop level: c children finished); none when c >= the survivors.
+      if (c >= static_cast<unsigned>(std::popcount(mask))) return kNone;
+      for (unsigned k = 0; k < c; ++k) mask &= mask - 1;
+      slot = std::countr_zero(mask);
+      rest = mask & (mask - 1);
+    }
+    if constexpr (RecordPath) record(cl, slot);
+    level_ = cl;
+    if (rest == 0) {
+      Code::set_last(trail_, cl);
+      return child(slot);
+    }
+    if constexpr (StackSize > 0) {
+      Entry& e = push_slot(obs);
+      std::copy_n(keys, Arity, e.key);
+      if constexpr (RecordPath) std::copy_n(kSlots.data(), Arity, e.slot);
+      for (unsigned p = rest; p != 0; p &= p - 1) {
+        const int i = std::countr_zero(p);
+        e.id[i] = child(i);
+      }
+      e.pending = static_cast<Pending>(rest);
+      e.level_bit = static_cast<std::uint8_t>(std::countr_zero(cl));
+    } else {
+      for (unsigned p = rest; p != 0; p &= p - 1) lose(keys[std::countr_zero(p)]);
+      (void)obs;
+    }
+    return child(slot);
+  }
+
   /// Advances the trail and sets `node` to the next sibling from the stack, or to the root on a
   /// restart; false when the carry reached the sentinel (traversal over).
   template <class O>
@@ -196,7 +240,7 @@ class TrailPolicy {
       if constexpr (StackSize > 0) {
         if (size_ > 0 && top().level_bit == static_cast<std::uint8_t>(std::countr_zero(lvl))) {
           Entry& e = top();
-          const int i = e.next;
+          const int i = std::countr_zero(static_cast<unsigned>(e.pending));
           obs.pop();
           if (culled(e.key[i], bound)) {
             // Culling removes a suffix of the ordering: the siblings after it go too.
@@ -204,7 +248,8 @@ class TrailPolicy {
             Code::set_last(trail_, lvl);
             continue;
           }
-          if (Arity == 2 || ++e.next == e.end) {  // its node's last survivor
+          e.pending &= static_cast<Pending>(e.pending - 1);
+          if (Arity == 2 || e.pending == 0) {  // its node's last survivor
             Code::set_last(trail_, lvl);
             drop_top();
           }
@@ -243,18 +288,27 @@ class TrailPolicy {
   Word trail() const { return trail_; }
 
  private:
-  // One node's pending children: survivors next .. end - 1 of its sorted children (copied whole:
-  // a fixed-size copy is a few vector moves), end - 1 being its last. Binary: just the far child
-  // (next = 0, end = 1), 12 bytes.
+  // One node's pending children. From descend(): its sorted survivors (copied whole: a fixed-size
+  // copy is a few vector moves), position i the i-th nearest. From descend_mask(): its keys and
+  // pending survivors by slot. Either way `pending` has bit i set for each position still to
+  // enter, the lowest next, and the highest is the node's last survivor. Binary: just the far
+  // child (pending = 1), 12 bytes.
   static constexpr int kEntryChildren = Arity == 2 ? 1 : Arity;
+  using Pending = std::uint8_t;
+  static_assert(kEntryChildren <= 8, "Pending holds one bit per child");
   struct Entry {
     NodeId id[kEntryChildren];
     float key[kEntryChildren];
     std::uint8_t slot[kEntryChildren];  // their slots in the node (RecordPath)
-    std::uint8_t next;                  // the nearest still pending
-    std::uint8_t end;                   // the survivors' count
+    Pending pending;                    // positions still pending
     std::uint8_t level_bit;             // the node's children's level, as the index of its bit
   };
+  // Slot i at position i: descend_mask()'s entries (RecordPath).
+  static constexpr std::array<std::uint8_t, kEntryChildren> kSlots = [] {
+    std::array<std::uint8_t, kEntryChildren> a{};
+    for (int i = 0; i < kEntryChildren; ++i) a[i] = static_cast<std::uint8_t>(i);
+    return a;
+  }();
 
   // A survivor left for a restart to find: the least key of those is kept.
   void lose(float key) { lost_ = std::min(lost_, key); }
@@ -265,33 +319,37 @@ class TrailPolicy {
   // The short stack holds the newest StackSize entries in a ring from `bottom_`: a push onto a
   // full stack drops the oldest (bottom) entry, whose least pending key is then lost.
   static std::uint32_t wrap(std::uint32_t i) { return i >= StackSize ? i - StackSize : i; }
+  // The entry a push fills (the new top).
+  template <class O>
+  Entry& push_slot(O& obs) {
+    if (size_ == StackSize) {
+      const Entry& b = short_[bottom_];
+      for (unsigned p = b.pending; p != 0; p &= p - 1) lose(b.key[std::countr_zero(p)]);
+      bottom_ = wrap(bottom_ + 1);
+      --size_;
+    }
+    Entry& e = short_[wrap(bottom_ + size_)];
+    ++size_;
+    obs.push(size_);
+    return e;
+  }
   template <class O>
   void push(const Children<NodeId, Arity>& ch, int next, int end, std::uint8_t level_bit, O& obs) {
     if constexpr (StackSize > 0) {
-      if (size_ == StackSize) {
-        const Entry& b = short_[bottom_];
-        for (int i = b.next; i < b.end; ++i) lose(b.key[i]);
-        bottom_ = wrap(bottom_ + 1);
-        --size_;
-      }
-      Entry& e = short_[wrap(bottom_ + size_)];
+      Entry& e = push_slot(obs);
       if constexpr (Arity == 2) {  // next = 1, end = 2: the far child
         e.id[0] = ch.id[1];
         e.key[0] = ch.key[1];
         if constexpr (RecordPath) e.slot[0] = static_cast<std::uint8_t>(ch.slot[1]);
-        e.next = 0;
-        e.end = 1;
+        e.pending = 1;
       } else {
         std::copy_n(ch.id, Arity, e.id);
         std::copy_n(ch.key, Arity, e.key);
         if constexpr (RecordPath)
           for (int i = 0; i < Arity; ++i) e.slot[i] = static_cast<std::uint8_t>(ch.slot[i]);
-        e.next = static_cast<std::uint8_t>(next);
-        e.end = static_cast<std::uint8_t>(end);
+        e.pending = static_cast<Pending>((1u << end) - (1u << next));
       }
       e.level_bit = level_bit;
-      ++size_;
-      obs.push(size_);
     }
   }
   Entry& top() { return short_[wrap(bottom_ + size_ - 1)]; }
