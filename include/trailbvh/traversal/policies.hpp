@@ -358,8 +358,10 @@ class TrailPolicy {
   NodeId root_{};
   Word trail_ = 0, path_ = 0, level_ = 0, pop_ = 0;
   struct Empty {};
+  // Not initialised: begin() empties it, and an entry is written before it is read. (Zeroing it
+  // cost every query about 38 instructions at arity 8, where the policy is made per query.)
   [[no_unique_address]] std::conditional_t<(StackSize > 0), std::array<Entry, (StackSize > 0 ? StackSize : 1)>, Empty>
-      short_{};
+      short_;
   std::uint32_t size_ = 0, bottom_ = 0;
   float lost_ = 0;   // the least key of the survivors lost since the last restart (+inf: none)
   Word refill_ = 0;  // RecordPath with a short stack: levels at or below it are tested on a restart

@@ -17,6 +17,7 @@
 /// then the new level is the field of the lowest set bit — for one bit, the paper's
 /// t = trail >> 1; level = ((t - 1) ^ t) + 1. Bit 0 of a binary trail is never a level (the paper's
 /// formula needs it free), which leaves 62 levels under the sentinel; 31 for Bits = 2, 21 for 3.
+#include <array>
 #include <bit>
 #include <cstdint>
 
@@ -75,13 +76,22 @@ struct TrailCode {
       const Word t = trail >> 1;
       level = ((t - 1) ^ t) + 1;
     } else {
-      // Round the lowest set bit's distance from the sentinel up to a whole field.
-      const int from_top = 63 - std::countr_zero(trail);
-      const int fields = (from_top + Bits - 1) / Bits;
-      level = kSentinel >> (Bits * fields);
+      level = Word{1} << kFieldLevel[std::countr_zero(trail)];
     }
     return true;
   }
+
+  /// For each bit of the trail, the bit index of its field's level (the field's lowest bit): the
+  /// bit's distance from the sentinel rounded up to a whole field, looked up instead of divided.
+  /// (Bits below the lowest field are never set; they map to bit 0.)
+  static constexpr std::array<std::uint8_t, 64> kFieldLevel = [] {
+    std::array<std::uint8_t, 64> t{};
+    for (int b = 0; b < 64; ++b) {
+      const int fields = (63 - b + Bits - 1) / Bits;
+      t[static_cast<std::size_t>(b)] = static_cast<std::uint8_t>(63 - Bits * fields >= 0 ? 63 - Bits * fields : 0);
+    }
+    return t;
+  }();
 };
 
 /// Trail bits per level for a tree with `Arity` children per node.
