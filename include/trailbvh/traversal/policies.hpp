@@ -157,15 +157,19 @@ class TrailPolicy {
   template <class O>
   NodeId descend(const Children<NodeId, Arity>& ch, O& obs) {
     const Word cl = Code::child_level(level_);
-    const int c = static_cast<int>(Code::field(trail_, cl));
     const int m = ch.count;
-    constexpr int last = static_cast<int>(Code::kLast);
     int pick;
-    if (FixShrunkBound && cl == pop_) {
-      pick = c < m ? c : -1;  // c >= m: culling removed the unfinished children
+    if (fresh(cl)) {
+      pick = m > 0 ? 0 : -1;  // the nearest survivor
     } else {
-      pick = c == last ? m - 1 : c;
-      if (pick >= m) pick = -1;  // nothing left (or a key above the bound: nothing to find there)
+      const int c = static_cast<int>(Code::field(trail_, cl));
+      constexpr int last = static_cast<int>(Code::kLast);
+      if (FixShrunkBound && cl == pop_) {
+        pick = c < m ? c : -1;  // c >= m: culling removed the unfinished children
+      } else {
+        pick = c == last ? m - 1 : c;
+        if (pick >= m) pick = -1;  // nothing left (or a key above the bound: nothing to find there)
+      }
     }
     if (pick < 0) return kNone;
     if constexpr (RecordPath) record(cl, ch.slot[pick]);
@@ -192,10 +196,13 @@ class TrailPolicy {
   template <class Child, class O>
   requires(Arity > 2) TRAILBVH_HOT NodeId descend_mask(unsigned mask, const float* keys, Child&& child, O& obs) {
     const Word cl = Code::child_level(level_);
-    const unsigned c = Code::field(trail_, cl);
     int slot;
     unsigned rest;
-    if (c == Code::kLast && !(FixShrunkBound && cl == pop_)) {
+    if (fresh(cl)) {
+      if (mask == 0) return kNone;
+      slot = std::countr_zero(mask);  // the first survivor
+      rest = mask & (mask - 1);
+    } else if (const unsigned c = Code::field(trail_, cl); c == Code::kLast && !(FixShrunkBound && cl == pop_)) {
       if (mask == 0) return kNone;
       slot = 31 - std::countl_zero(mask);  // the last survivor
       rest = 0;
@@ -309,6 +316,13 @@ class TrailPolicy {
     for (int i = 0; i < kEntryChildren; ++i) a[i] = static_cast<std::uint8_t>(i);
     return a;
   }();
+
+  // Whether the field at `level` is known to be 0 (nothing of that node finished or steered):
+  // it lies below the pop level. Each advance() clears every field below the level it
+  // increments (the new pop level), and until the next advance() each level below it is
+  // descended at most once (a descent moves one level down), so such a field is read before
+  // anything writes it. Above the pop level (a restart's path) and at it, the trail is read.
+  bool fresh(Word level) const { return level < pop_; }
 
   // A survivor left for a restart to find: the least key of those is kept.
   void lose(float key) { lost_ = std::min(lost_, key); }
