@@ -322,6 +322,10 @@ class TrailPolicy {
   // increments (the new pop level), and until the next advance() each level below it is
   // descended at most once (a descent moves one level down), so such a field is read before
   // anything writes it. Above the pop level (a restart's path) and at it, the trail is read.
+  // descend() and descend_mask() take a branch of their own for it rather than reading the field
+  // as 0: the same instructions, but the 8-wide stackless trail's closest hit kept 12-16 % more
+  // mispredictions in callgrind with the field taken as 0 (docs/RESULTS.md, "Levels below the
+  // pop level are not read").
   bool fresh(Word level) const { return level < pop_; }
 
   // A survivor left for a restart to find: the least key of those is kept.
