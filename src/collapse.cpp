@@ -66,7 +66,7 @@ class Collapser {
         node.lo[a][s] = std::numeric_limits<float>::infinity();
         node.hi[a][s] = -std::numeric_limits<float>::infinity();
       }
-    node.count = static_cast<std::uint32_t>(kids.size());
+    node.set_count(static_cast<std::uint32_t>(kids.size()));
     for (std::size_t s = 0; s < kids.size(); ++s) {
       const BvhNode& c = b_.nodes[kids[s]];
       for (int a = 0; a < 3; ++a) {
@@ -121,6 +121,30 @@ class Collapser {
 }  // namespace
 
 template <int N>
+void set_octant_orders(WideBvh<N>& wide) {
+  constexpr int bits = WideNode<N>::kSlotBits;
+  for (WideNode<N>& n : wide.nodes) {
+    const int m = static_cast<int>(n.count());
+    for (int j = 0; j < N; ++j) n.order[j] &= j == 0 ? 0xff000000u : 0u;
+    for (int o = 0; o < 8; ++o) {
+      double key[N];
+      int slots[N];
+      for (int s = 0; s < N; ++s) {
+        slots[s] = s;
+        key[s] = std::numeric_limits<double>::infinity();
+        if (s >= m) continue;
+        double d = 0.0;
+        for (int a = 0; a < 3; ++a)
+          d += (o >> a & 1) != 0 ? static_cast<double>(n.lo[a][s]) : -static_cast<double>(n.hi[a][s]);
+        key[s] = d;
+      }
+      std::stable_sort(slots, slots + N, [&key](int a, int b) { return key[a] < key[b]; });
+      for (int j = 0; j < N; ++j) n.order[j] |= static_cast<std::uint32_t>(slots[j]) << (bits * o);
+    }
+  }
+}
+
+template <int N>
 WideBvh<N> collapse(const Bvh& binary, std::uint32_t max_leaf_size) {
   WideBvh<N> out;
   if (binary.empty()) return out;
@@ -130,6 +154,7 @@ WideBvh<N> collapse(const Bvh& binary, std::uint32_t max_leaf_size) {
   Collapser<N> c(binary, max_leaf_size);
   out.root_ref = c.build(out, 0, 0);
   if (WideBvh<N>::is_leaf(out.root_ref)) out.depth = 0;
+  set_octant_orders(out);
   return out;
 }
 
@@ -170,7 +195,7 @@ class OcclusionOrder {
       return {1.0 - miss, 1.0 + (l.count + 3) / 4};
     }
     WideNode<N>& n = t_.nodes[id];
-    const int m = static_cast<int>(n.count);
+    const int m = static_cast<int>(n.count());
     OcclusionEstimate e[N];
     double p[N], key[N];
     int slots[N];
@@ -210,7 +235,11 @@ template <int N>
 void order_for_occlusion(WideBvh<N>& wide, const Bvh& binary, std::span<const float> prim_area) {
   if (wide.empty() || WideBvh<N>::is_leaf(wide.root_ref)) return;
   OcclusionOrder<N>(wide, binary, prim_area).order(wide.root_ref, surface_area(wide.bounds.min, wide.bounds.max));
+  set_octant_orders(wide);  // the slots moved
 }
+
+template void set_octant_orders<4>(WideBvh<4>&);
+template void set_octant_orders<8>(WideBvh<8>&);
 
 template void order_for_occlusion<4>(WideBvh<4>&, const Bvh&, std::span<const float>);
 template void order_for_occlusion<8>(WideBvh<8>&, const Bvh&, std::span<const float>);

@@ -47,7 +47,7 @@ QuantizedWideBvh<N> quantize(const WideBvh<N>& wide) {
   for (std::size_t i = 0; i < wide.nodes.size(); ++i) {
     const WideNode<N>& w = wide.nodes[i];
     QuantizedWideNode<N>& q = out.nodes[i];  // value-initialised by resize(): unused slots stay zero
-    const int count = static_cast<int>(w.count);
+    const int count = static_cast<int>(w.count());
     q.count = static_cast<std::uint8_t>(count);
     for (int a = 0; a < 3; ++a) {
       float lo = w.lo[a][0], hi = w.hi[a][0];

@@ -96,6 +96,22 @@ std::string check_lanes(std::uint64_t seed) {
       expect_lanes("avx", ray_scalar, "ray");
       simd::point8(o, n.lo, n.hi, got);
       expect_lanes("avx", point_scalar, "point");
+      // The survivors in registers (closest hit under the full stack): the lanes the keys keep
+      // under the bound, and their entries.
+      const int count = 2 + trial % 7;
+      const float bound = trial % 4 == 0 ? std::numeric_limits<float>::infinity() : rng.uniform(0, 6);
+      __m256 entry;
+      const auto live =
+          static_cast<unsigned>(_mm256_movemask_ps(simd::ray8_survivors(r, n.lo, n.hi, bound, count, entry)));
+      _mm256_storeu_ps(got, entry);
+      for (int s = 0; s < N; ++s) {
+        const bool keep = s < count && !culled(ray_scalar[s], bound);
+        EXPECT_EQ((live >> s & 1u) != 0, keep)
+            << "avx survivors lane " << s << " key " << ray_scalar[s] << " bound " << bound;
+        if (keep) {
+          EXPECT_TRUE(same_bits(got[s], ray_scalar[s])) << "avx survivor entry lane " << s;
+        }
+      }
       compared += " avx";
     }
 #endif
@@ -129,9 +145,9 @@ void check_collapsed(const Bvh& bin, const WideBvh<N>& w, std::uint32_t max_leaf
     }
     ASSERT_LE(depth, WideBvh<N>::kMaxDepth - 1) << "an inner node below the trail's last level";
     const WideNode<N>& n = w.nodes[id];
-    ASSERT_GE(n.count, 2u);
-    ASSERT_LE(n.count, static_cast<std::uint32_t>(N));
-    for (std::uint32_t s = 0; s < n.count; ++s) {
+    ASSERT_GE(n.count(), 2u);
+    ASSERT_LE(n.count(), static_cast<std::uint32_t>(N));
+    for (std::uint32_t s = 0; s < n.count(); ++s) {
       const Box c(Vec3(n.lo[0][s], n.lo[1][s], n.lo[2][s]), Vec3(n.hi[0][s], n.hi[1][s], n.hi[2][s]));
       ASSERT_TRUE((c.min.array() >= box.min.array()).all() && (c.max.array() <= box.max.array()).all());
       walk(n.child[s], depth + 1, c);
@@ -747,7 +763,115 @@ TEST(Wide, ChildrenSortingNetworkSorts) {
     for (int k = fewer.count; k < ch.count; ++k) ASSERT_TRUE(culled(ch.key[k], less)) << trial;
   }
 }
+
+TEST(Wide, OctantDescentEntersTheNearestAndPushesTheRestInOctantOrder) {
+  // FullStackPolicy::descend_octant() on made-up nodes: random entries (with ties), survivors and
+  // octant orders. It must enter the survivor of least entry (ties: lower slot) and leave the
+  // others on the stack so that they pop in the octant's order, each with its entry as its key.
+  Rng rng(81);
+  for (int trial = 0; trial < 20000; ++trial) {
+    alignas(32) float entry[8];
+    alignas(32) std::int32_t live[8];
+    std::uint32_t child[8], order[8] = {};
+    int rank_of_slot[8][8];
+    for (int s = 0; s < 8; ++s) {
+      entry[s] = trial % 3 == 0 ? std::round(rng.uniform(0, 3)) : rng.uniform(0, 3);  // ties on every third
+      live[s] = rng.uniform() < (trial % 4 + 1) * 0.25f ? -1 : 0;
+      child[s] = 1000u + static_cast<std::uint32_t>(s);
+    }
+    for (int o = 0; o < 8; ++o) {
+      int slots[8] = {0, 1, 2, 3, 4, 5, 6, 7};
+      for (int i = 7; i > 0; --i) std::swap(slots[i], slots[rng.below(static_cast<std::uint32_t>(i + 1))]);
+      for (int j = 0; j < 8; ++j) {
+        order[j] |= static_cast<std::uint32_t>(slots[j]) << (3 * o);
+        rank_of_slot[o][slots[j]] = j;
+      }
+    }
+    order[0] |= 8u << 24;  // a count in the top byte, as WideNode keeps it: not read
+    const int o = trial % 8;
+    std::vector<int> alive;
+    for (int s = 0; s < 8; ++s)
+      if (live[s] != 0) alive.push_back(s);
+    FullStackPolicy<8> p;
+    p.begin(0);
+    Stats st;
+    const std::uint32_t got = p.descend_octant(
+        _mm256_load_ps(entry), _mm256_castsi256_ps(_mm256_load_si256(reinterpret_cast<const __m256i*>(live))), order,
+        child, 3 * o, st);
+    if (alive.empty()) {
+      ASSERT_EQ(got, FullStackPolicy<8>::kNone) << trial;
+      continue;
+    }
+    const int nearest = *std::min_element(alive.begin(), alive.end(), [&](int a, int b) {
+      return entry[a] < entry[b] || (entry[a] == entry[b] && a < b);
+    });
+    ASSERT_EQ(got, child[nearest]) << trial;
+    std::vector<int> rest;
+    for (int s : alive)
+      if (s != nearest) rest.push_back(s);
+    std::sort(rest.begin(), rest.end(), [&](int a, int b) { return rank_of_slot[o][a] < rank_of_slot[o][b]; });
+    ASSERT_EQ(st.s.stack_pushes, rest.size()) << trial;
+    for (int s : rest) {
+      std::uint32_t node = 0;
+      ASSERT_TRUE(p.finish(node, entry[s], st)) << trial;  // a bound equal to the key keeps it
+      ASSERT_EQ(node, child[s]) << trial << " octant " << o;
+    }
+    std::uint32_t node = 0;
+    ASSERT_FALSE(p.finish(node, std::numeric_limits<float>::infinity(), st)) << trial;
+  }
+  // The traversal takes this descent for closest-hit rays on unquantised 8-wide trees only.
+  static_assert(detail::kOctantDescent<WideBvh<8>, ClosestHitVisitor, FullStackPolicy<8>, NoStats>);
+  static_assert(!detail::kOctantDescent<QuantizedWideBvh<8>, ClosestHitVisitor, FullStackPolicy<8>, NoStats>);
+  static_assert(!detail::kOctantDescent<WideBvh<8>, ClosestHitVisitor, TrailPolicy<8, 3>, NoStats>);
+  static_assert(!detail::kOctantDescent<WideBvh<8>, AnyHitVisitor, FullStackPolicy<8>, NoStats>);
+}
 #endif
+
+TEST(Wide, OctantOrdersRankEveryUsedSlot) {
+  // Every inner node of the 4- and 8-wide trees (collapsed, then in occlusion order): for each
+  // octant, the used slots first, ranked by the near corner's dot with the octant's diagonal,
+  // ties by slot; count() intact.
+  const TriangleMesh m = scene::demo_scene();
+  auto check = [](const auto& tree, const char* label) {
+    using Node = std::remove_cvref_t<decltype(tree.nodes[0])>;
+    constexpr int N = sizeof(Node::child) / sizeof(std::uint32_t);
+    for (std::size_t i = 0; i < tree.nodes.size(); ++i) {
+      const Node& n = tree.nodes[i];
+      const int count = static_cast<int>(n.count());
+      ASSERT_GE(count, 2) << label << " node " << i;
+      ASSERT_LE(count, N) << label << " node " << i;
+      for (int o = 0; o < 8; ++o) {
+        auto key = [&](int s) {
+          double d = 0.0;
+          for (int a = 0; a < 3; ++a) d += (o >> a & 1) != 0 ? double(n.lo[a][s]) : -double(n.hi[a][s]);
+          return d;
+        };
+        std::vector<int> ranked;
+        for (int j = 0; j < N; ++j)
+          ranked.push_back(static_cast<int>(n.order[j] >> (Node::kSlotBits * o) & ((1u << Node::kSlotBits) - 1)));
+        std::vector<int> sorted_slots = ranked;
+        std::sort(sorted_slots.begin(), sorted_slots.end());
+        for (int j = 0; j < N; ++j) ASSERT_EQ(sorted_slots[j], j) << label << " node " << i << " octant " << o;
+        for (int j = 0; j < count; ++j) ASSERT_LT(ranked[j], count) << label << " node " << i << " octant " << o;
+        for (int j = 1; j < count; ++j) {
+          const double a = key(ranked[j - 1]), b = key(ranked[j]);
+          ASSERT_TRUE(a < b || (a == b && ranked[j - 1] < ranked[j])) << label << " node " << i << " octant " << o;
+        }
+      }
+    }
+  };
+  BuildOptions o4 = MeshBvh::default_build_options(), o8 = o4;
+  o4.arity = 4;
+  o8.arity = 8;
+  const MeshBvh a(m, o4), b(m, o8);
+  check(a.trees().get<4>(), "4-wide");
+  check(b.trees().get<8>(), "8-wide");
+  std::vector<Vec3> centroids;
+  const std::vector<Box> bounds = test_util::triangle_bounds(m, centroids);
+  const Bvh bin = build_bvh(bounds, centroids, {});
+  check(collapse<8>(bin), "8-wide, collapsed only");
+  check(collapse<4>(bin), "4-wide, collapsed only");
+}
 
 TEST(Wide, ChildrenInOcclusionOrder) {
   // BuildOptions::occlusion_order (the default): each wide node's children are stored likeliest
@@ -795,9 +919,9 @@ TEST(Wide, ChildrenInOcclusionOrder) {
       std::size_t moved = 0;
       for (std::size_t i = 0; i < ta.nodes.size(); ++i) {
         const WideNode<N>&x = ta.nodes[i], &y = tb.nodes[i];
-        ASSERT_EQ(x.count, y.count) << label;
+        ASSERT_EQ(x.count(), y.count()) << label;
         std::vector<std::array<float, 7>> cx, cy;
-        for (std::uint32_t s = 0; s < x.count; ++s) {
+        for (std::uint32_t s = 0; s < x.count(); ++s) {
           cx.push_back(
               {x.lo[0][s], x.lo[1][s], x.lo[2][s], x.hi[0][s], x.hi[1][s], x.hi[2][s], static_cast<float>(x.child[s])});
           cy.push_back(

@@ -17,16 +17,27 @@
 
 namespace trailbvh {
 
-/// An inner node of an N-wide BVH: its children's boxes structure-of-arrays and a child reference
-/// per slot. Aligned to a cache line: 128 bytes (two lines) at N = 4, 256 (four) at N = 8. At 32
-/// bytes' alignment a vector's nodes could start mid-line (Sponza's did) and span a line more each.
+/// An inner node of an N-wide BVH: its children's boxes structure-of-arrays, a child reference per
+/// slot, and the children's order for each ray octant. Aligned to a cache line: 128 bytes (two
+/// lines) at N = 4, 256 (four) at N = 8. At 32 bytes' alignment a vector's nodes could start
+/// mid-line (Sponza's did) and span a line more each.
 template <int N>
 struct alignas(64) WideNode {
   static_assert(N == 4 || N == 8);
+  /// Bits a slot takes in an `order` field: 3 at N = 8, 2 at N = 4.
+  static constexpr int kSlotBits = N == 8 ? 3 : 2;
   float lo[3][N];          ///< lower corners of the children's boxes, lo[axis][slot] (+inf in unused slots)
   float hi[3][N];          ///< upper corners of the children's boxes, hi[axis][slot] (-inf in unused slots)
   std::uint32_t child[N];  ///< child reference per slot (a WideBvh::NodeId; 0 in unused slots)
-  std::uint32_t count;     ///< slots in use: 2 .. N; the rest hold empty boxes
+  /// The children's octant orders (set_octant_orders()): bits [kSlotBits o, kSlotBits (o + 1)) of
+  /// order[j] hold the slot ranked j-th for rays of octant o (bit a of o set: direction[a] >= 0),
+  /// so one shift of all N lanes gives an octant's order as lane indices. The top byte of order[0]
+  /// is count(): the 24 bits below it hold the eight octants at N = 8.
+  std::uint32_t order[N];
+  /// Slots in use: 2 .. N; the rest hold empty boxes.
+  [[nodiscard]] std::uint32_t count() const { return order[0] >> 24; }
+  /// Sets count() (c <= N), keeping the orders.
+  void set_count(std::uint32_t c) { order[0] = (order[0] & 0xffffffu) | (c << 24); }
 };
 
 /// A leaf of a wide BVH: leaf positions [first, first + count), in the binary tree's primitive order.
@@ -76,7 +87,13 @@ class WideTreeBase {
     return {l.first, l.count};
   }
   /// Number of children of inner node id: 2 to N.
-  [[nodiscard]] int child_count(NodeId id) const { return static_cast<int>(nodes[id].count); }
+  [[nodiscard]] int child_count(NodeId id) const {
+    const Node& n = nodes[id];
+    if constexpr (requires { n.count(); })
+      return static_cast<int>(n.count());
+    else
+      return static_cast<int>(n.count);
+  }
   /// The reference in slot `slot` of inner node id.
   [[nodiscard]] NodeId child(NodeId id, int slot) const { return nodes[id].child[slot]; }
   /// @}
@@ -120,6 +137,18 @@ WideBvh<N> collapse(const Bvh& binary, std::uint32_t max_leaf_size = 0);
 
 extern template WideBvh<4> collapse<4>(const Bvh&, std::uint32_t);
 extern template WideBvh<8> collapse<8>(const Bvh&, std::uint32_t);
+
+/// Fills every inner node's octant orders (WideNode::order) from its boxes: for octant o, the
+/// used slots ranked by the dot of the octant's diagonal (+1 on an axis whose bit is set, -1
+/// otherwise) with the child box's corner nearest along it, lower first, ties by slot; unused
+/// slots rank last. A closest-hit ray under the full stack pushes a node's survivors in its
+/// octant's order (FullStackPolicy::descend_octant()). collapse() and order_for_occlusion() call
+/// it; call it again after moving slots by other means.
+template <int N>
+void set_octant_orders(WideBvh<N>& wide);
+
+extern template void set_octant_orders<4>(WideBvh<4>&);
+extern template void set_octant_orders<8>(WideBvh<8>&);
 
 /// Orders each inner node's children for any-hit (occlusion) queries, which enter a node's
 /// surviving children in slot order and stop at the first hit: the child likeliest to stop a ray

@@ -114,6 +114,29 @@ TRAILBVH_HOT inline void ray8(const RayData& r, const float (&lo)[3][8], const f
       out, select(_mm256_cmp_ps(t0, t1, _CMP_LE_OQ), t0, _mm256_set1_ps(std::numeric_limits<float>::quiet_NaN())));
 }
 
+// ray8's entries into `entry` (no NaN for a miss) and, as a lane mask, the survivors: lanes whose
+// box the ray meets (entry <= the widened exit, as ray8 decides), within `bound` and below
+// `count`. The same survivors as ray8's keys give under `bound`, without the select.
+TRAILBVH_HOT inline __m256 ray8_survivors(const RayData& r, const float (&lo)[3][8], const float (&hi)[3][8],
+                                          float bound, int count, __m256& entry) {
+  __m256 t0 = _mm256_set1_ps(r.tmin);
+  __m256 t1 = _mm256_set1_ps(std::numeric_limits<float>::infinity());
+  const __m256 widen = _mm256_set1_ps(1.0f + 2.0f * gamma_bound(3));
+  for (int a = 0; a < 3; ++a) {
+    const __m256 o = _mm256_set1_ps(r.origin[a]), inv = _mm256_set1_ps(r.inv_direction[a]);
+    const __m256 tn = _mm256_mul_ps(_mm256_sub_ps(_mm256_loadu_ps(lo[a]), o), inv);
+    const __m256 tf = _mm256_mul_ps(_mm256_sub_ps(_mm256_loadu_ps(hi[a]), o), inv);
+    t0 = _mm256_max_ps(_mm256_min_ps(tf, tn), t0);  // as in ray4
+    t1 = _mm256_min_ps(_mm256_max_ps(tn, tf), t1);
+  }
+  t1 = _mm256_mul_ps(t1, widen);
+  entry = t0;
+  const __m256 used =
+      _mm256_castsi256_ps(_mm256_cmpgt_epi32(_mm256_set1_epi32(count), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7)));
+  return _mm256_and_ps(
+      _mm256_and_ps(_mm256_cmp_ps(t0, t1, _CMP_LE_OQ), _mm256_cmp_ps(t0, _mm256_set1_ps(bound), _CMP_LE_OQ)), used);
+}
+
 TRAILBVH_HOT inline void point8(const Vec3& q, const float (&lo)[3][8], const float (&hi)[3][8], float* out) {
   __m256 g[3];
   for (int a = 0; a < 3; ++a) {

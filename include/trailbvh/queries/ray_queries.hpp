@@ -2,6 +2,7 @@
 /// @file
 /// Ray visitors: closest hit and any hit (occlusion) on triangles stored in leaf order, four to a
 /// TriangleBlock.
+#include <cmath>
 #include <concepts>
 #include <cstdint>
 #include <limits>
@@ -41,7 +42,11 @@ class RayKeys {
  public:
   /// Keys for `ray`.
   template <RayInput R>
-  explicit RayKeys(const R& ray) : ray_(ray) {}
+  explicit RayKeys(const R& ray)
+      : ray_(ray),
+        octant_shift_(3 * (static_cast<int>(!std::signbit(ray_.inv_direction[0])) |
+                           static_cast<int>(!std::signbit(ray_.inv_direction[1])) << 1 |
+                           static_cast<int>(!std::signbit(ray_.inv_direction[2])) << 2)) {}
   /// The ray's entry distance into the box [lo, hi] (ray_box_entry()); NaN when it misses.
   [[nodiscard]] TRAILBVH_HOT float key(const Vec3& lo, const Vec3& hi) const { return ray_box_entry(ray_, lo, hi); }
   /// The entry distances into the N structure-of-arrays boxes of a wide node, written to `out`.
@@ -49,9 +54,22 @@ class RayKeys {
   TRAILBVH_HOT void keys(const float (&lo)[3][N], const float (&hi)[3][N], float* out) const {
     ray_box_entries<N>(ray_, lo, hi, out);
   }
+  /// The shift that brings this ray's octant to the low bits of an 8-wide node's order fields
+  /// (WideNode::order): 3 o, bit a of o set where direction[a] >= 0 (+0 counts as positive, -0 as
+  /// negative: the sign of the inverse direction the slab test uses).
+  [[nodiscard]] int octant_shift() const { return octant_shift_; }
+#if defined(TRAILBVH_USE_AVX)
+  /// The entry distances into an 8-wide node's boxes (`entry`) and its survivors under `bound` as
+  /// a lane mask (simd::ray8_survivors()): what keys<8>() and culling give, in registers.
+  TRAILBVH_HOT __m256 survivors8(const float (&lo)[3][8], const float (&hi)[3][8], float bound, int count,
+                                 __m256& entry) const {
+    return simd::ray8_survivors(ray_, lo, hi, bound, count, entry);
+  }
+#endif
 
  protected:
-  RayData ray_;  ///< the query ray
+  RayData ray_;       ///< the query ray
+  int octant_shift_;  ///< octant_shift()
 };
 
 /// Closest hit: the hit of smallest t in [tmin, tmax]; equal t keeps the lowest primitive index.

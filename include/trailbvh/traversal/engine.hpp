@@ -116,6 +116,20 @@ TRAILBVH_HOT inline Children<typename Tree::NodeId, Tree::arity> sorted_children
 #if defined(TRAILBVH_USE_AVX2)
 namespace detail {
 
+// Whether traverse_step() takes an 8-wide node's children by descend_octant(): an ordered ray
+// visitor with survivors8() and octant_shift() (closest hit), a tree whose nodes hold boxes
+// structure-of-arrays and octant orders (WideBvh<8>), and a policy with descend_octant() (the
+// full stack; the trails need the sorted order, docs/TRAILS.md).
+template <class Tree, class V, class Policy, class O>
+inline constexpr bool kOctantDescent =
+    Tree::arity == 8 && SoaNodeTree<Tree> && !UnorderedVisitor<V> &&
+    requires(const Tree& t, typename Tree::NodeId n, const V& v, const float (&b)[3][8], __m256& e, Policy& p, O& obs) {
+  { t.node(n).order[0] } -> std::convertible_to<std::uint32_t>;
+  v.survivors8(b, b, 0.0f, 0, e);
+  { v.octant_shift() } -> std::convertible_to<int>;
+  { p.descend_octant(e, e, t.node(n).order, t.node(n).child, 0, obs) } -> std::same_as<typename Tree::NodeId>;
+};
+
 // Sorts eight 32-bit signed integers ascending: Batcher's odd-even merge sort, 19 comparators in
 // six layers of permute, min, max and blend.
 TRAILBVH_HOT inline __m256i sort8_network(__m256i v) {
@@ -229,8 +243,14 @@ requires TraversalPolicy<Policy, typename Tree::NodeId, Tree::arity, O> TRAILBVH
           [&](int slot) { return tree.child(parent, slot); }, obs);
     } else {
 #if defined(TRAILBVH_USE_AVX2)
-      if constexpr (Tree::arity == 8 && SoaNodeTree<Tree> && detail::kAllKeys<Tree, V> && NetworkSortVisitor<V> &&
-                    sizeof(typename Tree::NodeId) == 4) {
+      if constexpr (detail::kOctantDescent<Tree, V, Policy, O>) {
+        // A closest-hit ray at an 8-wide node: survivors in registers, pushed in octant order.
+        const auto& n = tree.node(id);
+        __m256 entry;
+        const __m256 live = vis.survivors8(n.lo, n.hi, vis.bound(), tree.child_count(id), entry);
+        next = policy.descend_octant(entry, live, n.order, n.child, vis.octant_shift(), obs);
+      } else if constexpr (Tree::arity == 8 && SoaNodeTree<Tree> && detail::kAllKeys<Tree, V> &&
+                           NetworkSortVisitor<V> && sizeof(typename Tree::NodeId) == 4) {
         alignas(32) float keys[8];
         const int count = tree.child_count(id);
         detail::child_keys(tree, id, vis, count, keys);

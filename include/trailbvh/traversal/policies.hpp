@@ -8,6 +8,10 @@
 #include <cstdint>
 #include <limits>
 
+#if defined(__AVX2__) && !defined(TRAILBVH_PORTABLE)
+#include <immintrin.h>
+#endif
+
 #include "trailbvh/bvh/depth.hpp"
 #include "trailbvh/traversal/concepts.hpp"
 #include "trailbvh/traversal/trail.hpp"
@@ -57,6 +61,52 @@ class FullStackPolicy {
     return child(first);
   }
 
+#if defined(__AVX2__) && !defined(TRAILBVH_PORTABLE)
+  /// descend() for a closest-hit ray at an 8-wide node (OctantDescentPolicy), without sorting:
+  /// `entry` holds the entry distances, `live` the survivors (lane masks), `order` and `child` the
+  /// node's octant orders and references, `shift` the ray's octant_shift(). Enters the nearest
+  /// survivor (least entry, ties to the lower slot) and pushes the others in one pair of stores,
+  /// in the octant's order (WideNode::order), the last of it deepest, so that the first in it
+  /// is popped first. The sorted descent lets the processor guess each slot's branch, which
+  /// it does well on coherent rays and badly on incoherent ones; this one has no branch per
+  /// slot (docs/RESULTS.md, "Closest-hit children in octant order").
+  template <class O>
+  TRAILBVH_HOT NodeId descend_octant(__m256 entry, __m256 live, const std::uint32_t* order, const NodeId* child,
+                                     int shift, O& obs) requires(Arity == 8 && sizeof(NodeId) == 4) {
+    const auto m = static_cast<unsigned>(_mm256_movemask_ps(live));
+    if (m == 0) return kNone;
+    if ((m & (m - 1)) == 0) return child[std::countr_zero(m)];
+    // The nearest: the least entry among the survivors, broadcast, then its lowest lane.
+    const __m256 masked = _mm256_blendv_ps(_mm256_set1_ps(std::numeric_limits<float>::infinity()), entry, live);
+    __m256 least = _mm256_min_ps(masked, _mm256_permute2f128_ps(masked, masked, 1));
+    least = _mm256_min_ps(least, _mm256_shuffle_ps(least, least, 0x4e));
+    least = _mm256_min_ps(least, _mm256_shuffle_ps(least, least, 0xb1));
+    const int nearest =
+        std::countr_zero(static_cast<unsigned>(_mm256_movemask_ps(_mm256_cmp_ps(masked, least, _CMP_EQ_OQ))) & m);
+    const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    const __m256 rest =
+        _mm256_andnot_ps(_mm256_castsi256_ps(_mm256_cmpeq_epi32(lane, _mm256_set1_epi32(nearest))), live);
+    // Lane j of rank_slot: the slot ranked j-th for this octant (the low 3 bits; the permutes
+    // read no others). pending: bit j set when that slot is to be pushed.
+    const __m256i rank_slot = _mm256_srli_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(order)), shift);
+    const auto pending = static_cast<unsigned>(_mm256_movemask_ps(_mm256_permutevar8x32_ps(rest, rank_slot)));
+    // Their slots, last rank first, then their references and entries as stack entries.
+    const __m256i pick = _mm256_permutevar8x32_epi32(
+        rank_slot, _mm256_cvtepu8_epi32(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(kLastFirst[pending].data()))));
+    const __m256i ids = _mm256_permutevar8x32_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(child)), pick);
+    const __m256i keys = _mm256_castps_si256(_mm256_permutevar8x32_ps(entry, pick));
+    const __m256i lo = _mm256_unpacklo_epi32(ids, keys), hi = _mm256_unpackhi_epi32(ids, keys);
+    static_assert(sizeof(Entry) == 8);
+    auto* at = reinterpret_cast<__m256i*>(stack_.data() + size_);  // kCapacity + 8: room for all eight
+    _mm256_storeu_si256(at, _mm256_permute2x128_si256(lo, hi, 0x20));
+    _mm256_storeu_si256(at + 1, _mm256_permute2x128_si256(lo, hi, 0x31));
+    const int pushed = std::popcount(pending);
+    for (int i = 1; i <= pushed; ++i) obs.push(size_ + static_cast<std::uint32_t>(i));
+    size_ += static_cast<std::uint32_t>(pushed);
+    return child[nearest];
+  }
+#endif
+
   /// Pops pending children until one is not culled by `bound` and sets `node` to it; false when the
   /// stack runs empty (traversal over).
   template <class O>
@@ -76,7 +126,17 @@ class FullStackPolicy {
     NodeId node;
     float key;
   };
-  std::array<Entry, kCapacity> stack_;
+  // kLastFirst[m]: the positions of m's set bits, highest first (descend_octant()'s push order).
+  static constexpr std::array<std::array<std::uint8_t, 8>, 256> kLastFirst = [] {
+    std::array<std::array<std::uint8_t, 8>, 256> t{};
+    for (unsigned m = 0; m < 256; ++m) {
+      int k = 0;
+      for (int b = 7; b >= 0; --b)
+        if ((m >> b & 1u) != 0) t[m][k++] = static_cast<std::uint8_t>(b);
+    }
+    return t;
+  }();
+  std::array<Entry, kCapacity + 8> stack_;  // 8 more: descend_octant() stores eight entries at once
   std::uint32_t size_ = 0;
 };
 
