@@ -54,8 +54,9 @@ void MeshBvh::check_closest_point(const Vec3& q, const ClosestPointOptions& o) {
 }
 
 Hit MeshBvh::intersect(const Ray& ray, const RayOptions& o) const {
-  return detail::dispatch(trees_, o.traversal, o.stats,
-                          [&](const auto& tree, auto& p, auto& obs) { return intersect_on(tree, ray, p, obs); });
+  return detail::dispatch(trees_, o.traversal, o.stats, [&](const auto& tree, auto& p, auto& obs) {
+    return intersect_on(tree, ray, p, obs, o.incoherent);
+  });
 }
 
 bool MeshBvh::occluded(const Ray& ray, const RayOptions& o) const {
@@ -76,7 +77,7 @@ void MeshBvh::intersect_batch(std::span<const Ray> rays, std::span<Hit> out, con
   const int g = detail::resolve_interleave(o.interleave, memory_bytes(), /*rays=*/true);
   detail::run_batch(
       trees_, o.traversal, rays.size(), o.threads, g, o.stats,
-      [&](std::size_t i, std::size_t) { return hit_visitor(rays[i]); },
+      [&](std::size_t i, std::size_t) { return hit_visitor(rays[i], o.incoherent); },
       [&](std::size_t i, std::size_t, const ClosestHitVisitor& v) { out[i] = v.hit(); });
 }
 

@@ -827,6 +827,52 @@ TEST(Wide, OctantDescentEntersTheNearestAndPushesTheRestInOctantOrder) {
 }
 #endif
 
+TEST(Wide, IncoherentRaysGiveTheSameAnswers) {
+  // RayOptions::incoherent: the full stack takes 8-wide nodes' children in octant order (with
+  // AVX2); every traversal, arity and tree gives the brute force's answer with it, singly and in
+  // batches.
+  const TriangleMesh m = scene::demo_scene();
+  const auto rays = some_rays(m, 4, 300);
+  std::vector<Hit> want;
+  for (const Ray& r : rays) want.push_back(test_util::brute_force_hit(m, r));
+  for (int arity : {2, 4, 8})
+    for (bool quantize : {false, true}) {
+      if (quantize && arity == 2) continue;
+      BuildOptions o = MeshBvh::default_build_options();
+      o.arity = arity;
+      o.quantize = quantize;
+      const MeshBvh bvh(m, o);
+      for (Traversal t : kAllTraversals) {
+        const std::string label = "arity " + std::to_string(arity) + (quantize ? " quantised " : " ") + to_string(t);
+        TraversalStats sorted, octant;
+        const auto batch = bvh.intersect_batch(rays, {.traversal = t, .threads = 1, .incoherent = true});
+        for (std::size_t i = 0; i < rays.size(); ++i) {
+          const Hit a = bvh.intersect(rays[i], {.traversal = t, .stats = &sorted});
+          const Hit b = bvh.intersect(rays[i], {.traversal = t, .stats = &octant, .incoherent = true});
+          ASSERT_EQ(b.prim, want[i].prim) << label << " ray " << i;
+          ASSERT_EQ(a.prim, want[i].prim) << label << " ray " << i;
+          ASSERT_EQ(batch[i].prim, want[i].prim) << label << " ray " << i;
+          if (b) {
+            ASSERT_EQ(b.t, want[i].t) << label << " ray " << i;
+            ASSERT_EQ(b.u, a.u) << label << " ray " << i;
+            ASSERT_EQ(b.v, a.v) << label << " ray " << i;
+          }
+        }
+        if (t == Traversal::stack) {
+          ASSERT_EQ(octant.stack_pushes, octant.stack_pops) << label;
+        }
+#if defined(TRAILBVH_USE_AVX2)
+        // The octant order is taken where it applies (other orders visit other nodes), and only there.
+        if (arity == 8 && !quantize && t == Traversal::stack) {
+          EXPECT_NE(octant.nodes_visited, sorted.nodes_visited) << label;
+        } else {
+          EXPECT_EQ(octant.nodes_visited, sorted.nodes_visited) << label;
+        }
+#endif
+      }
+    }
+}
+
 TEST(Wide, OctantOrdersRankEveryUsedSlot) {
   // Every inner node of the 4- and 8-wide trees (collapsed, then in occlusion order): for each
   // octant, the used slots first, ranked by the near corner's dot with the octant's diagonal,

@@ -105,8 +105,8 @@ class MeshBvh : public IndexTrees {
   static void check_closest_point(const Vec3& q, const ClosestPointOptions& options);
 
   // The visitors of every mesh query, for single queries and batches alike.
-  TRAILBVH_HOT ClosestHitVisitor hit_visitor(const Ray& ray) const {
-    return ClosestHitVisitor(ray, blocks_.data(), bvh().prim_index.data());
+  TRAILBVH_HOT ClosestHitVisitor hit_visitor(const Ray& ray, bool incoherent = false) const {
+    return ClosestHitVisitor(ray, blocks_.data(), bvh().prim_index.data(), incoherent);
   }
   TRAILBVH_HOT AnyHitVisitor any_hit_visitor(const Ray& ray) const { return AnyHitVisitor(ray, blocks_.data()); }
   TRAILBVH_HOT ClosestPointVisitor closest_point_visitor(const Vec3& q, double max_distance) const {
@@ -114,8 +114,8 @@ class MeshBvh : public IndexTrees {
   }
 
   template <class Tree, class Policy, class Observer>
-  Hit intersect_on(const Tree& tree, const Ray& ray, Policy& policy, Observer& obs) const {
-    auto v = hit_visitor(ray);
+  Hit intersect_on(const Tree& tree, const Ray& ray, Policy& policy, Observer& obs, bool incoherent = false) const {
+    auto v = hit_visitor(ray, incoherent);
     traverse(tree, v, policy, obs);
     return v.hit();
   }

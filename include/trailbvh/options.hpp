@@ -39,6 +39,13 @@ struct RayOptions {
   /// (up to 35 % on the four scenes of docs/RESULTS.md); set it for incoherent rays (diffuse
   /// bounces on a large mesh: 1.4x on the dragon at 64). Every value gives the same answers.
   int interleave = 0;
+  /// Closest hit: the rays are incoherent (diffuse bounces, random directions). With AVX2 the full
+  /// stack then takes an 8-wide node's children in a per-octant order without a branch per child
+  /// (FullStackPolicy::descend_octant()): 0.82-0.96x the time on secondary rays, where the
+  /// sorted descent's branches are guessed badly, and not faster on camera rays, where they are
+  /// guessed well (docs/RESULTS.md, "Closest-hit children in octant order"). Other traversals,
+  /// arities, quantised trees and builds without AVX2 ignore it. Every value gives the same answers.
+  bool incoherent = false;
 };
 
 /// Closest point on a mesh (MeshBvh::closest_point, MeshBvh::closest_point_batch).

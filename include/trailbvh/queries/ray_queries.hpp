@@ -79,12 +79,17 @@ class RayKeys {
 class ClosestHitVisitor : public RayKeys {
  public:
   /// A query for `ray` over the triangles in `blocks` (leaf position i: block_triangle(blocks,
-  /// i)), whose primitive indices are `prims` (one per leaf position).
+  /// i)), whose primitive indices are `prims` (one per leaf position). `octant_order`: take
+  /// 8-wide nodes' children in octant order where the policy can (octant_order()).
   template <RayInput R>
-  ClosestHitVisitor(const R& ray, const TriangleBlock* blocks, const std::uint32_t* prims)
-      : RayKeys(ray), blocks_(blocks), prims_(prims), bound_(widen_bound(ray.tmax)) {
+  ClosestHitVisitor(const R& ray, const TriangleBlock* blocks, const std::uint32_t* prims, bool octant_order = false)
+      : RayKeys(ray), blocks_(blocks), prims_(prims), bound_(widen_bound(ray.tmax)), octant_order_(octant_order) {
     hit_.t = ray.tmax;
   }
+
+  /// Whether an 8-wide node's children go in octant order, unsorted, under a policy with
+  /// descend_octant() (the full stack; RayOptions::incoherent), rather than sorted.
+  [[nodiscard]] bool octant_order() const { return octant_order_; }
 
   /// The culling bound: widen_bound() of the closest hit's t so far (of tmax before any hit).
   [[nodiscard]] float bound() const { return bound_; }
@@ -118,6 +123,7 @@ class ClosestHitVisitor : public RayKeys {
   const std::uint32_t* prims_;
   Hit hit_;
   float bound_;
+  bool octant_order_;
 };
 
 /// Any hit: is there a hit with t in [tmin, tmax]? Stops at the first one found.

@@ -116,8 +116,9 @@ TRAILBVH_HOT inline Children<typename Tree::NodeId, Tree::arity> sorted_children
 #if defined(TRAILBVH_USE_AVX2)
 namespace detail {
 
-// Whether traverse_step() takes an 8-wide node's children by descend_octant(): an ordered ray
-// visitor with survivors8() and octant_shift() (closest hit), a tree whose nodes hold boxes
+// Whether traverse_step() can take an 8-wide node's children by descend_octant() (it does when
+// the visitor's octant_order() says so): an ordered ray visitor with survivors8(), octant_shift()
+// and octant_order() (closest hit; RayOptions::incoherent), a tree whose nodes hold boxes
 // structure-of-arrays and octant orders (WideBvh<8>), and a policy with descend_octant() (the
 // full stack; the trails need the sorted order, docs/TRAILS.md).
 template <class Tree, class V, class Policy, class O>
@@ -242,22 +243,32 @@ requires TraversalPolicy<Policy, typename Tree::NodeId, Tree::arity, O> TRAILBVH
           survivor_mask<Tree::arity>(keys, vis.bound(), count), keys,
           [&](int slot) { return tree.child(parent, slot); }, obs);
     } else {
+      bool octant = false;
 #if defined(TRAILBVH_USE_AVX2)
       if constexpr (detail::kOctantDescent<Tree, V, Policy, O>) {
-        // A closest-hit ray at an 8-wide node: survivors in registers, pushed in octant order.
-        const auto& n = tree.node(id);
-        __m256 entry;
-        const __m256 live = vis.survivors8(n.lo, n.hi, vis.bound(), tree.child_count(id), entry);
-        next = policy.descend_octant(entry, live, n.order, n.child, vis.octant_shift(), obs);
-      } else if constexpr (Tree::arity == 8 && SoaNodeTree<Tree> && detail::kAllKeys<Tree, V> &&
-                           NetworkSortVisitor<V> && sizeof(typename Tree::NodeId) == 4) {
-        alignas(32) float keys[8];
-        const int count = tree.child_count(id);
-        detail::child_keys(tree, id, vis, count, keys);
-        next = policy.descend(detail::network_sorted_children(keys, vis.bound(), count, tree.node(id).child), obs);
-      } else
+        if (vis.octant_order()) {
+          // An incoherent closest-hit ray at an 8-wide node: survivors in registers, pushed in
+          // octant order.
+          const auto& n = tree.node(id);
+          __m256 entry;
+          const __m256 live = vis.survivors8(n.lo, n.hi, vis.bound(), tree.child_count(id), entry);
+          next = policy.descend_octant(entry, live, n.order, n.child, vis.octant_shift(), obs);
+          octant = true;
+        }
+      }
 #endif
-        next = policy.descend(sorted_children(tree, id, vis), obs);
+      if (!octant) {
+#if defined(TRAILBVH_USE_AVX2)
+        if constexpr (Tree::arity == 8 && SoaNodeTree<Tree> && detail::kAllKeys<Tree, V> && NetworkSortVisitor<V> &&
+                      sizeof(typename Tree::NodeId) == 4) {
+          alignas(32) float keys[8];
+          const int count = tree.child_count(id);
+          detail::child_keys(tree, id, vis, count, keys);
+          next = policy.descend(detail::network_sorted_children(keys, vis.bound(), count, tree.node(id).child), obs);
+        } else
+#endif
+          next = policy.descend(sorted_children(tree, id, vis), obs);
+      }
     }
     if (next != Policy::kNone) {
       id = next;

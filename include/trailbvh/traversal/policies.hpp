@@ -136,7 +136,8 @@ class FullStackPolicy {
     }
     return t;
   }();
-  std::array<Entry, kCapacity + 8> stack_;  // 8 more: descend_octant() stores eight entries at once
+  // Arity 8: room for descend_octant()'s eight stored entries above the last pushed one.
+  std::array<Entry, kCapacity + (Arity == 8 ? 8 : 0)> stack_;
   std::uint32_t size_ = 0;
 };
 
