@@ -98,10 +98,12 @@ TRAILBVH_HOT inline void point4(const Vec3& q, const float* lo0, const float* lo
 #if defined(TRAILBVH_USE_AVX)
 inline __m256 select(__m256 mask, __m256 a, __m256 b) { return _mm256_blendv_ps(b, a, mask); }
 
-TRAILBVH_HOT inline void ray8(const RayData& r, const float (&lo)[3][8], const float (&hi)[3][8], float* out) {
-  __m256 t0 = _mm256_set1_ps(r.tmin);
-  __m256 t1 = _mm256_set1_ps(std::numeric_limits<float>::infinity());
-  const __m256 widen = _mm256_set1_ps(1.0f + 2.0f * gamma_bound(3));
+// The slab test of eight boxes: t0 the entry (tmin at the least), t1 the widened exit, as
+// ray_box_entry computes them.
+TRAILBVH_HOT inline void ray8_interval(const RayData& r, const float (&lo)[3][8], const float (&hi)[3][8], __m256& t0,
+                                       __m256& t1) {
+  t0 = _mm256_set1_ps(r.tmin);
+  t1 = _mm256_set1_ps(std::numeric_limits<float>::infinity());
   for (int a = 0; a < 3; ++a) {
     const __m256 o = _mm256_set1_ps(r.origin[a]), inv = _mm256_set1_ps(r.inv_direction[a]);
     const __m256 tn = _mm256_mul_ps(_mm256_sub_ps(_mm256_loadu_ps(lo[a]), o), inv);
@@ -109,7 +111,12 @@ TRAILBVH_HOT inline void ray8(const RayData& r, const float (&lo)[3][8], const f
     t0 = _mm256_max_ps(_mm256_min_ps(tf, tn), t0);  // as in ray4
     t1 = _mm256_min_ps(_mm256_max_ps(tn, tf), t1);
   }
-  t1 = _mm256_mul_ps(t1, widen);
+  t1 = _mm256_mul_ps(t1, _mm256_set1_ps(1.0f + 2.0f * gamma_bound(3)));
+}
+
+TRAILBVH_HOT inline void ray8(const RayData& r, const float (&lo)[3][8], const float (&hi)[3][8], float* out) {
+  __m256 t0, t1;
+  ray8_interval(r, lo, hi, t0, t1);
   _mm256_storeu_ps(
       out, select(_mm256_cmp_ps(t0, t1, _CMP_LE_OQ), t0, _mm256_set1_ps(std::numeric_limits<float>::quiet_NaN())));
 }
@@ -119,17 +126,8 @@ TRAILBVH_HOT inline void ray8(const RayData& r, const float (&lo)[3][8], const f
 // `count`. The same survivors as ray8's keys give under `bound`, without the select.
 TRAILBVH_HOT inline __m256 ray8_survivors(const RayData& r, const float (&lo)[3][8], const float (&hi)[3][8],
                                           float bound, int count, __m256& entry) {
-  __m256 t0 = _mm256_set1_ps(r.tmin);
-  __m256 t1 = _mm256_set1_ps(std::numeric_limits<float>::infinity());
-  const __m256 widen = _mm256_set1_ps(1.0f + 2.0f * gamma_bound(3));
-  for (int a = 0; a < 3; ++a) {
-    const __m256 o = _mm256_set1_ps(r.origin[a]), inv = _mm256_set1_ps(r.inv_direction[a]);
-    const __m256 tn = _mm256_mul_ps(_mm256_sub_ps(_mm256_loadu_ps(lo[a]), o), inv);
-    const __m256 tf = _mm256_mul_ps(_mm256_sub_ps(_mm256_loadu_ps(hi[a]), o), inv);
-    t0 = _mm256_max_ps(_mm256_min_ps(tf, tn), t0);  // as in ray4
-    t1 = _mm256_min_ps(_mm256_max_ps(tn, tf), t1);
-  }
-  t1 = _mm256_mul_ps(t1, widen);
+  __m256 t0, t1;
+  ray8_interval(r, lo, hi, t0, t1);
   entry = t0;
   const __m256 used =
       _mm256_castsi256_ps(_mm256_cmpgt_epi32(_mm256_set1_epi32(count), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7)));
