@@ -42,11 +42,7 @@ class RayKeys {
  public:
   /// Keys for `ray`.
   template <RayInput R>
-  explicit RayKeys(const R& ray)
-      : ray_(ray),
-        octant_shift_(3 * (static_cast<int>(!std::signbit(ray_.inv_direction[0])) |
-                           static_cast<int>(!std::signbit(ray_.inv_direction[1])) << 1 |
-                           static_cast<int>(!std::signbit(ray_.inv_direction[2])) << 2)) {}
+  explicit RayKeys(const R& ray) : ray_(ray) {}
   /// The ray's entry distance into the box [lo, hi] (ray_box_entry()); NaN when it misses.
   [[nodiscard]] TRAILBVH_HOT float key(const Vec3& lo, const Vec3& hi) const { return ray_box_entry(ray_, lo, hi); }
   /// The entry distances into the N structure-of-arrays boxes of a wide node, written to `out`.
@@ -54,10 +50,6 @@ class RayKeys {
   TRAILBVH_HOT void keys(const float (&lo)[3][N], const float (&hi)[3][N], float* out) const {
     ray_box_entries<N>(ray_, lo, hi, out);
   }
-  /// The shift that brings this ray's octant to the low bits of an 8-wide node's order fields
-  /// (WideNode::order): 3 o, bit a of o set where direction[a] >= 0 (+0 counts as positive, -0 as
-  /// negative: the sign of the inverse direction the slab test uses).
-  [[nodiscard]] int octant_shift() const { return octant_shift_; }
 #if defined(TRAILBVH_USE_AVX)
   /// The entry distances into an 8-wide node's boxes (`entry`) and its survivors under `bound` as
   /// a lane mask (simd::ray8_survivors()): what keys<8>() and culling give, in registers.
@@ -68,8 +60,7 @@ class RayKeys {
 #endif
 
  protected:
-  RayData ray_;       ///< the query ray
-  int octant_shift_;  ///< octant_shift()
+  RayData ray_;  ///< the query ray
 };
 
 /// Closest hit: the hit of smallest t in [tmin, tmax]; equal t keeps the lowest primitive index.
@@ -85,7 +76,14 @@ class ClosestHitVisitor : public RayKeys {
   ClosestHitVisitor(const R& ray, const TriangleBlock* blocks, const std::uint32_t* prims, bool octant_order = false)
       : RayKeys(ray), blocks_(blocks), prims_(prims), bound_(widen_bound(ray.tmax)), octant_order_(octant_order) {
     hit_.t = ray.tmax;
+    if (octant_order)  // only the octant descent reads it: no set-up for sorted queries
+      for (int a = 0; a < 3; ++a) octant_shift_ += 3 * (static_cast<int>(!std::signbit(ray_.inv_direction[a])) << a);
   }
+
+  /// The shift that brings this ray's octant to the low bits of an 8-wide node's order fields
+  /// (WideNode::order): 3 o, bit a of o set where direction[a] >= 0 (+0 counts as positive, -0 as
+  /// negative: the sign of the inverse direction the slab test uses). Set when octant_order().
+  [[nodiscard]] int octant_shift() const { return octant_shift_; }
 
   /// Whether an 8-wide node's children go in octant order, unsorted, under a policy with
   /// descend_octant() (the full stack; RayOptions::incoherent), rather than sorted.
@@ -124,6 +122,7 @@ class ClosestHitVisitor : public RayKeys {
   Hit hit_;
   float bound_;
   bool octant_order_;
+  int octant_shift_ = 0;
 };
 
 /// Any hit: is there a hit with t in [tmin, tmax]? Stops at the first one found.

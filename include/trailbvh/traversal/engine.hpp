@@ -128,6 +128,7 @@ inline constexpr bool kOctantDescent =
   { t.node(n).order[0] } -> std::convertible_to<std::uint32_t>;
   v.survivors8(b, b, 0.0f, 0, e);
   { v.octant_shift() } -> std::convertible_to<int>;
+  { v.octant_order() } -> std::convertible_to<bool>;
   { p.descend_octant(e, e, t.node(n).order, t.node(n).child, 0, obs) } -> std::same_as<typename Tree::NodeId>;
 };
 

@@ -62,7 +62,8 @@ class FullStackPolicy {
   }
 
 #if defined(__AVX2__) && !defined(TRAILBVH_PORTABLE)
-  /// descend() for a closest-hit ray at an 8-wide node (OctantDescentPolicy), without sorting:
+  /// descend() for a closest-hit ray at an 8-wide node (detail::kOctantDescent in
+  /// traversal/engine.hpp), without sorting:
   /// `entry` holds the entry distances, `live` the survivors (lane masks), `order` and `child` the
   /// node's octant orders and references, `shift` the ray's octant_shift(). Enters the nearest
   /// survivor (least entry, ties to the lower slot) and pushes the others in one pair of stores,
