@@ -393,6 +393,52 @@ TEST(RayCast, TiesGoToTheLowestPrimitiveIndex) {
     }
 }
 
+TEST(RayCast, ZeroDirectionComponentsOfEitherSignMeetBoxesOnTheirPlane) {
+  // Two triangles share an edge in the plane x_a = 0, one on each side of it, in leaves of their
+  // own, so the two leaf boxes meet in that plane. A ray in the plane (direction component a
+  // zero) through the shared edge hits both triangles (watertight), so it must meet both boxes,
+  // whether that component is +0 or -0: a -0 once gave an inverse of -inf, for which the slab
+  // test's NaN (0 * inf) handling dropped both boxes and the ray missed.
+  for (int a = 0; a < 3; ++a) {
+    const int b = (a + 1) % 3, c = (a + 2) % 3;
+    auto point = [&](float pa, float pb, float pc) {
+      Vec3 v;
+      v[a] = pa;
+      v[b] = pb;
+      v[c] = pc;
+      return v;
+    };
+    TriangleMesh m;
+    m.vertices = {point(0, -1, 5), point(0, 1, 5), point(1, 0, 5), point(-1, 0, 5)};
+    m.triangles = {{0, 1, 2}, {0, 3, 1}};
+    for (const float zero : {0.0f, -0.0f}) {
+      const Ray ray(Vec3::Zero(), point(zero, zero, 1.0f), 0.0f, 100.0f);
+      ASSERT_EQ(test_util::brute_force_hit(m, ray).prim, 0) << "axis " << a;
+      for (int arity : test_util::kArities)
+        for (bool quantize : {false, true}) {
+          if (quantize && arity == 2) continue;
+          BuildOptions o;
+          o.max_leaf_size = 1;
+          o.arity = arity;
+          o.wide_leaf_size = 1;
+          o.quantize = quantize;
+          const MeshBvh bvh(m, o);
+          const std::string where = "axis " + std::to_string(a) + (std::signbit(zero) ? " -0" : " +0") + " arity " +
+                                    std::to_string(arity) + (quantize ? " quantised " : " ");
+          for (Traversal t : kAllTraversals) {
+            for (bool incoherent : {false, true})
+              EXPECT_EQ(bvh.intersect(ray, {.traversal = t, .incoherent = incoherent}).prim, 0)
+                  << where << to_string(t) << (incoherent ? " incoherent" : "");
+            EXPECT_TRUE(bvh.occluded(ray, {.traversal = t})) << where << to_string(t);
+            Hit batch[1];
+            bvh.intersect_batch(std::span<const Ray>(&ray, 1), batch, {.traversal = t});
+            EXPECT_EQ(batch[0].prim, 0) << where << to_string(t) << " batch";
+          }
+        }
+    }
+  }
+}
+
 TEST(RayCast, DegenerateTrianglesAreNeverHit) {
   TriangleMesh m;
   m.vertices = {{2, -1, 0}, {2, 1, 0}, {2, 0, 0}, {2, 0, 0}};

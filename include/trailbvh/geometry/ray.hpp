@@ -54,7 +54,7 @@ struct Ray {
 struct RayData {
   Vec3 origin;         ///< the ray's origin
   Vec3 direction;      ///< the ray's direction
-  Vec3 inv_direction;  ///< 1 / direction per axis (+-inf for a zero component)
+  Vec3 inv_direction;  ///< 1 / direction per axis (+inf for a zero component, -0 included)
   float tmin;          ///< the ray's tmin
   float tmax;          ///< the ray's tmax
   /// @var kx
@@ -75,7 +75,11 @@ struct RayData {
 
   /// Precomputes from ray r.
   TRAILBVH_HOT explicit RayData(const Ray& r) : origin(r.origin), direction(r.direction), tmin(r.tmin), tmax(r.tmax) {
-    for (int i = 0; i < 3; ++i) inv_direction[i] = 1.0f / direction[i];  // +-inf for a zero component
+    // A zero component of either sign gives +inf. With -inf (from -0) the slab test's NaN rule
+    // (0 * inf where the origin lies on a slab plane: the interval is left as it is) no longer
+    // holds on both planes: a ray in the plane that two boxes share missed both, and with them
+    // the hit on the edge between their triangles (RayCast.ZeroDirectionComponentsOfEither...).
+    for (int i = 0; i < 3; ++i) inv_direction[i] = 1.0f / (direction[i] != 0.0f ? direction[i] : 0.0f);
     // Arithmetic, not branches: the ternaries this was written with compiled to branches, which
     // mispredicted 0.8 times an incoherent ray (callgrind, Conference's secondary rays), a sixth
     // of an any-hit ray's mispredictions.

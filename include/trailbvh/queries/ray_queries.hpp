@@ -81,8 +81,8 @@ class ClosestHitVisitor : public RayKeys {
   }
 
   /// The shift that brings this ray's octant to the low bits of an 8-wide node's order fields
-  /// (WideNode::order): 3 o, bit a of o set where direction[a] >= 0 (+0 counts as positive, -0 as
-  /// negative: the sign of the inverse direction the slab test uses). Set when octant_order().
+  /// (WideNode::order): 3 o, bit a of o set where direction[a] >= 0 (-0 too: the sign of the
+  /// inverse direction the slab test uses, +inf for a zero component). Set when octant_order().
   [[nodiscard]] int octant_shift() const { return octant_shift_; }
 
   /// Whether an 8-wide node's children go in octant order, unsorted, under a policy with
