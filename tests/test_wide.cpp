@@ -825,6 +825,50 @@ TEST(Wide, OctantDescentEntersTheNearestAndPushesTheRestInOctantOrder) {
   static_assert(!detail::kOctantDescent<WideBvh<8>, ClosestHitVisitor, TrailPolicy<8, 3>, NoStats>);
   static_assert(!detail::kOctantDescent<WideBvh<8>, AnyHitVisitor, FullStackPolicy<8>, NoStats>);
 }
+
+TEST(Wide, SlotDescentPushesWhatTheMaskDescentPushes) {
+  // FullStackPolicy::descend_slots8() (any hit, 8-wide: two stores) against descend_mask() (a
+  // push per survivor) on every survivor mask, on a stack already holding entries: the node
+  // entered, the push counts and every entry popped, node and key, must be the same.
+  Rng rng(82);
+  for (unsigned mask = 0; mask < 256; ++mask) {
+    alignas(32) float keys[8];
+    std::uint32_t child[8];
+    for (int s = 0; s < 8; ++s) {
+      keys[s] = rng.uniform(0, 3);
+      child[s] = 2000u + static_cast<std::uint32_t>(s) * 7u;
+    }
+    FullStackPolicy<8> a, b;
+    a.begin(0);
+    b.begin(0);
+    Stats sa, sb;
+    const unsigned below = 0x5au;  // entries already on the stack, which the stores must not touch
+    (void)a.descend_mask(
+        below, keys, [&](int i) { return child[i] + 100u; }, sa);
+    (void)b.descend_mask(
+        below, keys, [&](int i) { return child[i] + 100u; }, sb);
+    const std::uint32_t want = a.descend_mask(
+        mask, keys, [&](int i) { return child[i]; }, sa);
+    const std::uint32_t got = b.descend_slots8(mask, _mm256_load_ps(keys), child, sb);
+    ASSERT_EQ(got, want) << "mask " << mask;
+    ASSERT_EQ(sb.s.stack_pushes, sa.s.stack_pushes) << "mask " << mask;
+    ASSERT_EQ(sb.s.max_stack_depth, sa.s.max_stack_depth) << "mask " << mask;
+    for (;;) {
+      std::uint32_t na = 0, nb = 0;
+      const float bound = rng.uniform(0, 3);  // pops cull on the entries' keys: they must agree
+      const bool ha = a.finish(na, bound, sa), hb = b.finish(nb, bound, sb);
+      ASSERT_EQ(hb, ha) << "mask " << mask;
+      if (!ha) break;
+      ASSERT_EQ(nb, na) << "mask " << mask;
+    }
+    ASSERT_EQ(sb.s.stack_pops, sa.s.stack_pops) << "mask " << mask;
+  }
+  // The traversal takes it for any-hit rays on unquantised 8-wide trees under the full stack.
+  static_assert(detail::kSlotDescent<WideBvh<8>, AnyHitVisitor, FullStackPolicy<8>, NoStats>);
+  static_assert(!detail::kSlotDescent<QuantizedWideBvh<8>, AnyHitVisitor, FullStackPolicy<8>, NoStats>);
+  static_assert(!detail::kSlotDescent<WideBvh<8>, AnyHitVisitor, TrailPolicy<8, 3>, NoStats>);
+  static_assert(!detail::kSlotDescent<WideBvh<8>, ClosestHitVisitor, FullStackPolicy<8>, NoStats>);
+}
 #endif
 
 TEST(Wide, IncoherentRaysGiveTheSameAnswers) {

@@ -132,6 +132,17 @@ inline constexpr bool kOctantDescent =
   { p.descend_octant(e, e, t.node(n).order, t.node(n).child, 0, obs) } -> std::same_as<typename Tree::NodeId>;
 };
 
+// Whether traverse_step() takes an 8-wide node's children by descend_slots8(): an unordered
+// (any-hit) ray visitor with survivors8(), a tree whose nodes hold boxes structure-of-arrays,
+// and a policy with descend_slots8() (the full stack).
+template <class Tree, class V, class Policy, class O>
+inline constexpr bool kSlotDescent = Tree::arity == 8 && SoaNodeTree<Tree>&& UnorderedVisitor<V>&& requires(
+                                                             const Tree& t, typename Tree::NodeId n, const V& v,
+                                                             const float (&b)[3][8], __m256& e, Policy& p, O& obs) {
+  v.survivors8(b, b, 0.0f, 0, e);
+  { p.descend_slots8(0u, e, t.node(n).child, obs) } -> std::same_as<typename Tree::NodeId>;
+};
+
 // Sorts eight 32-bit signed integers ascending: Batcher's odd-even merge sort, 19 comparators in
 // six layers of permute, min, max and blend.
 TRAILBVH_HOT inline __m256i sort8_network(__m256i v) {
@@ -233,8 +244,18 @@ requires TraversalPolicy<Policy, typename Tree::NodeId, Tree::arity, O> TRAILBVH
     }
     obs.box_tests(Tree::arity);
     typename Tree::NodeId next;
-    if constexpr (UnorderedVisitor<V> && detail::kAllKeys<Tree, V> &&
-                  MaskDescentPolicy<Policy, typename Tree::NodeId, O>) {
+#if defined(TRAILBVH_USE_AVX2)
+    if constexpr (detail::kSlotDescent<Tree, V, Policy, O>) {
+      // An any-hit ray at an 8-wide node under the full stack: survivors in registers, pushed in
+      // slot order without a branch per survivor.
+      const auto& n = tree.node(id);
+      __m256 entry;
+      const __m256 live = vis.survivors8(n.lo, n.hi, vis.bound(), tree.child_count(id), entry);
+      next = policy.descend_slots8(static_cast<unsigned>(_mm256_movemask_ps(live)), entry, n.child, obs);
+    } else
+#endif
+        if constexpr (UnorderedVisitor<V> && detail::kAllKeys<Tree, V> &&
+                      MaskDescentPolicy<Policy, typename Tree::NodeId, O>) {
       // The survivors go from the mask to the policy, without a Children list in between.
       alignas(32) float keys[Tree::arity];
       const int count = tree.child_count(id);

@@ -96,15 +96,28 @@ class FullStackPolicy {
         rank_slot, _mm256_cvtepu8_epi32(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(kLastFirst[pending].data()))));
     const __m256i ids = _mm256_permutevar8x32_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(child)), pick);
     const __m256i keys = _mm256_castps_si256(_mm256_permutevar8x32_ps(entry, pick));
-    const __m256i lo = _mm256_unpacklo_epi32(ids, keys), hi = _mm256_unpackhi_epi32(ids, keys);
-    static_assert(sizeof(Entry) == 8);
-    auto* at = reinterpret_cast<__m256i*>(stack_.data() + size_);  // kCapacity + 8: room for all eight
-    _mm256_storeu_si256(at, _mm256_permute2x128_si256(lo, hi, 0x20));
-    _mm256_storeu_si256(at + 1, _mm256_permute2x128_si256(lo, hi, 0x31));
-    const int pushed = std::popcount(pending);
-    for (int i = 1; i <= pushed; ++i) obs.push(size_ + static_cast<std::uint32_t>(i));
-    size_ += static_cast<std::uint32_t>(pushed);
+    push8(ids, keys, std::popcount(pending), obs);
     return child[nearest];
+  }
+#endif
+
+#if defined(__AVX2__) && !defined(TRAILBVH_PORTABLE)
+  /// descend_mask() at an 8-wide node whose survivors' keys are in `keys` (lane i: slot i) and
+  /// whose references are `child` (eight): the same entries in the same order (the first survivor
+  /// entered, the others pushed last slot first), in one pair of stores and without a branch per
+  /// survivor (an any-hit ray's survivors are as hard to guess as an incoherent closest-hit
+  /// ray's: docs/RESULTS.md).
+  template <class O>
+  TRAILBVH_HOT NodeId descend_slots8(unsigned mask, __m256 keys, const NodeId* child,
+                                     O& obs) requires(Arity == 8 && sizeof(NodeId) == 4) {
+    if (mask == 0) return kNone;
+    const unsigned rest = mask & (mask - 1);
+    const __m256i pick =
+        _mm256_cvtepu8_epi32(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(kLastFirst[rest].data())));
+    const __m256i ids = _mm256_permutevar8x32_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(child)), pick);
+    const __m256i k = _mm256_castps_si256(_mm256_permutevar8x32_ps(keys, pick));
+    push8(ids, k, std::popcount(rest), obs);
+    return child[std::countr_zero(mask)];
   }
 #endif
 
@@ -127,6 +140,20 @@ class FullStackPolicy {
     NodeId node;
     float key;
   };
+#if defined(__AVX2__) && !defined(TRAILBVH_PORTABLE)
+  // Pushes the first `count` lanes of (ids, keys), lane 0 deepest, with two stores of all eight
+  // (stack_ has room for eight above its capacity at arity 8).
+  template <class O>
+  TRAILBVH_HOT void push8(__m256i ids, __m256i keys, int count, O& obs) {
+    const __m256i lo = _mm256_unpacklo_epi32(ids, keys), hi = _mm256_unpackhi_epi32(ids, keys);
+    static_assert(sizeof(Entry) == 8);
+    auto* at = reinterpret_cast<__m256i*>(stack_.data() + size_);
+    _mm256_storeu_si256(at, _mm256_permute2x128_si256(lo, hi, 0x20));
+    _mm256_storeu_si256(at + 1, _mm256_permute2x128_si256(lo, hi, 0x31));
+    for (int i = 1; i <= count; ++i) obs.push(size_ + static_cast<std::uint32_t>(i));
+    size_ += static_cast<std::uint32_t>(count);
+  }
+#endif
   // kLastFirst[m]: the positions of m's set bits, highest first (descend_octant()'s push order).
   static constexpr std::array<std::array<std::uint8_t, 8>, 256> kLastFirst = [] {
     std::array<std::array<std::uint8_t, 8>, 256> t{};
