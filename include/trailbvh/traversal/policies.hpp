@@ -312,10 +312,9 @@ class TrailPolicy {
       Entry& e = push_slot(obs);
       std::copy_n(keys, Arity, e.key);
       if constexpr (RecordPath) std::copy_n(kSlots.data(), Arity, e.slot);
-      for (unsigned p = rest; p != 0; p &= p - 1) {
-        const int i = std::countr_zero(p);
-        e.id[i] = child(i);
-      }
+      // Every slot's reference, pending or not (the mask says which are): a fixed-length copy
+      // rather than a branch per pending child.
+      for (int i = 0; i < Arity; ++i) e.id[i] = child(i);
       e.pending = static_cast<Pending>(rest);
       e.level_bit = static_cast<std::uint8_t>(std::countr_zero(cl));
     } else {
