@@ -75,11 +75,12 @@ struct RayData {
 
   /// Precomputes from ray r.
   TRAILBVH_HOT explicit RayData(const Ray& r) : origin(r.origin), direction(r.direction), tmin(r.tmin), tmax(r.tmax) {
-    // A zero component of either sign gives +inf. With -inf (from -0) the slab test's NaN rule
-    // (0 * inf where the origin lies on a slab plane: the interval is left as it is) no longer
-    // holds on both planes: a ray in the plane that two boxes share missed both, and with them
-    // the hit on the edge between their triangles (RayCast.ZeroDirectionComponentsOfEither...).
-    for (int i = 0; i < 3; ++i) inv_direction[i] = 1.0f / (direction[i] != 0.0f ? direction[i] : 0.0f);
+    // A zero component of either sign gives +inf: adding +0 turns -0 into +0 and leaves every
+    // other value as it is, without a branch. With -inf (from -0) the slab test's NaN rule (0 *
+    // inf where the origin lies on a slab plane: the interval is left as it is) failed on both
+    // planes: a ray in the plane that two boxes share missed both, and with them the hit on the
+    // edge between their triangles (RayCast.ZeroDirectionComponentsOfEitherSignMeetBoxesOnTheirPlane).
+    for (int i = 0; i < 3; ++i) inv_direction[i] = 1.0f / (direction[i] + 0.0f);
     // Arithmetic, not branches: the ternaries this was written with compiled to branches, which
     // mispredicted 0.8 times an incoherent ray (callgrind, Conference's secondary rays), a sixth
     // of an any-hit ray's mispredictions.
