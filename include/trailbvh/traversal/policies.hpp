@@ -164,7 +164,8 @@ class FullStackPolicy {
     }
     return t;
   }();
-  // Arity 8: room for descend_octant()'s eight stored entries above the last pushed one.
+  // Arity 8: room for push8()'s eight stored entries (descend_octant(), descend_slots8()) above
+  // the last pushed one.
   std::array<Entry, kCapacity + (Arity == 8 ? 8 : 0)> stack_;
   std::uint32_t size_ = 0;
 };
