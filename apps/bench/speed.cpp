@@ -107,9 +107,12 @@ struct Config {
     return b;
   }
 };
-const Config kConfigs[] = {{2, Traversal::stack}, {2, Traversal::short3}, {2, Traversal::trail},
-                           {4, Traversal::stack}, {4, Traversal::short3}, {4, Traversal::trail},
-                           {8, Traversal::stack}, {8, Traversal::short3}, {8, Traversal::trail}};
+// Every arity under the full stack, the 3-entry short stack and both stackless trails: `trail`
+// (Laine's, re-testing the path on a restart) and `trail2` (the recorded path, which does not).
+const Config kConfigs[] = {{2, Traversal::stack},  {2, Traversal::short3}, {2, Traversal::trail},
+                           {2, Traversal::trail2}, {4, Traversal::stack},  {4, Traversal::short3},
+                           {4, Traversal::trail},  {4, Traversal::trail2}, {8, Traversal::stack},
+                           {8, Traversal::short3}, {8, Traversal::trail},  {8, Traversal::trail2}};
 // The mesh tables add the full stack on trees with spatial splits, at a budget of half as many
 // references again as triangles (docs/RESULTS.md, "Spatial splits"). Their answers are checked
 // against the first configuration's.
