@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <deque>
 #include <iostream>
 
 #include "peers.hpp"
@@ -127,6 +128,36 @@ std::vector<Config> mesh_configs() {
   return v;
 }
 
+// The mesh tables' trees: one per (arity, spatial splits), built on first use and shared by every
+// configuration that traverses it (stack, short3, trail and trail2 at one arity traverse one
+// tree), so that a scene's set-up builds and holds each tree once. Each row shows its tree's build
+// time.
+class MeshTrees {
+ public:
+  MeshTrees(const TriangleMesh& mesh, std::string scene) : mesh_(mesh), scene_(std::move(scene)) {}
+  struct Tree {
+    int arity;
+    float spatial_splits;
+    std::unique_ptr<MeshBvh> bvh;
+    double build_seconds;
+  };
+  // The tree configuration c traverses.
+  const Tree& of(const Config& c) {
+    for (const Tree& t : trees_)
+      if (t.arity == c.arity && t.spatial_splits == c.spatial_splits) return t;
+    progress(fmt::format("speed: {}, building the arity {} tree{}", scene_, c.arity,
+                         c.spatial_splits > 0 ? fmt::format(" with spatial splits {}", c.spatial_splits) : ""));
+    std::unique_ptr<MeshBvh> bvh;
+    const double build = median_seconds(1, [&] { bvh = std::make_unique<MeshBvh>(mesh_, c.build({})); });
+    return trees_.emplace_back(Tree{c.arity, c.spatial_splits, std::move(bvh), build});
+  }
+
+ private:
+  const TriangleMesh& mesh_;
+  std::string scene_;
+  std::deque<Tree> trees_;  // a deque: the references of() returned stay valid
+};
+
 struct Speeds {
   std::string name;
   double one = 0, all = 0, build = -1;
@@ -178,15 +209,13 @@ Table ray_speed(const Options& o, const std::vector<MeshScene>& scenes, bool& mi
     // Every configuration and peer is built first and then timed round by round (throughputs()),
     // as the point table is, so that a slow spell of the machine falls on all of them.
     std::vector<Speeds> hit_ours, any_ours, hit_peers, any_peers;
-    std::vector<std::unique_ptr<MeshBvh>> bvhs;
+    MeshTrees trees(s.mesh, s.name);
     std::vector<std::function<void(std::size_t)>> hit_runs, any_runs;
     std::vector<Hit> reference;
     std::vector<Ray> secondary;
     for (const Config& c : mesh_configs()) {
-      const BuildOptions b = c.build({});
-      progress(fmt::format("speed: {} rays, building {}", s.name, c.name()));
-      std::unique_ptr<MeshBvh> bvh;
-      const double build = median_seconds(1, [&] { bvh = std::make_unique<MeshBvh>(s.mesh, b); });
+      const MeshTrees::Tree& tree = trees.of(c);
+      const MeshBvh* bvh = tree.bvh.get();
       if (reference.empty()) {
         reference = bvh->intersect_batch(rays, {.traversal = Traversal::stack, .threads = o.threads});
         secondary = secondary_rays(s, rays, reference);
@@ -200,12 +229,11 @@ Table ray_speed(const Options& o, const std::vector<MeshScene>& scenes, bool& mi
             }))
           mismatch = true;
       }
-      hit_ours.push_back(Speeds{c.name(), 0, 0, build});
+      hit_ours.push_back(Speeds{c.name(), 0, 0, tree.build_seconds});
       any_ours.push_back(Speeds{c.name(), 0, 0, -1});
       const RayOptions ro{.traversal = c.traversal};
-      hit_runs.emplace_back([&rays, b = bvh.get(), ro](std::size_t i) { (void)b->intersect(rays[i], ro); });
-      any_runs.emplace_back([&secondary, b = bvh.get(), ro](std::size_t i) { (void)b->occluded(secondary[i], ro); });
-      bvhs.push_back(std::move(bvh));
+      hit_runs.emplace_back([&rays, bvh, ro](std::size_t i) { (void)bvh->intersect(rays[i], ro); });
+      any_runs.emplace_back([&secondary, bvh, ro](std::size_t i) { (void)bvh->occluded(secondary[i], ro); });
     }
     for (auto& p : peers) {
       progress(fmt::format("speed: {} rays, building and checking {}", s.name, p->name));
@@ -262,13 +290,11 @@ Table closest_speed(const Options& o, const std::vector<MeshScene>& scenes, bool
     // Built first, then timed round by round per query set (throughputs()), as the ray table.
     std::vector<Speeds> ours[2], theirs[2];
     std::vector<std::function<void(std::size_t)>> runs[2];
-    std::vector<std::unique_ptr<MeshBvh>> bvhs;
+    MeshTrees trees(s.mesh, s.name);
     std::vector<double> reference[2];
     for (const Config& c : mesh_configs()) {
-      const BuildOptions b = c.build({});
-      progress(fmt::format("speed: {} closest point, building {}", s.name, c.name()));
-      std::unique_ptr<MeshBvh> bvh;
-      const double build = median_seconds(1, [&] { bvh = std::make_unique<MeshBvh>(s.mesh, b); });
+      const MeshTrees::Tree& tree = trees.of(c);
+      const MeshBvh* bvh = tree.bvh.get();
       ClosestPointOptions co;
       co.traversal = c.traversal;
       for (int k = 0; k < 2; ++k) {
@@ -284,10 +310,9 @@ Table closest_speed(const Options& o, const std::vector<MeshScene>& scenes, bool
                                        });
           if (!ok) mismatch = true;
         }
-        ours[k].push_back(Speeds{c.name(), 0, 0, build});
-        runs[k].emplace_back([&qs, b = bvh.get(), co](std::size_t i) { (void)b->closest_point(qs[i], co); });
+        ours[k].push_back(Speeds{c.name(), 0, 0, tree.build_seconds});
+        runs[k].emplace_back([&qs, bvh, co](std::size_t i) { (void)bvh->closest_point(qs[i], co); });
       }
-      bvhs.push_back(std::move(bvh));
     }
     for (auto& p : peers) {
       if (p->slow_build && s.mesh.size() > o.slow_build_triangles) {
