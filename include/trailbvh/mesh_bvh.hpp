@@ -113,9 +113,11 @@ class MeshBvh : public IndexTrees {
     return ClosestPointVisitor(q, max_distance * max_distance, blocks_.data(), bvh().prim_index.data());
   }
 
-  template <class Tree, class Policy, class Observer>
-  Hit intersect_on(const Tree& tree, const Ray& ray, Policy& policy, Observer& obs, bool incoherent = false) const {
-    auto v = hit_visitor(ray, incoherent);
+  // Incoherent (RayOptions::incoherent) a constant, so that each traversal is compiled for one
+  // value and never reads it at a node.
+  template <bool Incoherent = false, class Tree, class Policy, class Observer>
+  Hit intersect_on(const Tree& tree, const Ray& ray, Policy& policy, Observer& obs) const {
+    auto v = hit_visitor(ray, Incoherent);
     traverse(tree, v, policy, obs);
     return v.hit();
   }

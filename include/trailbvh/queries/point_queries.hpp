@@ -235,8 +235,8 @@ class ClosestPointVisitor : public PointKeys {
   static constexpr bool kSortByNetwork = true;
   /// A query for `q` within max_distance_squared over the triangles in `blocks` (leaf position i:
   /// block_triangle(blocks, i)), whose primitive indices are `prims` (one per leaf position).
-  ClosestPointVisitor(const Vec3& q, double max_distance_squared, const TriangleBlock* blocks,
-                      const std::uint32_t* prims)
+  TRAILBVH_HOT ClosestPointVisitor(const Vec3& q, double max_distance_squared, const TriangleBlock* blocks,
+                                   const std::uint32_t* prims)
       : PointKeys(q), qd_(q.cast<double>()), blocks_(blocks), prims_(prims) {
     best_.distance_squared = max_distance_squared;
     bound_ = widen_bound(max_distance_squared);

@@ -42,7 +42,7 @@ class RayKeys {
  public:
   /// Keys for `ray`.
   template <RayInput R>
-  explicit RayKeys(const R& ray) : ray_(ray) {}
+  TRAILBVH_HOT explicit RayKeys(const R& ray) : ray_(ray) {}
   /// The ray's entry distance into the box [lo, hi] (ray_box_entry()); NaN when it misses.
   [[nodiscard]] TRAILBVH_HOT float key(const Vec3& lo, const Vec3& hi) const { return ray_box_entry(ray_, lo, hi); }
   /// The entry distances into the N structure-of-arrays boxes of a wide node, written to `out`.
@@ -73,7 +73,8 @@ class ClosestHitVisitor : public RayKeys {
   /// i)), whose primitive indices are `prims` (one per leaf position). `octant_order`: take
   /// 8-wide nodes' children in octant order where the policy can (octant_order()).
   template <RayInput R>
-  ClosestHitVisitor(const R& ray, const TriangleBlock* blocks, const std::uint32_t* prims, bool octant_order = false)
+  TRAILBVH_HOT ClosestHitVisitor(const R& ray, const TriangleBlock* blocks, const std::uint32_t* prims,
+                                 bool octant_order = false)
       : RayKeys(ray), blocks_(blocks), prims_(prims), bound_(widen_bound(ray.tmax)), octant_order_(octant_order) {
     hit_.t = ray.tmax;
     if (octant_order)  // only the octant descent reads it: no set-up for sorted queries
@@ -132,7 +133,7 @@ class AnyHitVisitor : public RayKeys {
   static constexpr bool kUnordered = true;
   /// A query for `ray` over the triangles in `blocks` (leaf position i: block_triangle(blocks, i)).
   template <RayInput R>
-  AnyHitVisitor(const R& ray, const TriangleBlock* blocks)
+  TRAILBVH_HOT AnyHitVisitor(const R& ray, const TriangleBlock* blocks)
       : RayKeys(ray), blocks_(blocks), bound_(widen_bound(ray.tmax)) {}
 
   /// The culling bound: widen_bound() of the ray's tmax; it never changes.
