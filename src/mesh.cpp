@@ -57,14 +57,14 @@ void MeshBvh::check_closest_point(const Vec3& q, const ClosestPointOptions& o) {
 // RayOptions::incoherent goes into the visitor as a constant: only the traversal that can take
 // children in octant order (8-wide, full stack) is compiled twice, with it on and off, and every
 // other traversal once, with it off. Read from the visitor at each node instead, the flag kept
-// both descents in the loop: the 8-wide camera rays took 1.02-1.09x their time now
+// both descents in the loop, and 8-wide camera rays took 1.02-1.09x the time they take now
 // (docs/RESULTS.md, "The single-ray call").
 Hit MeshBvh::intersect(const Ray& ray, const RayOptions& o) const {
   return detail::dispatch(trees_, o.traversal, o.stats, [&](const auto& tree, auto& p, auto& obs) {
     using Tree = std::remove_cvref_t<decltype(tree)>;
     using Policy = std::remove_cvref_t<decltype(p)>;
     using Observer = std::remove_cvref_t<decltype(obs)>;
-    if constexpr (detail::kOctantDescends<Tree, ClosestHitVisitor, Policy, Observer>)
+    if constexpr (detail::kOctantDescent<Tree, ClosestHitVisitor, Policy, Observer>)
       if (o.incoherent) return intersect_on<true>(tree, ray, p, obs);
     return intersect_on<false>(tree, ray, p, obs);
   });

@@ -825,8 +825,8 @@ TEST(Wide, OctantDescentEntersTheNearestAndPushesTheRestInOctantOrder) {
   static_assert(!detail::kOctantDescent<WideBvh<8>, ClosestHitVisitor, TrailPolicy<8, 3>, NoStats>);
   static_assert(!detail::kOctantDescent<WideBvh<8>, AnyHitVisitor, FullStackPolicy<8>, NoStats>);
   // MeshBvh::intersect() compiles the octant descent where this holds, counted or not.
-  static_assert(detail::kOctantDescends<WideBvh<8>, ClosestHitVisitor, FullStackPolicy<8>, Stats>);
-  static_assert(!detail::kOctantDescends<WideBvh<4>, ClosestHitVisitor, FullStackPolicy<4>, NoStats>);
+  static_assert(detail::kOctantDescent<WideBvh<8>, ClosestHitVisitor, FullStackPolicy<8>, Stats>);
+  static_assert(!detail::kOctantDescent<WideBvh<4>, ClosestHitVisitor, FullStackPolicy<4>, NoStats>);
 }
 
 TEST(Wide, SlotDescentPushesWhatTheMaskDescentPushes) {

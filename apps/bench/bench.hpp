@@ -82,15 +82,16 @@ bool hits_agree(const std::string& scene, const std::string& peer, const std::ve
 double median_seconds(int repeats, const std::function<void()>& f);
 
 /// One index of type Index (PointBvh or MeshBvh) for each arity 2, 4 and 8 over the same input,
-/// built with the index's default options, and each build's wall time.
+/// built with `base` (the index's default options unless given) at each arity, and each build's
+/// wall time.
 template <class Index>
 struct IndexByArity {
   std::unique_ptr<Index> trees[3];
   double build_seconds[3] = {0, 0, 0};
   template <class Input>
-  explicit IndexByArity(const Input& input) {
+  explicit IndexByArity(const Input& input, const BuildOptions& base = Index::default_build_options()) {
     for (int a = 0; a < 3; ++a) {
-      BuildOptions b = Index::default_build_options();
+      BuildOptions b = base;
       b.arity = 2 << a;
       build_seconds[a] = median_seconds(1, [&] { trees[a] = std::make_unique<Index>(input, b); });
     }
@@ -99,6 +100,8 @@ struct IndexByArity {
   static int slot(int arity) { return arity == 2 ? 0 : arity == 4 ? 1 : 2; }
   /// The index of this arity.
   const Index& operator()(int arity) const { return *trees[slot(arity)]; }
+  /// The build time of the index of this arity (seconds).
+  [[nodiscard]] double seconds(int arity) const { return build_seconds[slot(arity)]; }
 };
 
 /// Throughput of `per_item` over n items on `threads` threads (parallel_for): items per second,

@@ -5,7 +5,6 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
-#include <deque>
 #include <iostream>
 
 #include "peers.hpp"
@@ -101,12 +100,6 @@ struct Config {
     return fmt::format("trailbvh arity {} {}{}", arity, to_string(traversal),
                        spatial_splits > 0 ? fmt::format(" spatial {}", spatial_splits) : "");
   }
-  // The build options of this configuration: b with its arity and spatial splits.
-  [[nodiscard]] BuildOptions build(BuildOptions b) const {
-    b.arity = arity;
-    b.spatial_splits = spatial_splits;
-    return b;
-  }
 };
 // Every arity under the full stack, the 3-entry short stack and both stackless trails: `trail`
 // (Laine's, re-testing the path on a restart) and `trail2` (the recorded path, which does not).
@@ -128,34 +121,21 @@ std::vector<Config> mesh_configs() {
   return v;
 }
 
-// The mesh tables' trees: one per (arity, spatial splits), built on first use and shared by every
-// configuration that traverses it (stack, short3, trail and trail2 at one arity traverse one
-// tree), so that a scene's set-up builds and holds each tree once. Each row shows its tree's build
-// time.
-class MeshTrees {
- public:
-  MeshTrees(const TriangleMesh& mesh, std::string scene) : mesh_(mesh), scene_(std::move(scene)) {}
-  struct Tree {
-    int arity;
-    float spatial_splits;
-    std::unique_ptr<MeshBvh> bvh;
-    double build_seconds;
-  };
-  // The tree configuration c traverses.
-  const Tree& of(const Config& c) {
-    for (const Tree& t : trees_)
-      if (t.arity == c.arity && t.spatial_splits == c.spatial_splits) return t;
-    progress(fmt::format("speed: {}, building the arity {} tree{}", scene_, c.arity,
-                         c.spatial_splits > 0 ? fmt::format(" with spatial splits {}", c.spatial_splits) : ""));
-    std::unique_ptr<MeshBvh> bvh;
-    const double build = median_seconds(1, [&] { bvh = std::make_unique<MeshBvh>(mesh_, c.build({})); });
-    return trees_.emplace_back(Tree{c.arity, c.spatial_splits, std::move(bvh), build});
-  }
+// The mesh tables' trees: at each arity the plain tree and the one with spatial splits, built once
+// per scene and shared by every configuration that traverses them (stack, short3, trail and trail2
+// at one arity traverse one tree). Each row shows its tree's build time.
+struct MeshTrees {
+  IndexByArity<MeshBvh> plain, split;
+  explicit MeshTrees(const TriangleMesh& mesh) : plain(mesh), split(mesh, with_spatial_splits()) {}
+  // The trees configuration c is one of (kSpatialConfigs: split).
+  [[nodiscard]] const IndexByArity<MeshBvh>& of(const Config& c) const { return c.spatial_splits > 0 ? split : plain; }
 
  private:
-  const TriangleMesh& mesh_;
-  std::string scene_;
-  std::deque<Tree> trees_;  // a deque: the references of() returned stay valid
+  static BuildOptions with_spatial_splits() {
+    BuildOptions b = MeshBvh::default_build_options();
+    b.spatial_splits = kBenchSpatialSplits;
+    return b;
+  }
 };
 
 struct Speeds {
@@ -209,13 +189,14 @@ Table ray_speed(const Options& o, const std::vector<MeshScene>& scenes, bool& mi
     // Every configuration and peer is built first and then timed round by round (throughputs()),
     // as the point table is, so that a slow spell of the machine falls on all of them.
     std::vector<Speeds> hit_ours, any_ours, hit_peers, any_peers;
-    MeshTrees trees(s.mesh, s.name);
+    progress(fmt::format("speed: {} rays, building trailbvh's trees", s.name));
+    const MeshTrees trees(s.mesh);
     std::vector<std::function<void(std::size_t)>> hit_runs, any_runs;
     std::vector<Hit> reference;
     std::vector<Ray> secondary;
     for (const Config& c : mesh_configs()) {
-      const MeshTrees::Tree& tree = trees.of(c);
-      const MeshBvh* bvh = tree.bvh.get();
+      const IndexByArity<MeshBvh>& tree_of = trees.of(c);
+      const MeshBvh* bvh = &tree_of(c.arity);
       if (reference.empty()) {
         reference = bvh->intersect_batch(rays, {.traversal = Traversal::stack, .threads = o.threads});
         secondary = secondary_rays(s, rays, reference);
@@ -229,7 +210,7 @@ Table ray_speed(const Options& o, const std::vector<MeshScene>& scenes, bool& mi
             }))
           mismatch = true;
       }
-      hit_ours.push_back(Speeds{c.name(), 0, 0, tree.build_seconds});
+      hit_ours.push_back(Speeds{c.name(), 0, 0, tree_of.seconds(c.arity)});
       any_ours.push_back(Speeds{c.name(), 0, 0, -1});
       const RayOptions ro{.traversal = c.traversal};
       hit_runs.emplace_back([&rays, bvh, ro](std::size_t i) { (void)bvh->intersect(rays[i], ro); });
@@ -290,11 +271,12 @@ Table closest_speed(const Options& o, const std::vector<MeshScene>& scenes, bool
     // Built first, then timed round by round per query set (throughputs()), as the ray table.
     std::vector<Speeds> ours[2], theirs[2];
     std::vector<std::function<void(std::size_t)>> runs[2];
-    MeshTrees trees(s.mesh, s.name);
+    progress(fmt::format("speed: {} closest point, building trailbvh's trees", s.name));
+    const MeshTrees trees(s.mesh);
     std::vector<double> reference[2];
     for (const Config& c : mesh_configs()) {
-      const MeshTrees::Tree& tree = trees.of(c);
-      const MeshBvh* bvh = tree.bvh.get();
+      const IndexByArity<MeshBvh>& tree_of = trees.of(c);
+      const MeshBvh* bvh = &tree_of(c.arity);
       ClosestPointOptions co;
       co.traversal = c.traversal;
       for (int k = 0; k < 2; ++k) {
@@ -310,7 +292,7 @@ Table closest_speed(const Options& o, const std::vector<MeshScene>& scenes, bool
                                        });
           if (!ok) mismatch = true;
         }
-        ours[k].push_back(Speeds{c.name(), 0, 0, tree.build_seconds});
+        ours[k].push_back(Speeds{c.name(), 0, 0, tree_of.seconds(c.arity)});
         runs[k].emplace_back([&qs, bvh, co](std::size_t i) { (void)bvh->closest_point(qs[i], co); });
       }
     }
@@ -385,7 +367,7 @@ Table point_speed(const Options& o, const std::vector<PointSet>& sets, bool& mis
       std::vector<std::function<void(std::size_t)>> runs;
       for (const Config& c : kConfigs) {
         const PointBvh& bvh = tree_of(c.arity);
-        ours.push_back(Speeds{c.name(), 0, 0, tree_of.build_seconds[tree_of.slot(c.arity)]});
+        ours.push_back(Speeds{c.name(), 0, 0, tree_of.seconds(c.arity)});
         KnnOptions ko;
         ko.traversal = c.traversal;
         RadiusOptions ro;

@@ -196,20 +196,14 @@ TRAILBVH_HOT inline Children<NodeId, 8> network_sorted_children(const float* key
 }
 
 }  // namespace detail
-#endif
-
-namespace detail {
-/// Whether traverse_step() can take an 8-wide node's children in octant order for this tree,
-/// visitor, policy and observer (kOctantDescent; false without AVX2), so that a caller knows
-/// whether the visitor's octant_order() is read at all.
-template <class Tree, class V, class Policy, class O>
-inline constexpr bool kOctantDescends =
-#if defined(TRAILBVH_USE_AVX2)
-    kOctantDescent<Tree, V, Policy, O>;
 #else
-    false;
-#endif
+namespace detail {
+// Without AVX2 no traversal takes children in octant order (callers, such as
+// MeshBvh::intersect(), ask whether the visitor's octant_order() is read at all).
+template <class Tree, class V, class Policy, class O>
+inline constexpr bool kOctantDescent = false;
 }  // namespace detail
+#endif
 
 /// Starts a query: false when the tree is empty or is a single leaf whose box is culled (nothing
 /// to visit), else begins `policy` and sets `id` to the root, the first node to enter.
