@@ -117,6 +117,44 @@ void check_short_stacks(const NamedScene& sc, const MeshBvh& bvh, const std::vec
 
 }  // namespace
 
+TEST(RayCast, RaySetUpFollowsTheWatertightTestsDefinition) {
+  // RayData's permutation and shear are computed with bit masks and one permute (geometry/ray.hpp);
+  // here they are checked against Woop, Benthin and Wald's definition written out plainly: kz the
+  // axis of the largest |direction| component (ties to the lower axis), kx and ky the next two
+  // cyclically, swapped when direction[kz] < 0, sx and sy the shears, and 1 / direction with +inf
+  // for a zero of either sign. Every combination of components from {-2, -1, -0, 0, 1, 2, 0.5}
+  // (ties, zeros and every sign), then random directions.
+  auto check = [](const Vec3& d) {
+    const RayData r(Ray(Vec3(1, 2, 3), d));
+    int kz = 0;
+    for (int a = 1; a < 3; ++a)
+      if (std::fabs(d[a]) > std::fabs(d[kz])) kz = a;
+    int kx = (kz + 1) % 3, ky = (kx + 1) % 3;
+    if (d[kz] < 0.0f) std::swap(kx, ky);
+    EXPECT_EQ(r.kz, kz) << d.transpose();
+    EXPECT_EQ(r.kx, kx) << d.transpose();
+    EXPECT_EQ(r.ky, ky) << d.transpose();
+    EXPECT_EQ(std::bit_cast<std::uint32_t>(r.sx), std::bit_cast<std::uint32_t>(d[kx] / d[kz])) << d.transpose();
+    EXPECT_EQ(std::bit_cast<std::uint32_t>(r.sy), std::bit_cast<std::uint32_t>(d[ky] / d[kz])) << d.transpose();
+    for (int a = 0; a < 3; ++a) {
+      const float inv = d[a] == 0.0f ? std::numeric_limits<float>::infinity() : 1.0f / d[a];
+      EXPECT_EQ(std::bit_cast<std::uint32_t>(r.inv_direction[a]), std::bit_cast<std::uint32_t>(inv)) << d.transpose();
+    }
+  };
+  const float values[] = {-2.0f, -1.0f, -0.0f, 0.0f, 1.0f, 2.0f, 0.5f};
+  int checked = 0;
+  for (float x : values)
+    for (float y : values)
+      for (float z : values)
+        if (x != 0.0f || y != 0.0f || z != 0.0f) {
+          check(Vec3(x, y, z));
+          ++checked;
+        }
+  Rng rng(5);
+  for (int i = 0; i < 2000; ++i, ++checked) check(Vec3(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1)));
+  EXPECT_EQ(checked, 7 * 7 * 7 - 8 + 2000);  // all but the eight zero directions
+}
+
 TEST(RayCast, EveryPolicyMatchesFullStackAndBruteForce) {
   for (const auto& sc : scenes()) {
     const MeshBvh bvh(sc.mesh, test_util::with_arity(2));  // the policies below are binary

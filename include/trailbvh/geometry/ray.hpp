@@ -1,12 +1,18 @@
 #pragma once
 // Rays, and what the traversal precomputes from them.
 #include <algorithm>
+#include <bit>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <sstream>
 
 #include "trailbvh/error.hpp"
 #include "trailbvh/geometry/box.hpp"
+
+#if defined(__AVX__) && !defined(TRAILBVH_PORTABLE)
+#include <immintrin.h>
+#endif
 
 namespace trailbvh {
 
@@ -75,26 +81,54 @@ struct RayData {
 
   /// Precomputes from ray r.
   TRAILBVH_HOT explicit RayData(const Ray& r) : origin(r.origin), direction(r.direction), tmin(r.tmin), tmax(r.tmax) {
+    // Every step on scalars in registers. Written with Eigen expressions and index tables
+    // (cwiseAbs(), direction[kx]), the set-up went through the stack: an out-of-line Eigen
+    // constructor, a table stored and indexed, then the direction indexed by its result, each a
+    // store-forwarding round trip ahead of a division. That chain was about half the time of a
+    // ray that misses the root (docs/RESULTS.md, "A ray's set-up").
+    const float dx = r.direction.x(), dy = r.direction.y(), dz = r.direction.z();
     // A zero component of either sign gives +inf: adding +0 turns -0 into +0 and leaves every
     // other value as it is, without a branch. With -inf (from -0) the slab test's NaN rule (0 *
     // inf where the origin lies on a slab plane: the interval is left as it is) failed on both
     // planes: a ray in the plane that two boxes share missed both, and with them the hit on the
     // edge between their triangles (RayCast.ZeroDirectionComponentsOfEitherSignMeetBoxesOnTheirPlane).
-    for (int i = 0; i < 3; ++i) inv_direction[i] = 1.0f / (direction[i] + 0.0f);
+    inv_direction = Vec3(1.0f / (dx + 0.0f), 1.0f / (dy + 0.0f), 1.0f / (dz + 0.0f));
     // Arithmetic, not branches: the ternaries this was written with compiled to branches, which
     // mispredicted 0.8 times an incoherent ray (callgrind, Conference's secondary rays), a sixth
     // of an any-hit ray's mispredictions.
-    const Vec3 a = direction.cwiseAbs();
-    const int y_wins = a.y() > a.x();                   // of x and y, the larger (ties: x)
-    const int z_wins = a.z() > std::max(a.x(), a.y());  // then z (ties: the lower axis)
-    kz = y_wins + z_wins * (2 - y_wins);                // the largest |component|
-    constexpr int kNext[3] = {1, 2, 0};
-    const int x = kNext[kz], y = kNext[x];
-    const int swap = -static_cast<int>(direction[kz] < 0.0f);  // all ones: swap kx and ky, to keep
-    kx = x ^ ((x ^ y) & swap);                                 // the projected triangle's winding
+    const float ax = std::fabs(dx), ay = std::fabs(dy), az = std::fabs(dz);
+    const int y_wins = ay > ax;                // of x and y, the larger (ties: x)
+    const int z_wins = az > std::max(ax, ay);  // then z (ties: the lower axis)
+    kz = y_wins + z_wins * (2 - y_wins);       // the largest |component|
+    // The two axes after kz, cyclically, from two-bit fields of a constant (kNext[kz] and
+    // kNext[kNext[kz]]): written as comparisons with kz, GCC made branches of them.
+    const int x = (0b001001 >> (2 * kz)) & 3, y = (0b010010 >> (2 * kz)) & 3;
+    const int negative =
+        static_cast<int>(dx < 0.0f) | static_cast<int>(dy < 0.0f) << 1 | static_cast<int>(dz < 0.0f) << 2;
+    const int swap = -((negative >> kz) & 1);  // all ones when direction[kz] < 0: swap kx and ky,
+    kx = x ^ ((x ^ y) & swap);                 // to keep the projected triangle's winding
     ky = y ^ ((x ^ y) & swap);
-    sx = direction[kx] / direction[kz];
-    sy = direction[ky] / direction[kz];
+#if defined(__AVX__) && !defined(TRAILBVH_PORTABLE)
+    // (d[kx], d[ky], d[kz], d[kz]) by one permute, then both shears by one division.
+    const __m128 d = _mm_setr_ps(dx, dy, dz, dz);
+    const __m128 p = _mm_permutevar_ps(d, _mm_setr_epi32(kx, ky, kz, kz));
+    const __m128 q = _mm_div_ps(p, _mm_shuffle_ps(p, p, _MM_SHUFFLE(2, 2, 2, 2)));
+    sx = _mm_cvtss_f32(q);
+    sy = _mm_cvtss_f32(_mm_shuffle_ps(q, q, _MM_SHUFFLE(1, 1, 1, 1)));
+#else
+    const float dkz = pick(kz, dx, dy, dz);
+    sx = pick(kx, dx, dy, dz) / dkz;
+    sy = pick(ky, dx, dy, dz) / dkz;
+#endif
+  }
+
+ private:
+  // Component i (0, 1 or 2) of (a, b, c), by masks on the bits: no branch, no memory.
+  TRAILBVH_HOT static float pick(int i, float a, float b, float c) {
+    const auto mask = [i](int k) { return 0u - static_cast<std::uint32_t>(i == k); };
+    return std::bit_cast<float>((std::bit_cast<std::uint32_t>(a) & mask(0)) |
+                                (std::bit_cast<std::uint32_t>(b) & mask(1)) |
+                                (std::bit_cast<std::uint32_t>(c) & mask(2)));
   }
 };
 
