@@ -109,12 +109,16 @@ struct RayData {
     kx = x ^ ((x ^ y) & swap);                 // to keep the projected triangle's winding
     ky = y ^ ((x ^ y) & swap);
 #if defined(__AVX__) && !defined(TRAILBVH_PORTABLE)
-    // (d[kx], d[ky], d[kz], d[kz]) by one permute, then both shears by one division.
+    // The shears for every choice of kz at once, by two divisions that need only the direction,
+    // then lane kz of each: the divisions run while kz is being found, not after it.
     const __m128 d = _mm_setr_ps(dx, dy, dz, dz);
-    const __m128 p = _mm_permutevar_ps(d, _mm_setr_epi32(kx, ky, kz, kz));
-    const __m128 q = _mm_div_ps(p, _mm_shuffle_ps(p, p, _MM_SHUFFLE(2, 2, 2, 2)));
-    sx = _mm_cvtss_f32(q);
-    sy = _mm_cvtss_f32(_mm_shuffle_ps(q, q, _MM_SHUFFLE(1, 1, 1, 1)));
+    const __m128 next = _mm_shuffle_ps(d, d, _MM_SHUFFLE(3, 0, 2, 1));   // lane a: d[kNext[a]]
+    const __m128 after = _mm_shuffle_ps(d, d, _MM_SHUFFLE(3, 1, 0, 2));  // lane a: d[kNext[kNext[a]]]
+    const __m128i at = _mm_set1_epi32(kz);
+    const __m128 s1 = _mm_permutevar_ps(_mm_div_ps(next, d), at), s2 = _mm_permutevar_ps(_mm_div_ps(after, d), at);
+    const __m128 swapped = _mm_castsi128_ps(_mm_set1_epi32(swap));
+    sx = _mm_cvtss_f32(_mm_blendv_ps(s1, s2, swapped));
+    sy = _mm_cvtss_f32(_mm_blendv_ps(s2, s1, swapped));
 #else
     const float dkz = pick(kz, dx, dy, dz);
     sx = pick(kx, dx, dy, dz) / dkz;
