@@ -118,12 +118,12 @@ void check_short_stacks(const NamedScene& sc, const MeshBvh& bvh, const std::vec
 }  // namespace
 
 TEST(RayCast, RaySetUpFollowsTheWatertightTestsDefinition) {
-  // RayData's permutation and shear are computed with bit masks and one permute (geometry/ray.hpp);
-  // here they are checked against Woop, Benthin and Wald's definition written out plainly: kz the
-  // axis of the largest |direction| component (ties to the lower axis), kx and ky the next two
-  // cyclically, swapped when direction[kz] < 0, sx and sy the shears, and 1 / direction with +inf
-  // for a zero of either sign. Every combination of components from {-2, -1, -0, 0, 1, 2, 0.5}
-  // (ties, zeros and every sign), then random directions.
+  // RayData's permutation and shears are computed with bit masks, and with AVX by lane permutes
+  // (geometry/ray.hpp); here they are checked against Woop, Benthin and Wald's definition written
+  // out plainly: kz the axis of the largest |direction| component (ties to the lower axis), kx and
+  // ky the next two cyclically, swapped when direction[kz] < 0, sx and sy the shears, and
+  // 1 / direction with +inf for a zero of either sign. Every combination of components from
+  // {-2, -1, -0, 0, 1, 2, 0.5} (ties, zeros and every sign), then random directions.
   auto check = [](const Vec3& d) {
     const RayData r(Ray(Vec3(1, 2, 3), d));
     int kz = 0;
