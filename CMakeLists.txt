@@ -20,7 +20,7 @@ option(TRAILBVH_NATIVE "Compile for the build machine's CPU (-march=native)" OFF
 set(TRAILBVH_SANITIZE "" CACHE STRING "Sanitizers for the build, e.g. address,undefined")
 option(TRAILBVH_PYTHON "The Python extension module (python/, built by pip install . through scikit-build-core)" OFF)
 option(TRAILBVH_FUZZ "libFuzzer targets for the file readers (clang; builds the readers and nothing else)" OFF)
-# The wide-node test (geometry/wide_box.hpp): AUTO uses what the compiler targets (SSE on every
+# The SIMD code (geometry/simd.hpp decides it): AUTO uses what the compiler targets (SSE on every
 # x86-64, AVX too with TRAILBVH_NATIVE on a CPU that has it); AVX2 adds -mavx2; PORTABLE forces
 # the plain loops.
 set(TRAILBVH_SIMD AUTO CACHE STRING "Wide-node test: AUTO, AVX2, SSE or PORTABLE")

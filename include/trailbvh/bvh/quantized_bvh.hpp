@@ -73,7 +73,7 @@ inline __m128 bytes4(const std::uint8_t* p) {
 /// The SSE version does the scalar operations lane by lane (an exact product, one rounded sum).
 template <int N>
 inline void decode_boxes(const QuantizedWideNode<N>& n, float (&lo)[3][N], float (&hi)[3][N]) {
-#if defined(TRAILBVH_USE_AVX) && defined(__AVX2__)
+#if defined(TRAILBVH_USE_AVX2)
   if constexpr (N == 8) {
     for (int a = 0; a < 3; ++a) {
       const __m256 o = _mm256_set1_ps(n.origin[a]), step = _mm256_set1_ps(quant_step(n.exponent[a]));

@@ -9,10 +9,7 @@
 
 #include "trailbvh/error.hpp"
 #include "trailbvh/geometry/box.hpp"
-
-#if defined(__AVX__) && !defined(TRAILBVH_PORTABLE)
-#include <immintrin.h>
-#endif
+#include "trailbvh/geometry/simd.hpp"
 
 namespace trailbvh {
 
@@ -108,7 +105,7 @@ struct RayData {
     const int swap = -((negative >> kz) & 1);  // all ones when direction[kz] < 0: swap kx and ky,
     kx = x ^ ((x ^ y) & swap);                 // to keep the projected triangle's winding
     ky = y ^ ((x ^ y) & swap);
-#if defined(__AVX__) && !defined(TRAILBVH_PORTABLE)
+#if defined(TRAILBVH_USE_AVX)
     // The shears for every choice of kz at once, by two divisions that need only the direction,
     // then lane kz of each: the divisions run while kz is being found, not after it.
     const __m128 d = _mm_setr_ps(dx, dy, dz, dz);

@@ -5,24 +5,13 @@
 // The SSE (4 lanes) and AVX (8 lanes) versions perform exactly the scalar operations of
 // ray_box_entry and point_box_distance_squared, in the same order, with the same selections
 // (compare-and-select, never fused multiply-add), so every lane equals the scalar result bit for
-// bit (tests/test_wide.cpp checks it). Which version is built is decided at compile time:
-// TRAILBVH_PORTABLE forces the portable loops; otherwise SSE is used where the compiler targets
-// it (every x86-64), AVX for 8 lanes where it targets AVX (CMake: TRAILBVH_SIMD).
+// bit (tests/test_wide.cpp checks it). Which version is built is decided at compile time
+// (geometry/simd.hpp): 4 lanes with SSE, 8 with AVX, the portable loops otherwise.
 #include <limits>
 
 #include "trailbvh/geometry/distance.hpp"
 #include "trailbvh/geometry/ray.hpp"
-
-#if !defined(TRAILBVH_PORTABLE) && (defined(__SSE2__) || defined(_M_X64))
-#include <immintrin.h>
-#define TRAILBVH_USE_SSE 1
-#if defined(__AVX__)
-#define TRAILBVH_USE_AVX 1
-#endif
-#if defined(__AVX2__)
-#define TRAILBVH_USE_AVX2 1  // integer lanes: the children's sorting network (traversal/engine.hpp)
-#endif
-#endif
+#include "trailbvh/geometry/simd.hpp"
 
 namespace trailbvh {
 

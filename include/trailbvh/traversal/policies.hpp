@@ -8,11 +8,8 @@
 #include <cstdint>
 #include <limits>
 
-#if defined(__AVX2__) && !defined(TRAILBVH_PORTABLE)
-#include <immintrin.h>
-#endif
-
 #include "trailbvh/bvh/depth.hpp"
+#include "trailbvh/geometry/simd.hpp"
 #include "trailbvh/traversal/concepts.hpp"
 #include "trailbvh/traversal/trail.hpp"
 
@@ -61,7 +58,7 @@ class FullStackPolicy {
     return child(first);
   }
 
-#if defined(__AVX2__) && !defined(TRAILBVH_PORTABLE)
+#if defined(TRAILBVH_USE_AVX2)
   /// descend() for a closest-hit ray at an 8-wide node (detail::kOctantDescent in
   /// traversal/engine.hpp), without sorting:
   /// `entry` holds the entry distances, `live` the survivors (lane masks), `order` and `child` the
@@ -101,7 +98,7 @@ class FullStackPolicy {
   }
 #endif
 
-#if defined(__AVX2__) && !defined(TRAILBVH_PORTABLE)
+#if defined(TRAILBVH_USE_AVX2)
   /// descend_mask() at an 8-wide node whose survivors' keys are in `keys` (lane i: slot i) and
   /// whose references are `child` (eight): the same entries in the same order (the first survivor
   /// entered, the others pushed last slot first), in one pair of stores and without a branch per
@@ -140,7 +137,7 @@ class FullStackPolicy {
     NodeId node;
     float key;
   };
-#if defined(__AVX2__) && !defined(TRAILBVH_PORTABLE)
+#if defined(TRAILBVH_USE_AVX2)
   // Pushes the first `count` lanes of (ids, keys), lane 0 deepest, with two stores of all eight
   // (stack_ has room for eight above its capacity at arity 8).
   template <class O>
