@@ -10,6 +10,7 @@
 #include <functional>
 #include <limits>
 #include <map>
+#include <unordered_set>
 
 #include "trailbvh/bvh/quantized_bvh.hpp"
 #include "trailbvh/bvh/wide_bvh.hpp"
@@ -541,9 +542,10 @@ TEST(Wide, RuntimeArityAndTraversalSelection) {
 
 TEST(Wide, RecordedPathSavesBoxTestsWithTheSameResults) {
   // trail2 (the stackless trail with the recorded path) against the 1-bit trail, at every arity:
-  // the same answers and leaves, fewer box tests, and (docs/TRAILS.md, "The recorded path") at
-  // least as many restarts: on the restart path it no longer sees that a sibling was culled
-  // since, which the 1-bit trail records at once.
+  // the same answers and leaves, fewer box tests, and for a binary tree (docs/TRAILS.md, "The
+  // recorded path") at least as many restarts: on the restart path it no longer sees that a
+  // sibling was culled since, which the 1-bit trail records at once. (Wide trees keep a least key
+  // per level instead, and restart only to enter something: the test after this one.)
   const auto pts = scene::points(scene::PointDistribution::clustered, 50000, 11);
   const auto qs = scene::points(scene::PointDistribution::uniform, 300, 12);
   const TriangleMesh m = scene::demo_scene();
@@ -563,7 +565,9 @@ TEST(Wide, RecordedPathSavesBoxTestsWithTheSameResults) {
     }
     EXPECT_LT(two.box_tests, one.box_tests) << arity;
     EXPECT_EQ(two.leaves_visited, one.leaves_visited) << arity;
-    EXPECT_GE(two.restarts, one.restarts) << arity;
+    if (arity == 2) {
+      EXPECT_GE(two.restarts, one.restarts);
+    }
     const MeshBvh mb(m, test_util::with_arity(arity));
     TraversalStats r1, r2;
     for (const Ray& r : rays)
@@ -574,6 +578,91 @@ TEST(Wide, RecordedPathSavesBoxTestsWithTheSameResults) {
     std::printf("arity %d: box tests, recorded path / 1-bit trail: kNN %.3f, rays %.3f\n", arity,
                 double(two.box_tests) / double(one.box_tests), double(r2.box_tests) / double(r1.box_tests));
   }
+}
+
+// Counts the restarts after which nothing new was entered before the next restart or the end.
+struct WastedRestarts {
+  std::unordered_set<std::uint32_t> seen;  // nodes entered in this query
+  bool open = false;                       // a restart has entered nothing new yet
+  std::size_t restarts = 0, wasted = 0;
+  void begin() {
+    seen.clear();
+    open = false;
+  }
+  void end() { wasted += open; }
+  void enter(std::uint32_t node, bool) {
+    if (seen.insert(node).second) open = false;
+  }
+  void box_tests(std::uint64_t) {}
+  void prim_tests(std::uint64_t) {}
+  void restart() {
+    ++restarts;
+    wasted += open;
+    open = true;
+  }
+  void push(std::uint64_t) {}
+  void pop() {}
+};
+
+TEST(Wide, RecordedPathRestartsOnlyToEnterSomething) {
+  // At arity 4 and 8 trail2 keeps, per level, the least key of the survivors its node left, so
+  // it ends a node whose children the bound has culled since without a restart, and each restart
+  // enters a node the query has not entered before. With one least key since the query began
+  // (trail2 before it kept keys per level) or since the last restart (the 1-bit trail), restarts
+  // that find everything culled remain. Closest hit, kNN and closest point, with the same answers
+  // as the full stack.
+  const TriangleMesh m = scene::demo_scene();
+  const auto rays = some_rays(m, 31, 2000);
+  const auto pts = scene::points(scene::PointDistribution::clustered, 50000, 32);
+  const auto qs = scene::points(scene::PointDistribution::uniform, 500, 33);
+  auto check = [&]<int A>() {
+    const MeshBvh mb(m, test_util::with_arity(A));
+    auto po = PointBvh::default_build_options();
+    po.arity = A;
+    const PointBvh pb(pts, po);
+    WastedRestarts two, one;
+    NoStats none;
+    for (const Ray& r : rays) {
+      FullStackPolicy<A> full;
+      PathTrail<A> path;
+      StacklessTrail<A> bit;
+      two.begin();
+      one.begin();
+      const Hit h = mb.intersect(r, full, none);
+      ASSERT_EQ(mb.intersect(r, path, two).prim, h.prim) << A;
+      ASSERT_EQ(mb.intersect(r, bit, one).prim, h.prim) << A;
+      two.end();
+      one.end();
+    }
+    for (const Vec3& q : qs) {
+      FullStackPolicy<A> full;
+      PathTrail<A> path;
+      StacklessTrail<A> bit;
+      std::vector<Neighbor> a(20), b(20), c(20);
+      two.begin();
+      one.begin();
+      a.resize(pb.knn(q, 20, a, {}, full, none));
+      b.resize(pb.knn(q, 20, b, {}, path, two));
+      c.resize(pb.knn(q, 20, c, {}, bit, one));
+      ASSERT_EQ(a, b) << A;
+      ASSERT_EQ(a, c) << A;
+      two.end();
+      one.end();
+      FullStackPolicy<A> full2;
+      PathTrail<A> path2;
+      two.begin();
+      const Vec3 far = 3.0f * q;  // beyond the scene too: many leaves, a shrinking bound
+      EXPECT_EQ(mb.closest_point(far, {}, path2, two).prim, mb.closest_point(far, {}, full2, none).prim) << A;
+      two.end();
+    }
+    std::printf("arity %d: restarts trail2 %zu (entering nothing new: %zu), 1-bit trail %zu (%zu)\n", A, two.restarts,
+                two.wasted, one.restarts, one.wasted);
+    EXPECT_GT(two.restarts, 100u) << A;  // restarts are exercised
+    EXPECT_EQ(two.wasted, 0u) << A;
+    EXPECT_GT(one.wasted, 0u) << A;  // what the key per level saves
+  };
+  check.template operator()<4>();
+  check.template operator()<8>();
 }
 
 TEST(Wide, ShortStackEntryHoldsAWholeNodesPendingChildren) {

@@ -193,7 +193,9 @@ class FullStackPolicy {
 /// only ever holds the top of what a full stack would hold, whole levels at a time, so when the
 /// next sibling is not on top, nothing is. Unless every
 /// survivor the stack could not keep (`lost`: the least key of those) is culled by now: then
-/// nothing is left to find and the query ends without the restart.
+/// nothing is left to find and the query ends without the restart. (The wide stackless trail with
+/// the recorded path keeps such a key per level instead, and so restarts only to enter a node it
+/// has not entered: see kLevelLost.)
 ///
 /// RecordPath (the paper's "two bits per level", generalised to short stacks and every arity): a
 /// second register, `path`, laid out like the trail, holds per level the slot of the child the path
@@ -214,7 +216,7 @@ class TrailPolicy {
   /// bottom entry and its size.
   static constexpr std::size_t state_bytes() {
     return (RecordPath ? (StackSize > 1 ? 5 : 4) : 3) * sizeof(Word) + sizeof(float) + StackSize * sizeof(Entry) +
-           (StackSize ? 2 * sizeof(std::uint32_t) : 0);
+           (StackSize ? 2 * sizeof(std::uint32_t) : 0) + (kLevelLost ? Code::kLevels * sizeof(float) : 0);
   }
 
   /// Starts a query at `root`: an empty trail and stack.
@@ -268,6 +270,11 @@ class TrailPolicy {
     // The survivors after `pick` are pending: one entry holds them all (stackless: lost).
     if constexpr (StackSize > 0) {
       push(ch, pick + 1, m, static_cast<std::uint8_t>(std::countr_zero(cl)), obs);
+    } else if constexpr (kLevelLost) {
+      float least = ch.key[pick + 1];
+      for (int i = pick + 2; i < m; ++i) least = std::min(least, ch.key[i]);
+      level_lost_[level_index(cl)] = least;
+      (void)obs;
     } else {
       for (int i = pick + 1; i < m; ++i) lose(ch.key[i]);
       (void)obs;
@@ -315,6 +322,11 @@ class TrailPolicy {
       for (int i = 0; i < Arity; ++i) e.id[i] = child(i);
       e.pending = static_cast<Pending>(rest);
       e.level_bit = static_cast<std::uint8_t>(std::countr_zero(cl));
+    } else if constexpr (kLevelLost) {
+      float least = std::numeric_limits<float>::infinity();
+      for (unsigned p = rest; p != 0; p &= p - 1) least = std::min(least, keys[std::countr_zero(p)]);
+      level_lost_[level_index(cl)] = least;
+      (void)obs;
     } else {
       for (unsigned p = rest; p != 0; p &= p - 1) lose(keys[std::countr_zero(p)]);
       (void)obs;
@@ -330,6 +342,16 @@ class TrailPolicy {
     for (;;) {
       if (!Code::advance(trail_, lvl)) return false;
       pop_ = lvl;
+      if constexpr (kLevelLost) {
+        // The node at the pop level has no child left that the bound does not cull: it is
+        // finished, and a restart would only find that out.
+        if (culled(level_lost_[level_index(lvl)], bound)) {
+          Code::set_last(trail_, lvl);
+          continue;
+        }
+        // Else a restart enters that child (culling removes a suffix of the sorted survivors,
+        // so the first unfinished one survives).
+      }
       if constexpr (StackSize > 0) {
         if (size_ > 0 && top().level_bit == static_cast<std::uint8_t>(std::countr_zero(lvl))) {
           Entry& e = top();
@@ -356,7 +378,9 @@ class TrailPolicy {
       // Every unfinished subtree is now one that was lost: when the bound culls them all, a
       // restart would only find that out. Else restart; without RecordPath the restart's descents
       // push or lose every unfinished sibling again, so the record starts afresh.
-      if (FixShrunkBound && culled(lost_, bound)) return false;
+      // (kLevelLost: the pop level's key above says a restart finds something.)
+      if constexpr (!kLevelLost)
+        if (FixShrunkBound && culled(lost_, bound)) return false;
       if constexpr (!RecordPath) lost_ = std::numeric_limits<float>::infinity();
       if constexpr (RecordPath && StackSize > 1) {
         // The restart refills the short stack: of the levels above the pop level whose node has
@@ -417,6 +441,23 @@ class TrailPolicy {
   // A survivor left for a restart to find: the least key of those is kept.
   void lose(float key) { lost_ = std::min(lost_, key); }
 
+  // The wide stackless trail with the recorded path keeps, per level, the least key of the
+  // survivors its node left after the one entered (level_lost_), where the others keep one least
+  // key since the last restart (lost_). Its restarts steer through the levels above the pop level
+  // without testing their nodes, so they never lose those nodes' pending children again, and one
+  // key would have to hold every key lost since the query began, of subtrees long finished too:
+  // on Sibenik's camera rays at arity 4 that made 6.4 restarts a ray, against the 1-bit trail's
+  // 4.5 (docs/RESULTS.md, "The least left key per level"). With a key per level, finish() knows
+  // without a restart when the pop level's node has nothing left that the bound does not cull,
+  // so every restart enters a node it has not entered before. A node's key is set whenever the
+  // node is tested with survivors left after the one entered: on its first descent, and at the
+  // pop level of a restart, which tests it again. Binary trees keep the paper's 2-bit trail: a
+  // key per level there is half of a full stack (a pending child per level).
+  static constexpr bool kLevelLost = RecordPath && StackSize == 0 && FixShrunkBound && Arity > 2;
+  static constexpr std::size_t level_index(Word level) {
+    return static_cast<std::size_t>(std::countr_zero(level)) / kTrailBits<Arity>;
+  }
+
   // Writes `slot` into the path's field at `level`.
   void record(Word level, int slot) { path_ = (path_ & ~(level * Code::kLast)) | (level * static_cast<Word>(slot)); }
 
@@ -467,7 +508,10 @@ class TrailPolicy {
   [[no_unique_address]] std::conditional_t<(StackSize > 0), std::array<Entry, (StackSize > 0 ? StackSize : 1)>, Empty>
       short_;
   std::uint32_t size_ = 0, bottom_ = 0;
-  float lost_ = 0;   // the least key of the survivors lost since the last restart (+inf: none)
+  float lost_ = 0;  // the least key of the survivors lost since the last restart (+inf: none)
+  // kLevelLost: per level (level_index()), the least key of its node's survivors left after the
+  // one entered. Not initialised: a level's entry is written before finish() reads it.
+  [[no_unique_address]] std::conditional_t<kLevelLost, std::array<float, Code::kLevels>, Empty> level_lost_;
   Word refill_ = 0;  // RecordPath with a short stack: levels at or below it are tested on a restart
 };
 
