@@ -213,7 +213,8 @@ class TrailPolicy {
   static constexpr int kStackSize = StackSize;                         ///< short-stack entries (0: stackless)
   /// Bytes of traversal state a query keeps: the registers (the path and, with a short stack, the
   /// refill level only under RecordPath), the least lost key, the short stack, the index of its
-  /// bottom entry and its size.
+  /// bottom entry and its size, and for the wide stackless trail with the recorded path a least
+  /// key per level (kLevelLost).
   static constexpr std::size_t state_bytes() {
     return (RecordPath ? (StackSize > 1 ? 5 : 4) : 3) * sizeof(Word) + sizeof(float) + StackSize * sizeof(Entry) +
            (StackSize ? 2 * sizeof(std::uint32_t) : 0) + (kLevelLost ? Code::kLevels * sizeof(float) : 0);
