@@ -33,7 +33,7 @@ class FullStackPolicy {
 
   /// Enters the nearest survivor and pushes the others, farthest first; kNone when there are none.
   template <class O>
-  NodeId descend(const Children<NodeId, Arity>& ch, O& obs) {
+  TRAILBVH_HOT NodeId descend(const Children<NodeId, Arity>& ch, O& obs) {
     if (ch.count == 0) return kNone;
     for (int i = ch.count - 1; i > 0; --i) {
       stack_[size_++] = Entry{ch.id[i], ch.key[i]};
@@ -121,7 +121,7 @@ class FullStackPolicy {
   /// Pops pending children until one is not culled by `bound` and sets `node` to it; false when the
   /// stack runs empty (traversal over).
   template <class O>
-  bool finish(NodeId& node, float bound, O& obs) {
+  TRAILBVH_HOT bool finish(NodeId& node, float bound, O& obs) {
     while (size_ > 0) {
       const Entry e = stack_[--size_];
       obs.pop();
@@ -233,7 +233,7 @@ class TrailPolicy {
 
   /// RecordPath only (SteeringPolicy): on the restart path (above the pop level) the recorded
   /// slot; else -1.
-  int steer() requires RecordPath {
+  TRAILBVH_HOT int steer() requires RecordPath {
     const Word cl = Code::child_level(level_);
     if (cl > pop_ && (cl > refill_ || Code::field(trail_, cl) == Code::kLast)) {
       level_ = cl;
@@ -245,7 +245,7 @@ class TrailPolicy {
   /// Picks the survivor the trail says to enter (see above) and pushes those after it onto the short
   /// stack; kNone when the node is finished.
   template <class O>
-  NodeId descend(const Children<NodeId, Arity>& ch, O& obs) {
+  TRAILBVH_HOT NodeId descend(const Children<NodeId, Arity>& ch, O& obs) {
     const Word cl = Code::child_level(level_);
     const int m = ch.count;
     int pick;
@@ -338,7 +338,7 @@ class TrailPolicy {
   /// Advances the trail and sets `node` to the next sibling from the stack, or to the root on a
   /// restart; false when the carry reached the sentinel (traversal over).
   template <class O>
-  bool finish(NodeId& node, float bound, O& obs) {
+  TRAILBVH_HOT bool finish(NodeId& node, float bound, O& obs) {
     Word lvl = level_;
     for (;;) {
       if (!Code::advance(trail_, lvl)) return false;
