@@ -271,13 +271,10 @@ class TrailPolicy {
     // The survivors after `pick` are pending: one entry holds them all (stackless: lost).
     if constexpr (StackSize > 0) {
       push(ch, pick + 1, m, static_cast<std::uint8_t>(std::countr_zero(cl)), obs);
-    } else if constexpr (kLevelLost) {
-      float least = ch.key[pick + 1];
-      for (int i = pick + 2; i < m; ++i) least = std::min(least, ch.key[i]);
-      level_lost_[level_index(cl)] = least;
-      (void)obs;
     } else {
-      for (int i = pick + 1; i < m; ++i) lose(ch.key[i]);
+      float least = std::numeric_limits<float>::infinity();
+      for (int i = pick + 1; i < m; ++i) least = std::min(least, ch.key[i]);
+      leave(cl, least);
       (void)obs;
     }
     return ch.id[pick];
@@ -323,13 +320,10 @@ class TrailPolicy {
       for (int i = 0; i < Arity; ++i) e.id[i] = child(i);
       e.pending = static_cast<Pending>(rest);
       e.level_bit = static_cast<std::uint8_t>(std::countr_zero(cl));
-    } else if constexpr (kLevelLost) {
+    } else {
       float least = std::numeric_limits<float>::infinity();
       for (unsigned p = rest; p != 0; p &= p - 1) least = std::min(least, keys[std::countr_zero(p)]);
-      level_lost_[level_index(cl)] = least;
-      (void)obs;
-    } else {
-      for (unsigned p = rest; p != 0; p &= p - 1) lose(keys[std::countr_zero(p)]);
+      leave(cl, least);
       (void)obs;
     }
     return child(slot);
@@ -448,7 +442,7 @@ class TrailPolicy {
   // without testing their nodes, so they never lose those nodes' pending children again, and one
   // key would have to hold every key lost since the query began, of subtrees long finished too:
   // on Sibenik's camera rays at arity 4 that made 6.4 restarts a ray, against the 1-bit trail's
-  // 4.5 (docs/RESULTS.md, "The least left key per level"). With a key per level, finish() knows
+  // 4.5 (docs/RESULTS.md, "A least key per level"). With a key per level, finish() knows
   // without a restart when the pop level's node has nothing left that the bound does not cull,
   // so every restart enters a node it has not entered before. A node's key is set whenever the
   // node is tested with survivors left after the one entered: on its first descent, and at the
@@ -457,6 +451,14 @@ class TrailPolicy {
   static constexpr bool kLevelLost = RecordPath && StackSize == 0 && FixShrunkBound && Arity > 2;
   static constexpr std::size_t level_index(Word level) {
     return static_cast<std::size_t>(std::countr_zero(level)) / kTrailBits<Arity>;
+  }
+  // The stackless trail left survivors whose least key is `least` at the node whose children are
+  // at `level`: that level's key (kLevelLost), or lost_.
+  void leave(Word level, float least) {
+    if constexpr (kLevelLost)
+      level_lost_[level_index(level)] = least;
+    else
+      lose(least);
   }
 
   // Writes `slot` into the path's field at `level`.
