@@ -542,10 +542,11 @@ TEST(Wide, RuntimeArityAndTraversalSelection) {
 
 TEST(Wide, RecordedPathSavesBoxTestsWithTheSameResults) {
   // trail2 (the stackless trail with the recorded path) against the 1-bit trail, at every arity:
-  // the same answers and leaves, fewer box tests, and for a binary tree (docs/TRAILS.md, "The
-  // recorded path") at least as many restarts: on the restart path it no longer sees that a
-  // sibling was culled since, which the 1-bit trail records at once. (Wide trees keep a least key
-  // per level instead, and restart only to enter something: the test after this one.)
+  // the same answers and leaves, fewer box tests. The paper's 2-bit trail (one least key, no key
+  // per level) makes at least as many restarts as the 1-bit trail (docs/TRAILS.md, "The recorded
+  // path"): on the restart path it no longer sees that a sibling was culled since, which the 1-bit
+  // trail records at once. (trail2 keeps a least key per level instead, and restarts only to enter
+  // something: the test after this one.)
   const auto pts = scene::points(scene::PointDistribution::clustered, 50000, 11);
   const auto qs = scene::points(scene::PointDistribution::uniform, 300, 12);
   const TriangleMesh m = scene::demo_scene();
@@ -555,18 +556,27 @@ TEST(Wide, RecordedPathSavesBoxTestsWithTheSameResults) {
     po.arity = arity;
     const PointBvh bvh(pts, po);
     TraversalStats one, two;
+    Stats paper;
     for (const Vec3& q : qs) {
       KnnOptions a, b;
       a.traversal = Traversal::trail;
       b.traversal = Traversal::trail2;
       a.stats = &one;
       b.stats = &two;
-      ASSERT_EQ(bvh.knn(q, 20, a), bvh.knn(q, 20, b)) << arity;
+      const auto expect = bvh.knn(q, 20, a);
+      ASSERT_EQ(expect, bvh.knn(q, 20, b)) << arity;
+      if (arity == 2) {
+        TwoBitTrail p;
+        std::vector<Neighbor> c(20);
+        c.resize(bvh.knn(q, 20, c, {}, p, paper));
+        ASSERT_EQ(expect, c);
+      }
     }
     EXPECT_LT(two.box_tests, one.box_tests) << arity;
     EXPECT_EQ(two.leaves_visited, one.leaves_visited) << arity;
     if (arity == 2) {
-      EXPECT_GE(two.restarts, one.restarts);
+      EXPECT_GE(paper.s.restarts, one.restarts);
+      EXPECT_LT(two.restarts, paper.s.restarts);
     }
     const MeshBvh mb(m, test_util::with_arity(arity));
     TraversalStats r1, r2;
@@ -605,12 +615,12 @@ struct WastedRestarts {
 };
 
 TEST(Wide, RecordedPathRestartsOnlyToEnterSomething) {
-  // At arity 4 and 8 trail2 keeps, per level, the least key of the survivors its node left, so
-  // it ends a node whose children the bound has culled since without a restart, and each restart
+  // At every arity trail2 keeps, per level, the least key of the survivors its node left, so it
+  // ends a node whose children the bound has culled since without a restart, and each restart
   // enters a node the query has not entered before. With one least key since the query began
-  // (trail2 before it kept keys per level) or since the last restart (the 1-bit trail), restarts
-  // that find everything culled remain. Closest hit, kNN and closest point, with the same answers
-  // as the full stack.
+  // (trail2 before it kept keys per level; the paper's 2-bit trail, TwoBitTrail) or since the last
+  // restart (the 1-bit trail), restarts that find everything culled remain. Closest hit, kNN and
+  // closest point, with the same answers as the full stack.
   const TriangleMesh m = scene::demo_scene();
   const auto rays = some_rays(m, 31, 2000);
   const auto pts = scene::points(scene::PointDistribution::clustered, 50000, 32);
@@ -661,6 +671,7 @@ TEST(Wide, RecordedPathRestartsOnlyToEnterSomething) {
     EXPECT_EQ(two.wasted, 0u) << A;
     EXPECT_GT(one.wasted, 0u) << A;  // what the key per level saves
   };
+  check.template operator()<2>();
   check.template operator()<4>();
   check.template operator()<8>();
 }

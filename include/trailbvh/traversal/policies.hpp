@@ -193,9 +193,9 @@ class FullStackPolicy {
 /// only ever holds the top of what a full stack would hold, whole levels at a time, so when the
 /// next sibling is not on top, nothing is. Unless every
 /// survivor the stack could not keep (`lost`: the least key of those) is culled by now: then
-/// nothing is left to find and the query ends without the restart. (The wide stackless trail with
-/// the recorded path keeps such a key per level instead, and so restarts only to enter a node it
-/// has not entered: see kLevelLost.)
+/// nothing is left to find and the query ends without the restart. (The stackless trail with the
+/// recorded path keeps such a key per level instead, and so restarts only to enter a node it has
+/// not entered: see LevelKeys.)
 ///
 /// RecordPath (the paper's "two bits per level", generalised to short stacks and every arity): a
 /// second register, `path`, laid out like the trail, holds per level the slot of the child the path
@@ -203,8 +203,16 @@ class FullStackPolicy {
 /// entered, from a descent or from the short stack. On a restart the levels above the pop level
 /// follow it without testing any box (the child we are inside is never culled: it is unfinished)
 /// and only the pop level and below are tested as usual.
-template <int Arity, int StackSize, class NodeId = std::uint32_t, bool FixShrunkBound = true, bool RecordPath = false>
+///
+/// LevelKeys (the stackless trail with the recorded path only, where it is the default): a least
+/// key per level in place of `lost` (see kLevelLost below). Off, a binary tree's policy is the
+/// paper's 2-bit trail as published (TwoBitTrail).
+template <int Arity, int StackSize, class NodeId = std::uint32_t, bool FixShrunkBound = true, bool RecordPath = false,
+          bool LevelKeys = (RecordPath && StackSize == 0 && FixShrunkBound)>
 class TrailPolicy {
+  static_assert(!LevelKeys || (RecordPath && StackSize == 0 && FixShrunkBound),
+                "a key per level is for the stackless trail with the recorded path");
+
  public:
   using Code = TrailCode<kTrailBits<Arity>>;                           ///< the trail arithmetic for this arity
   using Word = typename Code::Word;                                    ///< the trail register type
@@ -213,7 +221,7 @@ class TrailPolicy {
   static constexpr int kStackSize = StackSize;                         ///< short-stack entries (0: stackless)
   /// Bytes of traversal state a query keeps: the registers (the path and, with a short stack, the
   /// refill level only under RecordPath), the least lost key, the short stack, the index of its
-  /// bottom entry and its size, and for the wide stackless trail with the recorded path a least
+  /// bottom entry and its size, and for the stackless trail with the recorded path a least
   /// key per level (kLevelLost).
   static constexpr std::size_t state_bytes() {
     return (RecordPath ? (StackSize > 1 ? 5 : 4) : 3) * sizeof(Word) + sizeof(float) + StackSize * sizeof(Entry) +
@@ -436,7 +444,7 @@ class TrailPolicy {
   // A survivor left for a restart to find: the least key of those is kept.
   void lose(float key) { lost_ = std::min(lost_, key); }
 
-  // The wide stackless trail with the recorded path keeps, per level, the least key of the
+  // The stackless trail with the recorded path keeps, per level, the least key of the
   // survivors its node left after the one entered (level_lost_), where the others keep one least
   // key since the last restart (lost_). Its restarts steer through the levels above the pop level
   // without testing their nodes, so they never lose those nodes' pending children again, and one
@@ -446,9 +454,11 @@ class TrailPolicy {
   // without a restart when the pop level's node has nothing left that the bound does not cull,
   // so every restart enters a node it has not entered before. A node's key is set whenever the
   // node is tested with survivors left after the one entered: on its first descent, and at the
-  // pop level of a restart, which tests it again. Binary trees keep the paper's 2-bit trail: a
-  // key per level there is half of a full stack (a pending child per level).
-  static constexpr bool kLevelLost = RecordPath && StackSize == 0 && FixShrunkBound && Arity > 2;
+  // pop level of a restart, which tests it again. A binary tree's keys (62 levels, 248 bytes) are
+  // half of its full stack, against the paper's 16 bytes; they took 0.74-0.93x the time of
+  // closest points there, where 68-73 % of the paper's restarts near the surface found nothing
+  // (docs/RESULTS.md, "Keys per level for binary trees"). LevelKeys = false keeps the paper's form.
+  static constexpr bool kLevelLost = LevelKeys;
   static constexpr std::size_t level_index(Word level) {
     return static_cast<std::size_t>(std::countr_zero(level)) / kTrailBits<Arity>;
   }
@@ -521,12 +531,13 @@ class TrailPolicy {
 /// The stackless restart trail: Laine's algorithm.
 template <int Arity>
 using StacklessTrail = TrailPolicy<Arity, 0>;
-/// The stackless trail with the recorded path (restarts follow it without box tests); for a binary
-/// tree this is the paper's 2-bit trail.
+/// The stackless trail with the recorded path (restarts follow it without box tests) and a least key
+/// per level (`trail2`); for a binary tree, the paper's 2-bit trail with those keys.
 template <int Arity = 2>
 using PathTrail = TrailPolicy<Arity, 0, std::uint32_t, true, true>;
-/// The paper's 2-bit trail: the stackless binary trail with the recorded path.
-using TwoBitTrail = PathTrail<2>;
+/// The paper's 2-bit trail as published: the stackless binary trail with the recorded path and one
+/// least lost key, 16 bytes of state.
+using TwoBitTrail = TrailPolicy<2, 0, std::uint32_t, true, true, false>;
 /// The restart trail with a short stack of N entries.
 template <int Arity, int N>
 using ShortStackTrail = TrailPolicy<Arity, N>;
