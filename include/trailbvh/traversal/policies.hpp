@@ -455,9 +455,10 @@ class TrailPolicy {
   // so every restart enters a node it has not entered before. A node's key is set whenever the
   // node is tested with survivors left after the one entered: on its first descent, and at the
   // pop level of a restart, which tests it again. A binary tree's keys (62 levels, 248 bytes) are
-  // half of its full stack, against the paper's 16 bytes; they took 0.74-0.93x the time of
-  // closest points there, where 68-73 % of the paper's restarts near the surface found nothing
-  // (docs/RESULTS.md, "Keys per level for binary trees"). LevelKeys = false keeps the paper's form.
+  // half of its full stack, against the paper's 16 bytes; but 68-78 % of the paper's restarts for
+  // closest points near the surface found nothing, and the keys took trail2 there from 1.47-1.58x
+  // the full stack's time to 1.12-1.29x (docs/RESULTS.md, "Keys per level for binary trees").
+  // LevelKeys = false keeps the paper's form (TwoBitTrail).
   static constexpr bool kLevelLost = LevelKeys;
   static constexpr std::size_t level_index(Word level) {
     return static_cast<std::size_t>(std::countr_zero(level)) / kTrailBits<Arity>;
