@@ -455,7 +455,7 @@ class TrailPolicy {
   // so every restart enters a node it has not entered before. A node's key is set whenever the
   // node is tested with survivors left after the one entered: on its first descent, and at the
   // pop level of a restart, which tests it again. A binary tree's keys (62 levels, 248 bytes) are
-  // half of its full stack, against the paper's 16 bytes; but 68-78 % of the paper's restarts for
+  // half of its full stack, against the paper's form's 36; but 68-78 % of the paper's restarts for
   // closest points near the surface found nothing, and the keys took trail2 there from 1.47-1.58x
   // the full stack's time to 1.12-1.29x (docs/RESULTS.md, "Keys per level for binary trees").
   // LevelKeys = false keeps the paper's form (TwoBitTrail).
@@ -537,7 +537,7 @@ using StacklessTrail = TrailPolicy<Arity, 0>;
 template <int Arity = 2>
 using PathTrail = TrailPolicy<Arity, 0, std::uint32_t, true, true>;
 /// The paper's 2-bit trail as published: the stackless binary trail with the recorded path and one
-/// least lost key, 16 bytes of state.
+/// least lost key, 36 bytes of state.
 using TwoBitTrail = TrailPolicy<2, 0, std::uint32_t, true, true, false>;
 /// The restart trail with a short stack of N entries.
 template <int Arity, int N>
