@@ -205,7 +205,7 @@ class FullStackPolicy {
 /// and only the pop level and below are tested as usual.
 ///
 /// LevelKeys (the stackless trail with the recorded path only, where it is the default): a least
-/// key per level in place of `lost` (see kLevelLost below). Off, a binary tree's policy is the
+/// key per level in place of `lost` (see level_lost_ below). Off, a binary tree's policy is the
 /// paper's 2-bit trail as published (TwoBitTrail).
 template <int Arity, int StackSize, class NodeId = std::uint32_t, bool FixShrunkBound = true, bool RecordPath = false,
           bool LevelKeys = (RecordPath && StackSize == 0 && FixShrunkBound)>
@@ -222,10 +222,10 @@ class TrailPolicy {
   /// Bytes of traversal state a query keeps: the registers (the path and, with a short stack, the
   /// refill level only under RecordPath), the least lost key, the short stack, the index of its
   /// bottom entry and its size, and for the stackless trail with the recorded path a least
-  /// key per level (kLevelLost).
+  /// key per level (LevelKeys).
   static constexpr std::size_t state_bytes() {
     return (RecordPath ? (StackSize > 1 ? 5 : 4) : 3) * sizeof(Word) + sizeof(float) + StackSize * sizeof(Entry) +
-           (StackSize ? 2 * sizeof(std::uint32_t) : 0) + (kLevelLost ? Code::kLevels * sizeof(float) : 0);
+           (StackSize ? 2 * sizeof(std::uint32_t) : 0) + (LevelKeys ? Code::kLevels * sizeof(float) : 0);
   }
 
   /// Starts a query at `root`: an empty trail and stack.
@@ -345,7 +345,7 @@ class TrailPolicy {
     for (;;) {
       if (!Code::advance(trail_, lvl)) return false;
       pop_ = lvl;
-      if constexpr (kLevelLost) {
+      if constexpr (LevelKeys) {
         // The node at the pop level has no child left that the bound does not cull: it is
         // finished, and a restart would only find that out.
         if (culled(level_lost_[level_index(lvl)], bound)) {
@@ -381,8 +381,8 @@ class TrailPolicy {
       // Every unfinished subtree is now one that was lost: when the bound culls them all, a
       // restart would only find that out. Else restart; without RecordPath the restart's descents
       // push or lose every unfinished sibling again, so the record starts afresh.
-      // (kLevelLost: the pop level's key above says a restart finds something.)
-      if constexpr (!kLevelLost)
+      // (LevelKeys: the pop level's key above says a restart finds something.)
+      if constexpr (!LevelKeys)
         if (FixShrunkBound && culled(lost_, bound)) return false;
       if constexpr (!RecordPath) lost_ = std::numeric_limits<float>::infinity();
       if constexpr (RecordPath && StackSize > 1) {
@@ -459,14 +459,13 @@ class TrailPolicy {
   // closest points near the surface found nothing, and the keys took trail2 there from 1.47-1.58x
   // the full stack's time to 1.12-1.29x (docs/RESULTS.md, "Keys per level for binary trees").
   // LevelKeys = false keeps the paper's form (TwoBitTrail).
-  static constexpr bool kLevelLost = LevelKeys;
   static constexpr std::size_t level_index(Word level) {
     return static_cast<std::size_t>(std::countr_zero(level)) / kTrailBits<Arity>;
   }
   // The stackless trail left survivors whose least key is `least` at the node whose children are
-  // at `level`: that level's key (kLevelLost), or lost_.
+  // at `level`: that level's key (LevelKeys), or lost_.
   void leave(Word level, float least) {
-    if constexpr (kLevelLost)
+    if constexpr (LevelKeys)
       level_lost_[level_index(level)] = least;
     else
       lose(least);
@@ -523,9 +522,9 @@ class TrailPolicy {
       short_;
   std::uint32_t size_ = 0, bottom_ = 0;
   float lost_ = 0;  // the least key of the survivors lost since the last restart (+inf: none)
-  // kLevelLost: per level (level_index()), the least key of its node's survivors left after the
+  // LevelKeys: per level (level_index()), the least key of its node's survivors left after the
   // one entered. Not initialised: a level's entry is written before finish() reads it.
-  [[no_unique_address]] std::conditional_t<kLevelLost, std::array<float, Code::kLevels>, Empty> level_lost_;
+  [[no_unique_address]] std::conditional_t<LevelKeys, std::array<float, Code::kLevels>, Empty> level_lost_;
   Word refill_ = 0;  // RecordPath with a short stack: levels at or below it are tested on a restart
 };
 
