@@ -10,6 +10,7 @@
 #include <functional>
 #include <limits>
 #include <map>
+#include <unordered_map>
 #include <unordered_set>
 
 #include "trailbvh/bvh/quantized_bvh.hpp"
@@ -670,6 +671,96 @@ TEST(Wide, RecordedPathRestartsOnlyToEnterSomething) {
     EXPECT_GT(two.restarts, 100u) << A;  // restarts are exercised
     EXPECT_EQ(two.wasted, 0u) << A;
     EXPECT_GT(one.wasted, 0u) << A;  // what the key per level saves
+  };
+  check.template operator()<2>();
+  check.template operator()<4>();
+  check.template operator()<8>();
+}
+
+// Counts, per query, how often each inner node's boxes are tested, and the restarts.
+struct NodeTests {
+  std::unordered_map<std::uint32_t, std::size_t> tests;  // inner node -> box tests of it
+  std::uint32_t entered = 0;                             // the node entered last
+  std::size_t restarts = 0;
+  void begin() {
+    tests.clear();
+    restarts = 0;
+  }
+  void enter(std::uint32_t node, bool leaf) {
+    entered = node;
+    if (!leaf) tests.try_emplace(node, 0);
+  }
+  void box_tests(std::uint64_t) { ++tests[entered]; }
+  void prim_tests(std::uint64_t) {}
+  void restart() { ++restarts; }
+  void push(std::uint64_t) {}
+  void pop() {}
+  // Tests beyond the first of each node: the restarts' tests of their pop level's node.
+  std::size_t retests() const {
+    std::size_t n = 0;
+    for (const auto& [node, t] : tests) {
+      EXPECT_GE(t, 1u) << node;  // every inner node entered is tested the first time
+      n += t > 1 ? t - 1 : 0;
+    }
+    return n;
+  }
+};
+
+TEST(Wide, RecordedPathRestartsEnterThePopLevelsNextChildUntested) {
+  // trail2's restarts steer above the pop level, and at the pop level enter the next child
+  // without testing the node again where they know it: at arity 2 always (the sibling of the
+  // child the path records), above it every other time (the next child's slot is kept per level,
+  // the one after it only by key). So at arity 2 every inner node is tested once per query, as
+  // under the full stack, and above it at most half the restarts test a node twice; before, each
+  // restart tested its pop level's node again. Same answers as the full stack.
+  const TriangleMesh m = scene::demo_scene();
+  const auto rays = some_rays(m, 41, 1000);
+  const auto pts = scene::points(scene::PointDistribution::clustered, 50000, 42);
+  const auto qs = scene::points(scene::PointDistribution::uniform, 300, 43);
+  auto check = [&]<int A>() {
+    const MeshBvh mb(m, test_util::with_arity(A));
+    auto po = PointBvh::default_build_options();
+    po.arity = A;
+    const PointBvh pb(pts, po);
+    NodeTests t;
+    NoStats none;
+    std::size_t restarts = 0, retests = 0;
+    auto tally = [&](const char* what, std::size_t i) {
+      restarts += t.restarts;
+      const std::size_t r = t.retests();
+      retests += r;
+      if (A == 2) {
+        EXPECT_EQ(r, 0u) << what << " " << i;
+      } else {
+        EXPECT_LE(2 * r, t.restarts) << what << " " << i;
+      }
+    };
+    for (std::size_t i = 0; i < rays.size(); ++i) {
+      FullStackPolicy<A> full;
+      PathTrail<A> path;
+      t.begin();
+      ASSERT_EQ(mb.intersect(rays[i], path, t).prim, mb.intersect(rays[i], full, none).prim) << A;
+      tally("ray", i);
+    }
+    for (std::size_t i = 0; i < qs.size(); ++i) {
+      FullStackPolicy<A> full, full2;
+      PathTrail<A> path, path2;
+      std::vector<Neighbor> a(20), b(20);
+      t.begin();
+      b.resize(pb.knn(qs[i], 20, b, {}, path, t));
+      a.resize(pb.knn(qs[i], 20, a, {}, full, none));
+      ASSERT_EQ(a, b) << A;
+      tally("knn", i);
+      const Vec3 far = 3.0f * qs[i];
+      t.begin();
+      ASSERT_EQ(mb.closest_point(far, {}, path2, t).prim, mb.closest_point(far, {}, full2, none).prim) << A;
+      tally("closest point", i);
+    }
+    std::printf("arity %d: trail2 restarts %zu, nodes tested again %zu\n", A, restarts, retests);
+    EXPECT_GT(restarts, 1000u) << A;  // restarts are exercised
+    if (A > 2) {
+      EXPECT_GT(retests, 0u) << A;  // the node is tested where the next child is unknown
+    }
   };
   check.template operator()<2>();
   check.template operator()<4>();

@@ -167,6 +167,11 @@ class FullStackPolicy {
   std::uint32_t size_ = 0;
 };
 
+/// Where TrailPolicy's LevelKeys may be on, and is by default: the stackless trail with the
+/// recorded path and the fix for a shrunk bound.
+template <int StackSize, bool FixShrunkBound, bool RecordPath>
+inline constexpr bool kLevelKeysFit = StackSize == 0 && (RecordPath && FixShrunkBound);
+
 /// Restart-trail traversal with a short stack of StackSize entries (0 = stackless).
 ///
 /// State: the trail and level registers (trail.hpp), the pop level (the level last incremented),
@@ -205,12 +210,14 @@ class FullStackPolicy {
 /// and only the pop level and below are tested as usual.
 ///
 /// LevelKeys (the stackless trail with the recorded path only, where it is the default): a least
-/// key per level in place of `lost` (see level_lost_ below). Off, a binary tree's policy is the
-/// paper's 2-bit trail as published (TwoBitTrail).
+/// key per level in place of `lost` (see level_lost_ below), and a restart that enters the pop
+/// level's next child without testing that node again where the policy knows which it is (see
+/// next_ below). Off, a binary tree's policy is the paper's 2-bit trail as published
+/// (TwoBitTrail).
 template <int Arity, int StackSize, class NodeId = std::uint32_t, bool FixShrunkBound = true, bool RecordPath = false,
-          bool LevelKeys = (RecordPath && StackSize == 0 && FixShrunkBound)>
+          bool LevelKeys = kLevelKeysFit<StackSize, FixShrunkBound, RecordPath>>
 class TrailPolicy {
-  static_assert(!LevelKeys || (RecordPath && StackSize == 0 && FixShrunkBound),
+  static_assert(!LevelKeys || kLevelKeysFit<StackSize, FixShrunkBound, RecordPath>,
                 "a key per level is for the stackless trail with the recorded path");
 
  public:
@@ -221,11 +228,13 @@ class TrailPolicy {
   static constexpr int kStackSize = StackSize;                         ///< short-stack entries (0: stackless)
   /// Bytes of traversal state a query keeps: the registers (the path and, with a short stack, the
   /// refill level only under RecordPath), the least lost key, the short stack, the index of its
-  /// bottom entry and its size, and for the stackless trail with the recorded path a least
-  /// key per level (LevelKeys).
+  /// bottom entry and its size; for the stackless trail with the recorded path (LevelKeys) a
+  /// least key per level in place of the lost key, and above arity 2 per level the next child's
+  /// slot and the least key after it.
   static constexpr std::size_t state_bytes() {
-    return (RecordPath ? (StackSize > 1 ? 5 : 4) : 3) * sizeof(Word) + sizeof(float) + StackSize * sizeof(Entry) +
-           (StackSize ? 2 * sizeof(std::uint32_t) : 0) + (LevelKeys ? Code::kLevels * sizeof(float) : 0);
+    return (RecordPath ? (StackSize > 1 ? 5 : 4) : 3) * sizeof(Word) + StackSize * sizeof(Entry) +
+           (StackSize ? 2 * sizeof(std::uint32_t) : 0) +
+           (LevelKeys ? Code::kLevels * (sizeof(float) + (Arity > 2 ? sizeof(float) + 1 : 0)) : sizeof(float));
   }
 
   /// Starts a query at `root`: an empty trail and stack.
@@ -235,17 +244,43 @@ class TrailPolicy {
     path_ = 0;
     level_ = Code::root_level();
     pop_ = Code::kSentinel;  // no pop level yet: nothing is steered, no node is at it
-    lost_ = std::numeric_limits<float>::infinity();
+    if constexpr (!LevelKeys) lost_ = std::numeric_limits<float>::infinity();
     if constexpr (StackSize > 0) size_ = 0;
   }
 
   /// RecordPath only (SteeringPolicy): on the restart path (above the pop level) the recorded
-  /// slot; else -1.
+  /// slot; under LevelKeys at the pop level the next child's slot where it is known (next_);
+  /// else -1.
   TRAILBVH_HOT int steer() requires RecordPath {
     const Word cl = Code::child_level(level_);
     if (cl > pop_ && (cl > refill_ || Code::field(trail_, cl) == Code::kLast)) {
       level_ = cl;
       return static_cast<int>(Code::field(path_, cl));
+    }
+    if constexpr (LevelKeys) {
+      if (cl == pop_) {
+        // finish() restarts only when the pop level's key says its next child survives, so that
+        // child is entered without testing the node: the one a test would pick (the survivors'
+        // order does not depend on the bound, and culling removes a suffix of it).
+        int slot;
+        if constexpr (Arity == 2) {
+          slot = 1 - static_cast<int>(Code::field(path_, cl));  // the one sibling left, the last
+          Code::set_last(trail_, cl);
+        } else {
+          const std::size_t i = level_index(cl);
+          if (next_[i] == kNextUnknown) return -1;
+          slot = next_[i] & kNextSlot;
+          if ((next_[i] & kNextLast) != 0) {
+            Code::set_last(trail_, cl);
+          } else {
+            level_lost_[i] = after_next_[i];  // the survivors after it: known by key, not by slot
+            next_[i] = kNextUnknown;
+          }
+        }
+        record(cl, slot);
+        level_ = cl;
+        return slot;
+      }
     }
     return -1;
   }
@@ -280,9 +315,9 @@ class TrailPolicy {
     if constexpr (StackSize > 0) {
       push(ch, pick + 1, m, static_cast<std::uint8_t>(std::countr_zero(cl)), obs);
     } else {
-      float least = std::numeric_limits<float>::infinity();
-      for (int i = pick + 1; i < m; ++i) least = std::min(least, ch.key[i]);
-      leave(cl, least);
+      float after = std::numeric_limits<float>::infinity();  // least key after the next one
+      for (int i = pick + 2; i < m; ++i) after = std::min(after, ch.key[i]);
+      leave(cl, std::min(ch.key[pick + 1], after), ch.slot[pick + 1], pick + 2 == m, after);
       (void)obs;
     }
     return ch.id[pick];
@@ -329,9 +364,10 @@ class TrailPolicy {
       e.pending = static_cast<Pending>(rest);
       e.level_bit = static_cast<std::uint8_t>(std::countr_zero(cl));
     } else {
-      float least = std::numeric_limits<float>::infinity();
-      for (unsigned p = rest; p != 0; p &= p - 1) least = std::min(least, keys[std::countr_zero(p)]);
-      leave(cl, least);
+      const int next = std::countr_zero(rest);
+      float after = std::numeric_limits<float>::infinity();  // least key after the next one
+      for (unsigned p = rest & (rest - 1); p != 0; p &= p - 1) after = std::min(after, keys[std::countr_zero(p)]);
+      leave(cl, std::min(keys[next], after), next, (rest & (rest - 1)) == 0, after);
       (void)obs;
     }
     return child(slot);
@@ -463,12 +499,21 @@ class TrailPolicy {
     return static_cast<std::size_t>(std::countr_zero(level)) / kTrailBits<Arity>;
   }
   // The stackless trail left survivors whose least key is `least` at the node whose children are
-  // at `level`: that level's key (LevelKeys), or lost_.
-  void leave(Word level, float least) {
-    if constexpr (LevelKeys)
-      level_lost_[level_index(level)] = least;
-    else
+  // at `level`: that level's key (LevelKeys), or lost_. Under LevelKeys above arity 2 also the
+  // next of them (the one a restart enters: its slot, and whether it is the last) and the least
+  // key of those after it.
+  void leave(Word level, float least, [[maybe_unused]] int next, [[maybe_unused]] bool next_last,
+             [[maybe_unused]] float after) {
+    if constexpr (LevelKeys) {
+      const std::size_t i = level_index(level);
+      level_lost_[i] = least;
+      if constexpr (kNextKnown) {
+        next_[i] = static_cast<std::uint8_t>(next | (next_last ? kNextLast : 0));
+        after_next_[i] = after;
+      }
+    } else {
       lose(least);
+    }
   }
 
   // Writes `slot` into the path's field at `level`.
@@ -521,10 +566,21 @@ class TrailPolicy {
   [[no_unique_address]] std::conditional_t<(StackSize > 0), std::array<Entry, (StackSize > 0 ? StackSize : 1)>, Empty>
       short_;
   std::uint32_t size_ = 0, bottom_ = 0;
-  float lost_ = 0;  // the least key of the survivors lost since the last restart (+inf: none)
+  // The least key of the survivors lost since the last restart (+inf: none); not under LevelKeys.
+  [[no_unique_address]] std::conditional_t<LevelKeys, Empty, float> lost_{};
   // LevelKeys: per level (level_index()), the least key of its node's survivors left after the
   // one entered. Not initialised: a level's entry is written before finish() reads it.
   [[no_unique_address]] std::conditional_t<LevelKeys, std::array<float, Code::kLevels>, Empty> level_lost_;
+  // LevelKeys above arity 2: per level, the slot of the survivor a restart enters next (kNextSlot
+  // bits; kNextLast: it is the node's last), and the least key of the survivors after it. Set with
+  // level_lost_; steer() enters that survivor without testing the node, and what comes after it is
+  // then known by key only (kNextUnknown): the next restart there tests the node, as every one of
+  // them did before (docs/TRAILS.md, "The pop level's next child"). A binary tree needs neither:
+  // its pop level's next child is the sibling of the one the path records, and the last.
+  static constexpr std::uint8_t kNextSlot = 7, kNextLast = 8, kNextUnknown = 0xff;
+  static constexpr bool kNextKnown = LevelKeys && Arity > 2;
+  [[no_unique_address]] std::conditional_t<kNextKnown, std::array<std::uint8_t, Code::kLevels>, Empty> next_;
+  [[no_unique_address]] std::conditional_t<kNextKnown, std::array<float, Code::kLevels>, Empty> after_next_;
   Word refill_ = 0;  // RecordPath with a short stack: levels at or below it are tested on a restart
 };
 
