@@ -591,8 +591,10 @@ TEST(Wide, RecordedPathSavesBoxTestsWithTheSameResults) {
   }
 }
 
-// Counts the restarts after which nothing new was entered before the next restart or the end.
-struct WastedRestarts {
+// Counts the restarts after which nothing new was entered before the next restart or the end (the
+// events it does not count are NoStats' no-ops).
+struct WastedRestarts : NoStats {
+  static constexpr bool enabled = true;
   std::unordered_set<std::uint32_t> seen;  // nodes entered in this query
   bool open = false;                       // a restart has entered nothing new yet
   std::size_t restarts = 0, wasted = 0;
@@ -604,15 +606,11 @@ struct WastedRestarts {
   void enter(std::uint32_t node, bool) {
     if (seen.insert(node).second) open = false;
   }
-  void box_tests(std::uint64_t) {}
-  void prim_tests(std::uint64_t) {}
   void restart() {
     ++restarts;
     wasted += open;
     open = true;
   }
-  void push(std::uint64_t) {}
-  void pop() {}
 };
 
 TEST(Wide, RecordedPathRestartsOnlyToEnterSomething) {
@@ -677,8 +675,10 @@ TEST(Wide, RecordedPathRestartsOnlyToEnterSomething) {
   check.template operator()<8>();
 }
 
-// Counts, per query, how often each inner node's boxes are tested, and the restarts.
-struct NodeTests {
+// Counts, per query, how often each inner node's boxes are tested, and the restarts (the other
+// events are NoStats' no-ops).
+struct NodeTests : NoStats {
+  static constexpr bool enabled = true;
   std::unordered_map<std::uint32_t, std::size_t> tests;  // inner node -> box tests of it
   std::uint32_t entered = 0;                             // the node entered last
   std::size_t restarts = 0;
@@ -691,10 +691,7 @@ struct NodeTests {
     if (!leaf) tests.try_emplace(node, 0);
   }
   void box_tests(std::uint64_t) { ++tests[entered]; }
-  void prim_tests(std::uint64_t) {}
   void restart() { ++restarts; }
-  void push(std::uint64_t) {}
-  void pop() {}
   // Tests beyond the first of each node: the restarts' tests of their pop level's node.
   std::size_t retests() const {
     std::size_t n = 0;

@@ -234,7 +234,7 @@ class TrailPolicy {
   static constexpr std::size_t state_bytes() {
     return (RecordPath ? (StackSize > 1 ? 5 : 4) : 3) * sizeof(Word) + StackSize * sizeof(Entry) +
            (StackSize ? 2 * sizeof(std::uint32_t) : 0) +
-           (LevelKeys ? Code::kLevels * (sizeof(float) + (Arity > 2 ? sizeof(float) + 1 : 0)) : sizeof(float));
+           (LevelKeys ? Code::kLevels * (sizeof(float) + (kNextKnown ? sizeof(float) + 1 : 0)) : sizeof(float));
   }
 
   /// Starts a query at `root`: an empty trail and stack.
@@ -317,7 +317,7 @@ class TrailPolicy {
     } else {
       float after = std::numeric_limits<float>::infinity();  // least key after the next one
       for (int i = pick + 2; i < m; ++i) after = std::min(after, ch.key[i]);
-      leave(cl, std::min(ch.key[pick + 1], after), ch.slot[pick + 1], pick + 2 == m, after);
+      leave(cl, ch.slot[pick + 1], ch.key[pick + 1], pick + 2 == m, after);
       (void)obs;
     }
     return ch.id[pick];
@@ -367,7 +367,7 @@ class TrailPolicy {
       const int next = std::countr_zero(rest);
       float after = std::numeric_limits<float>::infinity();  // least key after the next one
       for (unsigned p = rest & (rest - 1); p != 0; p &= p - 1) after = std::min(after, keys[std::countr_zero(p)]);
-      leave(cl, std::min(keys[next], after), next, (rest & (rest - 1)) == 0, after);
+      leave(cl, next, keys[next], (rest & (rest - 1)) == 0, after);
       (void)obs;
     }
     return child(slot);
@@ -498,12 +498,12 @@ class TrailPolicy {
   static constexpr std::size_t level_index(Word level) {
     return static_cast<std::size_t>(std::countr_zero(level)) / kTrailBits<Arity>;
   }
-  // The stackless trail left survivors whose least key is `least` at the node whose children are
-  // at `level`: that level's key (LevelKeys), or lost_. Under LevelKeys above arity 2 also the
-  // next of them (the one a restart enters: its slot, and whether it is the last) and the least
-  // key of those after it.
-  void leave(Word level, float least, [[maybe_unused]] int next, [[maybe_unused]] bool next_last,
-             [[maybe_unused]] float after) {
+  // The stackless trail left survivors at the node whose children are at `level`: the next of them
+  // (the one a restart enters: its slot and key, and whether it is the last) and the least key of
+  // those after it (+inf: none). Their least key goes to that level's key (LevelKeys) or into
+  // lost_; under LevelKeys above arity 2 the next one's slot and the key after it are kept too.
+  void leave(Word level, [[maybe_unused]] int next, float next_key, [[maybe_unused]] bool next_last, float after) {
+    const float least = std::min(next_key, after);
     if constexpr (LevelKeys) {
       const std::size_t i = level_index(level);
       level_lost_[i] = least;
