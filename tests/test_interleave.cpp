@@ -247,6 +247,8 @@ TEST(Interleave, NoLeafEnteredTwice) {
         check_no_leaf_twice<TrailPolicy<N, 3>>(tree, bvh, qs, g, label + " short3");
         check_no_leaf_twice<PathTrail<N>>(tree, bvh, qs, g, label + " trail2");
         check_no_leaf_twice<TrailPolicy<N, 3, std::uint32_t, true, true>>(tree, bvh, qs, g, label + " short3+path");
+        check_no_leaf_twice<TrailPolicy<N, 3, std::uint32_t, true, true, true>>(tree, bvh, qs, g,
+                                                                                label + " short3+keys");
         return 0;
       });
     }

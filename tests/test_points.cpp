@@ -86,6 +86,8 @@ void check_knn_short_stacks(const PointBvh& bvh, const std::vector<Vec3>& qs,
                             const std::vector<std::size_t>& ks, const std::string& name,
                             std::integer_sequence<int, N...>) {
   (check_knn_policy<TrailPolicy<2, N>>(bvh, qs, expected, ks, name + " short" + std::to_string(N)), ...);
+  // The library's binary short stacks: with the recorded path and a key per level.
+  (check_knn_policy<ShortStackTrail<2, N>>(bvh, qs, expected, ks, name + " short" + std::to_string(N) + "+keys"), ...);
 }
 
 }  // namespace

@@ -113,6 +113,10 @@ void check_short_stacks(const NamedScene& sc, const MeshBvh& bvh, const std::vec
                         const std::vector<Hit>& expected, const std::vector<bool>& any,
                         std::integer_sequence<int, N...>) {
   (check_policy_on<TrailPolicy<2, N>>(sc, bvh, rays, expected, any, ("short" + std::to_string(N)).c_str()), ...);
+  // The library's binary short stacks: with the recorded path and a key per level.
+  (check_policy_on<ShortStackTrail<2, N>>(sc, bvh, rays, expected, any,
+                                          ("short" + std::to_string(N) + "+keys").c_str()),
+   ...);
 }
 
 }  // namespace

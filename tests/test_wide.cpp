@@ -194,6 +194,8 @@ void for_each_policy(F&& f) {
   f(PathTrail<A>{}, "trail2");
   f(TrailPolicy<A, 1, std::uint32_t, true, true>{}, "short1+path");
   f(TrailPolicy<A, 3, std::uint32_t, true, true>{}, "short3+path");
+  f(TrailPolicy<A, 1, std::uint32_t, true, true, true>{}, "short1+keys");
+  f(TrailPolicy<A, 3, std::uint32_t, true, true, true>{}, "short3+keys");
 }
 
 template <int A>
@@ -514,9 +516,10 @@ TEST(Wide, RuntimeArityAndTraversalSelection) {
         ASSERT_EQ(bvh.intersect(r, {.traversal = t, .stats = &s}).prim,
                   ref.intersect(r, {.traversal = Traversal::stack}).prim);
       // A node test is `arity` box tests (an inner root's own box is not tested: its children's
-      // are); the 2-bit trail skips some.
+      // are); the recorded path (trail2, and the short stacks on a binary tree) skips some.
       const std::uint64_t tested = static_cast<std::uint64_t>(arity) * (s.nodes_visited - s.leaves_visited);
-      if (t == Traversal::trail2) {
+      const bool short_stack = t != Traversal::stack && t != Traversal::trail && t != Traversal::trail2;
+      if (t == Traversal::trail2 || (short_stack && arity == 2 && s.restarts > 0)) {
         EXPECT_LT(s.box_tests, tested);
       } else {
         EXPECT_EQ(s.box_tests, tested) << to_string(t);
@@ -762,6 +765,71 @@ TEST(Wide, RecordedPathRestartsEnterThePopLevelsNextChildUntested) {
   check.template operator()<2>();
   check.template operator()<4>();
   check.template operator()<8>();
+}
+
+TEST(Wide, BinaryShortStacksWithKeysTestEachNodeOnce) {
+  // The library's binary short stacks (ShortStackTrail<2, N>) add the recorded path and trail2's
+  // key per level: a restart, needed only when the stack lost the pop level's sibling, steers down
+  // to that level and enters the sibling without a box test, and only when its key says it
+  // survives. So each inner node's boxes are tested once in a query, the full stack's box tests
+  // exactly, and no restart enters nothing new. Without the keys (TrailPolicy<2, N>) restarts
+  // test the path again. Closest hit, kNN and far closest points, the full stack's answers.
+  const TriangleMesh m = scene::demo_scene();
+  const auto rays = some_rays(m, 51, 1000);
+  const auto pts = scene::points(scene::PointDistribution::clustered, 50000, 52);
+  const auto qs = scene::points(scene::PointDistribution::uniform, 300, 53);
+  const MeshBvh mb(m, test_util::with_arity(2));
+  auto po = PointBvh::default_build_options();
+  po.arity = 2;
+  const PointBvh pb(pts, po);
+  auto check = [&]<int N>() {
+    using Keyed = ShortStackTrail<2, N>;
+    NodeTests t;
+    WastedRestarts w;
+    TraversalStats full_s, keyed_s, plain_s;
+    // Runs one query `q(policy, observer)` under the full stack, the keyed and the plain short
+    // stack; returns the three answers.
+    auto run = [&](const char* what, std::size_t i, auto&& q) {
+      FullStackPolicy<2> f;
+      Keyed k, k2, k3;
+      TrailPolicy<2, N> p;
+      Stats sf, sk, sp;
+      auto a = q(f, sf), b = q(k, sk), c = q(p, sp);
+      EXPECT_EQ(a, b) << what << " " << i;
+      EXPECT_EQ(a, c) << what << " " << i;
+      EXPECT_EQ(sk.s.box_tests, sf.s.box_tests) << what << " " << i;
+      t.begin();
+      (void)q(k2, t);
+      EXPECT_EQ(t.retests(), 0u) << what << " " << i;
+      w.begin();
+      (void)q(k3, w);
+      w.end();
+      full_s += sf.s;
+      keyed_s += sk.s;
+      plain_s += sp.s;
+    };
+    for (std::size_t i = 0; i < rays.size(); ++i)
+      run("ray", i, [&](auto& p, auto& o) { return mb.intersect(rays[i], p, o).prim; });
+    for (std::size_t i = 0; i < qs.size(); ++i) {
+      run("knn", i, [&](auto& p, auto& o) {
+        std::vector<Neighbor> out(20);
+        out.resize(pb.knn(qs[i], 20, out, {}, p, o));
+        return out;
+      });
+      const Vec3 far = 3.0f * qs[i];
+      run("closest point", i, [&](auto& p, auto& o) { return mb.closest_point(far, {}, p, o).prim; });
+    }
+    std::printf("short%d: restarts with keys %llu (entering nothing new: %zu), box tests %llu; without %llu, %llu\n", N,
+                static_cast<unsigned long long>(keyed_s.restarts), w.wasted,
+                static_cast<unsigned long long>(keyed_s.box_tests), static_cast<unsigned long long>(plain_s.restarts),
+                static_cast<unsigned long long>(plain_s.box_tests));
+    EXPECT_GT(keyed_s.restarts, 100u) << N;  // restarts are exercised
+    EXPECT_EQ(w.wasted, 0u) << N;
+    EXPECT_LT(keyed_s.box_tests, plain_s.box_tests) << N;  // what the path and keys save
+    EXPECT_EQ(keyed_s.leaves_visited, full_s.leaves_visited) << N;
+  };
+  check.template operator()<1>();
+  check.template operator()<3>();
 }
 
 TEST(Wide, ShortStackEntryHoldsAWholeNodesPendingChildren) {

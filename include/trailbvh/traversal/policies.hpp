@@ -167,10 +167,12 @@ class FullStackPolicy {
   std::uint32_t size_ = 0;
 };
 
-/// Where TrailPolicy's LevelKeys may be on, and is by default: the stackless trail with the
-/// recorded path and the fix for a shrunk bound.
+/// Where TrailPolicy's LevelKeys may be on: with the recorded path and the fix for a shrunk bound.
+template <bool FixShrunkBound, bool RecordPath>
+inline constexpr bool kLevelKeysFit = (RecordPath && FixShrunkBound);
+/// Where it is on by default: the stackless trail among those.
 template <int StackSize, bool FixShrunkBound, bool RecordPath>
-inline constexpr bool kLevelKeysFit = StackSize == 0 && (RecordPath && FixShrunkBound);
+inline constexpr bool kLevelKeysDefault = StackSize == 0 && kLevelKeysFit<FixShrunkBound, RecordPath>;
 
 /// Restart-trail traversal with a short stack of StackSize entries (0 = stackless).
 ///
@@ -209,16 +211,19 @@ inline constexpr bool kLevelKeysFit = StackSize == 0 && (RecordPath && FixShrunk
 /// follow it without testing any box (the child we are inside is never culled: it is unfinished)
 /// and only the pop level and below are tested as usual.
 ///
-/// LevelKeys (the stackless trail with the recorded path only, where it is the default): a least
-/// key per level in place of `lost` (see level_lost_ below), and a restart that enters the pop
-/// level's next child without testing that node again where the policy knows which it is (see
-/// next_ below). Off, a binary tree's policy is the paper's 2-bit trail as published
-/// (TwoBitTrail).
+/// LevelKeys (with the recorded path; the default for the stackless trail, and ShortStackTrail's
+/// form at arity 2): a least key per level in place of `lost` (see level_lost_ below), and a
+/// restart that enters the pop level's next child without testing that node again where the
+/// policy knows which it is (at arity 2 always; above it only stackless, see next_ below). With a
+/// short stack the levels a restart passes are all steered (no refill): a binary tree's boxes are
+/// then tested once per query, as under the full stack, and the stack saves the restarts that
+/// would have walked down to its entries. Off, a binary tree's stackless policy is the paper's
+/// 2-bit trail as published (TwoBitTrail).
 template <int Arity, int StackSize, class NodeId = std::uint32_t, bool FixShrunkBound = true, bool RecordPath = false,
-          bool LevelKeys = kLevelKeysFit<StackSize, FixShrunkBound, RecordPath>>
+          bool LevelKeys = kLevelKeysDefault<StackSize, FixShrunkBound, RecordPath>>
 class TrailPolicy {
-  static_assert(!LevelKeys || kLevelKeysFit<StackSize, FixShrunkBound, RecordPath>,
-                "a key per level is for the stackless trail with the recorded path");
+  static_assert(!LevelKeys || kLevelKeysFit<FixShrunkBound, RecordPath>,
+                "a key per level needs the recorded path and the fix for a shrunk bound");
 
  public:
   using Code = TrailCode<kTrailBits<Arity>>;                           ///< the trail arithmetic for this arity
@@ -226,13 +231,13 @@ class TrailPolicy {
   static constexpr NodeId kNone = std::numeric_limits<NodeId>::max();  ///< "no node": descend() found none
   static constexpr int kArity = Arity;                                 ///< the branching factor it is written for
   static constexpr int kStackSize = StackSize;                         ///< short-stack entries (0: stackless)
-  /// Bytes of traversal state a query keeps: the registers (the path and, with a short stack, the
-  /// refill level only under RecordPath), the least lost key, the short stack, the index of its
-  /// bottom entry and its size; for the stackless trail with the recorded path (LevelKeys) a
-  /// least key per level in place of the lost key, and above arity 2 per level the next child's
-  /// slot and the least key after it.
+  /// Bytes of traversal state a query keeps: the registers (the path under RecordPath and, with a
+  /// short stack and without LevelKeys, the refill level), the least lost key, the short stack,
+  /// the index of its bottom entry and its size; under LevelKeys a least key per level in place of
+  /// the lost key, and for the stackless trail above arity 2 per level the next child's slot and
+  /// the least key after it.
   static constexpr std::size_t state_bytes() {
-    return (RecordPath ? (StackSize > 1 ? 5 : 4) : 3) * sizeof(Word) + StackSize * sizeof(Entry) +
+    return (RecordPath ? (StackSize > 1 && !LevelKeys ? 5 : 4) : 3) * sizeof(Word) + StackSize * sizeof(Entry) +
            (StackSize ? 2 * sizeof(std::uint32_t) : 0) +
            (LevelKeys ? Code::kLevels * (sizeof(float) + (kNextKnown ? sizeof(float) + 1 : 0)) : sizeof(float));
   }
@@ -266,6 +271,8 @@ class TrailPolicy {
         if constexpr (Arity == 2) {
           slot = 1 - static_cast<int>(Code::field(path_, cl));  // the one sibling left, the last
           Code::set_last(trail_, cl);
+        } else if constexpr (!kNextKnown) {
+          return -1;
         } else {
           const std::size_t i = level_index(cl);
           if (next_[i] == kNextUnknown) return -1;
@@ -314,6 +321,7 @@ class TrailPolicy {
     // The survivors after `pick` are pending: one entry holds them all (stackless: lost).
     if constexpr (StackSize > 0) {
       push(ch, pick + 1, m, static_cast<std::uint8_t>(std::countr_zero(cl)), obs);
+      if constexpr (LevelKeys) level_lost_[level_index(cl)] = ch.key[pick + 1];  // the sorted survivors' least
     } else {
       float after = std::numeric_limits<float>::infinity();  // least key after the next one
       for (int i = pick + 2; i < m; ++i) after = std::min(after, ch.key[i]);
@@ -363,6 +371,7 @@ class TrailPolicy {
       for (int i = 0; i < Arity; ++i) e.id[i] = child(i);
       e.pending = static_cast<Pending>(rest);
       e.level_bit = static_cast<std::uint8_t>(std::countr_zero(cl));
+      if constexpr (LevelKeys) level_lost_[level_index(cl)] = least_pending(e);
     } else {
       const int next = std::countr_zero(rest);
       float after = std::numeric_limits<float>::infinity();  // least key after the next one
@@ -381,16 +390,6 @@ class TrailPolicy {
     for (;;) {
       if (!Code::advance(trail_, lvl)) return false;
       pop_ = lvl;
-      if constexpr (LevelKeys) {
-        // The node at the pop level has no child left that the bound does not cull: it is
-        // finished, and a restart would only find that out.
-        if (culled(level_lost_[level_index(lvl)], bound)) {
-          Code::set_last(trail_, lvl);
-          continue;
-        }
-        // Else a restart enters that child (culling removes a suffix of the sorted survivors,
-        // so the first unfinished one survives).
-      }
       if constexpr (StackSize > 0) {
         if (size_ > 0 && top().level_bit == static_cast<std::uint8_t>(std::countr_zero(lvl))) {
           Entry& e = top();
@@ -406,6 +405,8 @@ class TrailPolicy {
           if (Arity == 2 || e.pending == 0) {  // its node's last survivor
             Code::set_last(trail_, lvl);
             drop_top();
+          } else if constexpr (LevelKeys) {
+            level_lost_[level_index(lvl)] = least_pending(e);  // for a restart once it is dropped
           }
           if constexpr (RecordPath) record(lvl, e.slot[i]);
           level_ = lvl;
@@ -414,6 +415,16 @@ class TrailPolicy {
         }
         size_ = 0;  // never anything here: the short stack holds the top of the full stack
       }
+      if constexpr (LevelKeys) {
+        // The node at the pop level (its entry, if it had one, dropped) has no child left that
+        // the bound does not cull: it is finished, and a restart would only find that out.
+        if (culled(level_lost_[level_index(lvl)], bound)) {
+          Code::set_last(trail_, lvl);
+          continue;
+        }
+        // Else a restart enters that child (culling removes a suffix of the sorted survivors,
+        // so the first unfinished one survives).
+      }
       // Every unfinished subtree is now one that was lost: when the bound culls them all, a
       // restart would only find that out. Else restart; without RecordPath the restart's descents
       // push or lose every unfinished sibling again, so the record starts afresh.
@@ -421,7 +432,7 @@ class TrailPolicy {
       if constexpr (!LevelKeys)
         if (FixShrunkBound && culled(lost_, bound)) return false;
       if constexpr (!RecordPath) lost_ = std::numeric_limits<float>::infinity();
-      if constexpr (RecordPath && StackSize > 1) {
+      if constexpr (RecordPath && StackSize > 1 && !LevelKeys) {
         // The restart refills the short stack: of the levels above the pop level whose node has
         // unfinished children, the deepest StackSize - 1 are tested (and their pending children
         // pushed) as on the first descent; the levels above those are steered. The pop level
@@ -478,7 +489,10 @@ class TrailPolicy {
   bool fresh(Word level) const { return level < pop_; }
 
   // A survivor left for a restart to find: the least key of those is kept.
-  void lose(float key) { lost_ = std::min(lost_, key); }
+  // (LevelKeys: its level's key already holds it.)
+  void lose([[maybe_unused]] float key) {
+    if constexpr (!LevelKeys) lost_ = std::min(lost_, key);
+  }
 
   // The stackless trail with the recorded path keeps, per level, the least key of the
   // survivors its node left after the one entered (level_lost_), where the others keep one least
@@ -494,7 +508,10 @@ class TrailPolicy {
   // half of its full stack, against the paper's form's 36; but 68-78 % of the paper's restarts for
   // closest points near the surface found nothing, and the keys took trail2 there from 1.47-1.58x
   // the full stack's time to 1.12-1.29x (docs/RESULTS.md, "Keys per level for binary trees").
-  // LevelKeys = false keeps the paper's form (TwoBitTrail).
+  // LevelKeys = false keeps the paper's form (TwoBitTrail). With a short stack (LevelKeys on) a
+  // level's key is also set when its entry is pushed and updated when a child is popped from it,
+  // so it is right once the entry is dropped; a short stack without the keys restarts and tests
+  // the path again instead (the stack's `lost` key is one since the last restart).
   static constexpr std::size_t level_index(Word level) {
     return static_cast<std::size_t>(std::countr_zero(level)) / kTrailBits<Arity>;
   }
@@ -556,6 +573,12 @@ class TrailPolicy {
     }
   }
   Entry& top() { return short_[wrap(bottom_ + size_ - 1)]; }
+  // The least key of an entry's pending children (LevelKeys: its level's key).
+  static float least_pending(const Entry& e) {
+    float k = std::numeric_limits<float>::infinity();
+    for (unsigned p = e.pending; p != 0; p &= p - 1) k = std::min(k, e.key[std::countr_zero(p)]);
+    return k;
+  }
   void drop_top() { --size_; }
 
   NodeId root_{};
@@ -578,10 +601,11 @@ class TrailPolicy {
   // them did before (docs/TRAILS.md, "The pop level's next child"). A binary tree needs neither:
   // its pop level's next child is the sibling of the one the path records, and the last.
   static constexpr std::uint8_t kNextSlot = 7, kNextLast = 8, kNextUnknown = 0xff;
-  static constexpr bool kNextKnown = LevelKeys && Arity > 2;
+  static constexpr bool kNextKnown = LevelKeys && Arity > 2 && StackSize == 0;
   [[no_unique_address]] std::conditional_t<kNextKnown, std::array<std::uint8_t, Code::kLevels>, Empty> next_;
   [[no_unique_address]] std::conditional_t<kNextKnown, std::array<float, Code::kLevels>, Empty> after_next_;
-  Word refill_ = 0;  // RecordPath with a short stack: levels at or below it are tested on a restart
+  // RecordPath with a short stack, without LevelKeys: levels at or below it are tested on a restart.
+  Word refill_ = 0;
 };
 
 /// The stackless restart trail: Laine's algorithm.
@@ -594,8 +618,11 @@ using PathTrail = TrailPolicy<Arity, 0, std::uint32_t, true, true>;
 /// The paper's 2-bit trail as published: the stackless binary trail with the recorded path and one
 /// least lost key, 36 bytes of state.
 using TwoBitTrail = TrailPolicy<2, 0, std::uint32_t, true, true, false>;
-/// The restart trail with a short stack of N entries.
+/// The restart trail with a short stack of N entries; on a binary tree with the recorded path
+/// and a key per level (LevelKeys), which there took the short stacks' closest points and kNN
+/// from 1.16-1.52x the full stack's time to 1.00-1.20x (docs/RESULTS.md, "Binary short stacks
+/// with keys per level"). Above arity 2 the plain form was as fast or faster.
 template <int Arity, int N>
-using ShortStackTrail = TrailPolicy<Arity, N>;
+using ShortStackTrail = TrailPolicy<Arity, N, std::uint32_t, true, Arity == 2, Arity == 2>;
 
 }  // namespace trailbvh

@@ -60,21 +60,21 @@ decltype(auto) with_policy(Traversal t, F&& f) {
     case Traversal::stack:
       return run.template operator()<FullStackPolicy<Arity>>();
     case Traversal::short1:
-      return run.template operator()<TrailPolicy<Arity, 1>>();
+      return run.template operator()<ShortStackTrail<Arity, 1>>();
     case Traversal::short2:
-      return run.template operator()<TrailPolicy<Arity, 2>>();
+      return run.template operator()<ShortStackTrail<Arity, 2>>();
     case Traversal::short3:
-      return run.template operator()<TrailPolicy<Arity, 3>>();
+      return run.template operator()<ShortStackTrail<Arity, 3>>();
     case Traversal::short4:
-      return run.template operator()<TrailPolicy<Arity, 4>>();
+      return run.template operator()<ShortStackTrail<Arity, 4>>();
     case Traversal::short5:
-      return run.template operator()<TrailPolicy<Arity, 5>>();
+      return run.template operator()<ShortStackTrail<Arity, 5>>();
     case Traversal::short6:
-      return run.template operator()<TrailPolicy<Arity, 6>>();
+      return run.template operator()<ShortStackTrail<Arity, 6>>();
     case Traversal::short7:
-      return run.template operator()<TrailPolicy<Arity, 7>>();
+      return run.template operator()<ShortStackTrail<Arity, 7>>();
     case Traversal::short8:
-      return run.template operator()<TrailPolicy<Arity, 8>>();
+      return run.template operator()<ShortStackTrail<Arity, 8>>();
     case Traversal::trail:
       break;
   }
