@@ -237,7 +237,7 @@ class TrailPolicy {
   /// the lost key, and for the stackless trail above arity 2 per level the next child's slot and
   /// the least key after it.
   static constexpr std::size_t state_bytes() {
-    return (RecordPath ? (StackSize > 1 && !LevelKeys ? 5 : 4) : 3) * sizeof(Word) + StackSize * sizeof(Entry) +
+    return (RecordPath ? (kRefill ? 5 : 4) : 3) * sizeof(Word) + StackSize * sizeof(Entry) +
            (StackSize ? 2 * sizeof(std::uint32_t) : 0) +
            (LevelKeys ? Code::kLevels * (sizeof(float) + (kNextKnown ? sizeof(float) + 1 : 0)) : sizeof(float));
   }
@@ -258,36 +258,39 @@ class TrailPolicy {
   /// else -1.
   TRAILBVH_HOT int steer() requires RecordPath {
     const Word cl = Code::child_level(level_);
-    if (cl > pop_ && (cl > refill_ || Code::field(trail_, cl) == Code::kLast)) {
-      level_ = cl;
-      return static_cast<int>(Code::field(path_, cl));
+    if (cl < pop_) return -1;  // below the pop level (a descent since the last advance): tested
+    if (cl > pop_) {
+      // The restart's path, but for the levels a short stack's restart refills.
+      if (!kRefill || cl > refill_ || Code::field(trail_, cl) == Code::kLast) {
+        level_ = cl;
+        return static_cast<int>(Code::field(path_, cl));
+      }
+      return -1;
     }
     if constexpr (LevelKeys) {
-      if (cl == pop_) {
-        // finish() restarts only when the pop level's key says its next child survives, so that
-        // child is entered without testing the node: the one a test would pick (the survivors'
-        // order does not depend on the bound, and culling removes a suffix of it).
-        int slot;
-        if constexpr (Arity == 2) {
-          slot = 1 - static_cast<int>(Code::field(path_, cl));  // the one sibling left, the last
+      // finish() restarts only when the pop level's key says its next child survives, so that
+      // child is entered without testing the node: the one a test would pick (the survivors'
+      // order does not depend on the bound, and culling removes a suffix of it).
+      int slot;
+      if constexpr (Arity == 2) {
+        slot = 1 - static_cast<int>(Code::field(path_, cl));  // the one sibling left, the last
+        Code::set_last(trail_, cl);
+      } else if constexpr (!kNextKnown) {
+        return -1;
+      } else {
+        const std::size_t i = level_index(cl);
+        if (next_[i] == kNextUnknown) return -1;
+        slot = next_[i] & kNextSlot;
+        if ((next_[i] & kNextLast) != 0) {
           Code::set_last(trail_, cl);
-        } else if constexpr (!kNextKnown) {
-          return -1;
         } else {
-          const std::size_t i = level_index(cl);
-          if (next_[i] == kNextUnknown) return -1;
-          slot = next_[i] & kNextSlot;
-          if ((next_[i] & kNextLast) != 0) {
-            Code::set_last(trail_, cl);
-          } else {
-            level_lost_[i] = after_next_[i];  // the survivors after it: known by key, not by slot
-            next_[i] = kNextUnknown;
-          }
+          level_lost_[i] = after_next_[i];  // the survivors after it: known by key, not by slot
+          next_[i] = kNextUnknown;
         }
-        record(cl, slot);
-        level_ = cl;
-        return slot;
       }
+      record(cl, slot);
+      level_ = cl;
+      return slot;
     }
     return -1;
   }
@@ -324,7 +327,8 @@ class TrailPolicy {
       if constexpr (LevelKeys) level_lost_[level_index(cl)] = ch.key[pick + 1];  // the sorted survivors' least
     } else {
       float after = std::numeric_limits<float>::infinity();  // least key after the next one
-      for (int i = pick + 2; i < m; ++i) after = std::min(after, ch.key[i]);
+      if constexpr (Arity > 2)                               // a binary node leaves at most one
+        for (int i = pick + 2; i < m; ++i) after = std::min(after, ch.key[i]);
       leave(cl, ch.slot[pick + 1], ch.key[pick + 1], pick + 2 == m, after);
       (void)obs;
     }
@@ -432,7 +436,7 @@ class TrailPolicy {
       if constexpr (!LevelKeys)
         if (FixShrunkBound && culled(lost_, bound)) return false;
       if constexpr (!RecordPath) lost_ = std::numeric_limits<float>::infinity();
-      if constexpr (RecordPath && StackSize > 1 && !LevelKeys) {
+      if constexpr (kRefill) {
         // The restart refills the short stack: of the levels above the pop level whose node has
         // unfinished children, the deepest StackSize - 1 are tested (and their pending children
         // pushed) as on the first descent; the levels above those are steered. The pop level
@@ -604,7 +608,9 @@ class TrailPolicy {
   static constexpr bool kNextKnown = LevelKeys && Arity > 2 && StackSize == 0;
   [[no_unique_address]] std::conditional_t<kNextKnown, std::array<std::uint8_t, Code::kLevels>, Empty> next_;
   [[no_unique_address]] std::conditional_t<kNextKnown, std::array<float, Code::kLevels>, Empty> after_next_;
-  // RecordPath with a short stack, without LevelKeys: levels at or below it are tested on a restart.
+  // Whether a restart refills the short stack (RecordPath with a short stack, without LevelKeys):
+  // then refill_ is the highest of the levels it tests above the pop level.
+  static constexpr bool kRefill = RecordPath && StackSize > 1 && !LevelKeys;
   Word refill_ = 0;
 };
 
