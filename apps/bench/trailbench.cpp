@@ -14,6 +14,9 @@
 #include <iostream>
 #include <algorithm>
 #include <map>
+#include <span>
+#include <type_traits>
+#include <utility>
 
 #include "bench.hpp"
 #include "peers.hpp"
@@ -23,6 +26,8 @@
 #include "trailbvh/point_bvh.hpp"
 #include "trailbvh/random.hpp"
 #include "trailbvh/scene/procedural.hpp"
+#include "trailbvh/traversal/policies.hpp"
+#include "trailbvh/traversal/stats.hpp"
 
 namespace tb = trailbvh;
 using namespace trailbvh::bench;
@@ -46,16 +51,37 @@ struct Counted {
   tb::TraversalStats full;  // the full stack on the same queries
 };
 
-void add_row(Table& table, std::vector<std::string> head, tb::Traversal t, int arity, const tb::TraversalStats& s,
-             const tb::TraversalStats& full) {
+void add_row(Table& table, std::vector<std::string> head, const std::string& traversal, std::size_t state_bytes,
+             int arity, const tb::TraversalStats& s, const tb::TraversalStats& full) {
   const double q = static_cast<double>(std::max<std::uint64_t>(s.queries, 1));
   head.insert(head.end(),
-              {std::to_string(arity), tb::to_string(t), fmt_num(static_cast<double>(s.nodes_visited) / q, 2),
+              {std::to_string(arity), traversal, fmt_num(static_cast<double>(s.nodes_visited) / q, 2),
                fmt_num(static_cast<double>(s.nodes_visited) /
                        static_cast<double>(std::max<std::uint64_t>(full.nodes_visited, 1))),
                fmt_num(static_cast<double>(s.box_tests) / q, 2), fmt_num(static_cast<double>(s.prim_tests) / q, 2),
-               fmt_num(static_cast<double>(s.restarts) / q), std::to_string(tb::traversal_state_bytes(t, arity))});
+               fmt_num(static_cast<double>(s.restarts) / q), std::to_string(state_bytes)});
   table.add(std::move(head));
+}
+void add_row(Table& table, std::vector<std::string> head, tb::Traversal t, int arity, const tb::TraversalStats& s,
+             const tb::TraversalStats& full) {
+  add_row(table, std::move(head), tb::to_string(t), tb::traversal_state_bytes(t, arity), arity, s, full);
+}
+
+// The library's short stacks on a binary tree keep the recorded path and a key per level
+// (ShortStackTrail); the paper's short stacks have neither. For a binary tree the overvisit tables
+// add the paper's form too, "shortN (paper)": for each short stack among `traversals`, calls
+// row(name, std::type_identity<TrailPolicy<2, N>>), which counts it query by query.
+template <class F>
+void paper_short_stacks(std::span<const tb::Traversal> traversals, F&& row) {
+  for (tb::Traversal tr : traversals) {
+    const int n = short_size(tr);
+    if (n == 0) continue;
+    const std::string name = tb::to_string(tr) + " (paper)";
+    [&]<int... I>(std::integer_sequence<int, I...>) {
+      ((n == I + 1 ? (row(name, std::type_identity<tb::TrailPolicy<2, I + 1>>{}), 0) : 0), ...);
+    }
+    (std::make_integer_sequence<int, 8>{});
+  }
 }
 
 const std::vector<std::string> kCountHeader = {"arity",           "traversal",        "nodes/query",    "overvisit",
@@ -90,6 +116,16 @@ Table ray_overvisit(const Options& o, const std::vector<MeshScene>& scenes) {
           bvh.intersect_batch(*rays, hits, {.traversal = tr, .stats = &st, .threads = o.threads});
           add_row(t, {s.name, kind}, tr, arity, st, full);
         }
+        if (arity == 2)
+          paper_short_stacks(kRayTraversals, [&]<class P>(const std::string& name, std::type_identity<P>) {
+            tb::Stats st;
+            for (const tb::Ray& r : *rays) {
+              P p;
+              (void)bvh.intersect(r, p, st);
+            }
+            st.s.queries = rays->size();
+            add_row(t, {s.name, kind}, name, P::state_bytes(), arity, st.s, full);
+          });
       }
     }
   }
@@ -170,6 +206,16 @@ Table point_overvisit(const Options& o, const std::vector<MeshScene>& scenes, co
         bvh.closest_point_batch(qs, out, co);
         add_row(t, {s.name, "closest point"}, tr, arity, st, full);
       }
+      if (arity == 2)
+        paper_short_stacks(kPointTraversals, [&]<class P>(const std::string& name, std::type_identity<P>) {
+          tb::Stats st;
+          for (const tb::Vec3& q : qs) {
+            P p;
+            (void)bvh.closest_point(q, {}, p, st);
+          }
+          st.s.queries = qs.size();
+          add_row(t, {s.name, "closest point"}, name, P::state_bytes(), arity, st.s, full);
+        });
     }
   }
   for (const auto& set : sets) {
@@ -199,6 +245,17 @@ Table point_overvisit(const Options& o, const std::vector<MeshScene>& scenes, co
           bvh.knn_batch(qs, k, table, ko);
           add_row(t, {set.name, "kNN k=" + std::to_string(k)}, tr, arity, st, full);
         }
+        if (arity == 2)
+          paper_short_stacks(kPointTraversals, [&]<class P>(const std::string& name, std::type_identity<P>) {
+            tb::Stats st;
+            std::vector<tb::Neighbor> nn(k);
+            for (const tb::Vec3& q : qs) {
+              P p;
+              (void)bvh.knn(q, k, nn, {}, p, st);
+            }
+            st.s.queries = qs.size();
+            add_row(t, {set.name, "kNN k=" + std::to_string(k)}, name, P::state_bytes(), arity, st.s, full);
+          });
       }
     }
   }
@@ -230,14 +287,16 @@ std::string machine() {
 }
 
 // Overvisit against short-stack size (0 = stackless trail), one line per data set and query kind,
-// arity 2; drawn with gnuplot when it is installed.
+// arity 2, the paper's short stacks (the paper's figure); drawn with gnuplot when it is installed.
 void plot_overvisit(const Table& t, const std::filesystem::path& dir, const std::string& stem,
                     const std::string& title) {
+  static const std::string kPaper = " (paper)";
   std::map<std::string, std::map<int, double>> lines;
   for (const auto& r : t.rows) {
     if (r[2] != "2") continue;
-    const tb::Traversal tr = tb::parse_traversal(r[3]);
-    if (tr == tb::Traversal::stack || tr == tb::Traversal::trail2) continue;
+    const bool paper = r[3].ends_with(kPaper);
+    const tb::Traversal tr = tb::parse_traversal(paper ? r[3].substr(0, r[3].size() - kPaper.size()) : r[3]);
+    if (!paper && tr != tb::Traversal::trail) continue;
     lines[r[0] + " " + r[1]][short_size(tr)] = std::stod(r[5]);
   }
   std::ofstream dat(dir / (stem + ".dat"));
