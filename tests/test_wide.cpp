@@ -911,8 +911,8 @@ struct ListOnly : P {
 TEST(Wide, TrailTakesTheSurvivorMaskAsTheListWouldBe) {
   // Any hit on a wide tree gives the trail policies the survivors as a mask (descend_mask()), not
   // as a list: the same answers, and the same nodes, box tests, restarts, pushes and pops as the
-  // list in slot order, for short stacks (with and without the recorded path) and the stackless
-  // trails, quantised or not.
+  // list in slot order, for short stacks (with and without the recorded path, and with the path
+  // and the keys) and the stackless trails, quantised or not.
   TriangleMesh m = scene::random_triangles(6000, 41, 0.05f);
   scene::append(m, scene::demo_scene());
   Rng rng(42);
@@ -957,6 +957,8 @@ TEST(Wide, TrailTakesTheSurvivorMaskAsTheListWouldBe) {
     check.template operator()<N, TrailPolicy<N, 3>>(bvh, label + " short3");
     check.template operator()<N, PathTrail<N>>(bvh, label + " trail2");
     check.template operator()<N, TrailPolicy<N, 3, std::uint32_t, true, true>>(bvh, label + " short3 + path");
+    check.template operator()<N, TrailPolicy<N, 1, std::uint32_t, true, true, true>>(bvh, label + " short1 + keys");
+    check.template operator()<N, TrailPolicy<N, 3, std::uint32_t, true, true, true>>(bvh, label + " short3 + keys");
   };
   each.template operator()<4>(false);
   each.template operator()<8>(false);

@@ -324,7 +324,12 @@ class TrailPolicy {
     // The survivors after `pick` are pending: one entry holds them all (stackless: lost).
     if constexpr (StackSize > 0) {
       push(ch, pick + 1, m, static_cast<std::uint8_t>(std::countr_zero(cl)), obs);
-      if constexpr (LevelKeys) level_lost_[level_index(cl)] = ch.key[pick + 1];  // the sorted survivors' least
+      if constexpr (LevelKeys) {  // the least of the keys pushed (the list is in slot order for some visitors)
+        float least = ch.key[pick + 1];
+        if constexpr (Arity > 2)
+          for (int i = pick + 2; i < m; ++i) least = std::min(least, ch.key[i]);
+        level_lost_[level_index(cl)] = least;
+      }
     } else {
       float after = std::numeric_limits<float>::infinity();  // least key after the next one
       if constexpr (Arity > 2)                               // a binary node leaves at most one
