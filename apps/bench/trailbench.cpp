@@ -69,16 +69,25 @@ void add_row(Table& table, std::vector<std::string> head, tb::Traversal t, int a
 
 // The library's short stacks on a binary tree keep the recorded path and a key per level
 // (ShortStackTrail); the paper's short stacks have neither. For a binary tree the overvisit tables
-// add the paper's form too, "shortN (paper)": for each short stack among `traversals`, calls
-// row(name, std::type_identity<TrailPolicy<2, N>>), which counts it query by query.
-template <class F>
-void paper_short_stacks(std::span<const tb::Traversal> traversals, F&& row) {
+// add the paper's form too: a row "shortN (paper)" for each short stack among `traversals`, with
+// TrailPolicy<2, N> counted query by query, run(policy, observer, i) running query i of n.
+template <class Run>
+void add_paper_rows(Table& table, const std::vector<std::string>& head, std::span<const tb::Traversal> traversals,
+                    std::size_t n, const tb::TraversalStats& full, Run&& run) {
   for (tb::Traversal tr : traversals) {
-    const int n = short_size(tr);
-    if (n == 0) continue;
-    const std::string name = tb::to_string(tr) + " (paper)";
+    const int size = short_size(tr);
+    if (size == 0) continue;
+    auto row = [&]<class P>(std::type_identity<P>) {
+      tb::Stats st;
+      for (std::size_t i = 0; i < n; ++i) {
+        P p;
+        run(p, st, i);
+      }
+      st.s.queries = n;
+      add_row(table, head, tb::to_string(tr) + " (paper)", P::state_bytes(), 2, st.s, full);
+    };
     [&]<int... I>(std::integer_sequence<int, I...>) {
-      ((n == I + 1 ? (row(name, std::type_identity<tb::TrailPolicy<2, I + 1>>{}), 0) : 0), ...);
+      ((size == I + 1 ? (row(std::type_identity<tb::TrailPolicy<2, I + 1>>{}), 0) : 0), ...);
     }
     (std::make_integer_sequence<int, 8>{});
   }
@@ -117,15 +126,8 @@ Table ray_overvisit(const Options& o, const std::vector<MeshScene>& scenes) {
           add_row(t, {s.name, kind}, tr, arity, st, full);
         }
         if (arity == 2)
-          paper_short_stacks(kRayTraversals, [&]<class P>(const std::string& name, std::type_identity<P>) {
-            tb::Stats st;
-            for (const tb::Ray& r : *rays) {
-              P p;
-              (void)bvh.intersect(r, p, st);
-            }
-            st.s.queries = rays->size();
-            add_row(t, {s.name, kind}, name, P::state_bytes(), arity, st.s, full);
-          });
+          add_paper_rows(t, {s.name, kind}, kRayTraversals, rays->size(), full,
+                         [&](auto& p, tb::Stats& st, std::size_t i) { (void)bvh.intersect((*rays)[i], p, st); });
       }
     }
   }
@@ -207,15 +209,8 @@ Table point_overvisit(const Options& o, const std::vector<MeshScene>& scenes, co
         add_row(t, {s.name, "closest point"}, tr, arity, st, full);
       }
       if (arity == 2)
-        paper_short_stacks(kPointTraversals, [&]<class P>(const std::string& name, std::type_identity<P>) {
-          tb::Stats st;
-          for (const tb::Vec3& q : qs) {
-            P p;
-            (void)bvh.closest_point(q, {}, p, st);
-          }
-          st.s.queries = qs.size();
-          add_row(t, {s.name, "closest point"}, name, P::state_bytes(), arity, st.s, full);
-        });
+        add_paper_rows(t, {s.name, "closest point"}, kPointTraversals, qs.size(), full,
+                       [&](auto& p, tb::Stats& st, std::size_t i) { (void)bvh.closest_point(qs[i], {}, p, st); });
     }
   }
   for (const auto& set : sets) {
@@ -245,17 +240,11 @@ Table point_overvisit(const Options& o, const std::vector<MeshScene>& scenes, co
           bvh.knn_batch(qs, k, table, ko);
           add_row(t, {set.name, "kNN k=" + std::to_string(k)}, tr, arity, st, full);
         }
-        if (arity == 2)
-          paper_short_stacks(kPointTraversals, [&]<class P>(const std::string& name, std::type_identity<P>) {
-            tb::Stats st;
-            std::vector<tb::Neighbor> nn(k);
-            for (const tb::Vec3& q : qs) {
-              P p;
-              (void)bvh.knn(q, k, nn, {}, p, st);
-            }
-            st.s.queries = qs.size();
-            add_row(t, {set.name, "kNN k=" + std::to_string(k)}, name, P::state_bytes(), arity, st.s, full);
-          });
+        if (arity == 2) {
+          std::vector<tb::Neighbor> nn(k);
+          add_paper_rows(t, {set.name, "kNN k=" + std::to_string(k)}, kPointTraversals, qs.size(), full,
+                         [&](auto& p, tb::Stats& st, std::size_t i) { (void)bvh.knn(qs[i], k, nn, {}, p, st); });
+        }
       }
     }
   }
