@@ -630,9 +630,10 @@ using PathTrail = TrailPolicy<Arity, 0, std::uint32_t, true, true>;
 /// least lost key, 36 bytes of state.
 using TwoBitTrail = TrailPolicy<2, 0, std::uint32_t, true, true, false>;
 /// The restart trail with a short stack of N entries; on a binary tree with the recorded path
-/// and a key per level (LevelKeys), which there took the short stacks' closest points and kNN
-/// from 1.16-1.52x the full stack's time to 1.00-1.20x (docs/RESULTS.md, "Binary short stacks
-/// with keys per level"). Above arity 2 the plain form was as fast or faster.
+/// and a key per level (LevelKeys), which there took short3's closest points from 1.13-1.66x the
+/// full stack's time to 1.00-1.19x and its kNN from 1.12-1.31x to 1.00-1.11x in trailbench
+/// (docs/RESULTS.md, "Binary short stacks with keys per level"). Above arity 2 the plain form was
+/// as fast or faster.
 template <int Arity, int N>
 using ShortStackTrail = TrailPolicy<Arity, N, std::uint32_t, true, Arity == 2, Arity == 2>;
 
