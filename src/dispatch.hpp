@@ -86,8 +86,8 @@ struct CountIf {
 
 /// Runs a batch of n independent queries on the built arity's tree under traversal t:
 /// `threads` workers each keep `interleave` (1 to kMaxInterleave, see resolve_interleave())
-/// queries in flight (traverse_interleaved). start(i,
-/// lane) makes query i's visitor, finish(i, lane, visitor) takes its result; lane is the query's
+/// queries in flight (traverse_interleaved; with one in flight, traverse() query after query).
+/// start(i, lane) makes query i's visitor, finish(i, lane, visitor) takes its result; lane is the query's
 /// slot (see BatchLanes), private to it while it runs. Counters, when asked for, are summed into
 /// *stats. Allocates once per batch (each worker's slots and counters), never per query.
 template <class Start, class Finish>
@@ -101,13 +101,45 @@ void run_batch(const Trees& trees, Traversal t, std::size_t n, int threads, int 
     return with_policy<Tree::arity>(t, [&](auto& prototype) {
       using P = std::remove_cvref_t<decltype(prototype)>;
       using Slot = InterleavedSlot<Tree, V, P>;
-      // Default-initialised: a full stack is not cleared (begin() resets what it reads).
-      const auto slots = std::make_unique_for_overwrite<Slot[]>(lanes.count());
       struct alignas(64) Counter {  // one cache line (or more) per worker: no false sharing
         CountIf o;
       };
       std::vector<Counter> observers(static_cast<std::size_t>(lanes.threads));
       for (auto& c : observers) c.o.on = stats != nullptr;
+      auto add_counts = [&] {
+        if (!stats) return;
+        for (const auto& c : observers) *stats += c.o.counts.s;
+        stats->queries += n;
+      };
+      if (lanes.group == 1) {
+        // One query after the other: the single query's own loop (traverse(), the instance
+        // MeshBvh::intersect() and the others run), with the visitor and the policy in locals
+        // rather than in a slot, and no observer unless counters are asked for. Through a slot
+        // of one, closest-hit rays took 1.10-1.19x the single queries' time on a binary tree
+        // (docs/RESULTS.md, "Batches of one query in flight"). The steps are the same either
+        // way, so answers and counters are too.
+        parallel_for(n, lanes.threads, [&](std::size_t b, std::size_t e, int worker) {
+          const auto lane = static_cast<std::size_t>(worker);
+          auto run = [&](auto& obs) {
+            for (std::size_t i = b; i < e; ++i) {
+              V v = start(i, lane);
+              P policy;
+              traverse(tree, v, policy, obs);
+              finish(i, lane, v);
+            }
+          };
+          if (stats) {
+            run(observers[lane].o.counts);
+          } else {
+            NoStats none;
+            run(none);
+          }
+        });
+        add_counts();
+        return 0;
+      }
+      // Default-initialised: a full stack is not cleared (begin() resets what it reads).
+      const auto slots = std::make_unique_for_overwrite<Slot[]>(lanes.count());
       parallel_for(n, lanes.threads, [&](std::size_t b, std::size_t e, int worker) {
         const std::size_t base = static_cast<std::size_t>(worker) * static_cast<std::size_t>(lanes.group);
         const std::span<Slot> mine(slots.get() + base, static_cast<std::size_t>(lanes.group));
@@ -116,10 +148,7 @@ void run_batch(const Trees& trees, Traversal t, std::size_t n, int threads, int 
             [&](std::size_t i, std::size_t slot) { return start(i, base + slot); },
             [&](std::size_t i, std::size_t slot, V& v) { finish(i, base + slot, v); });
       });
-      if (stats) {
-        for (const auto& c : observers) *stats += c.o.counts.s;
-        stats->queries += n;
-      }
+      add_counts();
       return 0;
     });
   });

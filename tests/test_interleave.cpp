@@ -93,6 +93,10 @@ TEST(Interleave, PointBatchesEqualSingleQueries) {
             std::vector<Neighbor> table(qs.size() * k);
             bvh.knn_batch(qs, k, table, ko);
             expect_same_counts(batch, single, label + " kNN");
+            ko.stats = nullptr;  // without counters (G = 1: traverse() query after query, no observer)
+            std::vector<Neighbor> table_plain(qs.size() * k);
+            bvh.knn_batch(qs, k, table_plain, ko);
+            ASSERT_EQ(table_plain, table) << label << " kNN without counters";
             RadiusOptions ro;
             ro.traversal = t;
             ro.interleave = g;
@@ -163,15 +167,26 @@ TEST(Interleave, MeshBatchesEqualSingleQueries) {
           co.max_distance = 0.3;
           const auto cps = bvh.closest_point_batch(qs, co);
           expect_same_counts(batch_cp, single_cp, label + " closest point");
+          // And without counters (G = 1 then runs traverse() query after query, no observer).
+          const RayOptions plain{.traversal = t, .threads = threads, .interleave = g};
+          const auto hits_plain = bvh.intersect_batch(rays, plain);
+          const auto any_plain = bvh.occluded_batch(rays, plain);
+          co.stats = nullptr;
+          const auto cps_plain = bvh.closest_point_batch(qs, co);
           for (std::size_t i = 0; i < rays.size(); ++i) {
-            ASSERT_EQ(hits[i].prim, hit1[i].prim) << label << " ray " << i;
-            ASSERT_EQ(hits[i].t, hit1[i].t) << label << " ray " << i;
-            ASSERT_EQ(hits[i].u, hit1[i].u) << label << " ray " << i;
+            for (const auto* h : {&hits[i], &hits_plain[i]}) {
+              ASSERT_EQ(h->prim, hit1[i].prim) << label << " ray " << i;
+              ASSERT_EQ(h->t, hit1[i].t) << label << " ray " << i;
+              ASSERT_EQ(h->u, hit1[i].u) << label << " ray " << i;
+            }
             ASSERT_EQ(any[i], any1[i]) << label << " ray " << i;
+            ASSERT_EQ(any_plain[i], any1[i]) << label << " ray " << i;
           }
           for (std::size_t i = 0; i < qs.size(); ++i) {
-            ASSERT_EQ(cps[i].prim, cp1[i].prim) << label << " query " << i;
-            ASSERT_EQ(cps[i].distance_squared, cp1[i].distance_squared) << label << " query " << i;
+            for (const auto* c : {&cps[i], &cps_plain[i]}) {
+              ASSERT_EQ(c->prim, cp1[i].prim) << label << " query " << i;
+              ASSERT_EQ(c->distance_squared, cp1[i].distance_squared) << label << " query " << i;
+            }
           }
         }
       }
