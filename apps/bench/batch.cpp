@@ -20,10 +20,12 @@ struct Config {
   int arity;
   Traversal traversal;
 };
+// Every arity's full stack, short3 and both stackless trails (trail2 above arity 2 too, since it
+// keeps the pop level's next child there: docs/TRAILS.md, "The pop level's next child").
 const Config kConfigs[] = {{2, Traversal::stack},  {2, Traversal::short3}, {2, Traversal::trail},
                            {2, Traversal::trail2}, {4, Traversal::stack},  {4, Traversal::short3},
-                           {4, Traversal::trail},  {8, Traversal::stack},  {8, Traversal::short3},
-                           {8, Traversal::trail}};
+                           {4, Traversal::trail},  {4, Traversal::trail2}, {8, Traversal::stack},
+                           {8, Traversal::short3}, {8, Traversal::trail},  {8, Traversal::trail2}};
 
 bool is_trail(Traversal t) { return t != Traversal::stack; }
 
