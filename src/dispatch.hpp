@@ -18,12 +18,17 @@
 namespace trailbvh::detail {
 
 /// Runs q(tree, policy, observer) on the built arity's tree under traversal t, counting into
-/// *stats when given (see run_query).
+/// *stats when given (see run_query). Inlined with its lambdas, run_query's and with_policy's,
+/// so that a single query's call (MeshBvh::intersect, PointBvh::knn, ...) is one function with
+/// one jump to the traversal: as four nested calls it cost 53 instructions a ray, and a loop of
+/// 8-wide calls took 1.03-1.10x a batch's time (docs/RESULTS.md, "The single call's dispatch,
+/// inlined").
 template <class Q>
-decltype(auto) dispatch(const Trees& trees, Traversal t, TraversalStats* stats, Q&& q) {
-  return trees.visit([&](const auto& tree) {
+TRAILBVH_HOT inline decltype(auto) dispatch(const Trees& trees, Traversal t, TraversalStats* stats, Q&& q) {
+  return trees.visit([&](const auto& tree) TRAILBVH_HOT_LAMBDA {
     constexpr int arity = std::remove_cvref_t<decltype(tree)>::arity;
-    return run_query<arity>(t, stats, [&](auto& policy, auto& obs) { return q(tree, policy, obs); });
+    return run_query<arity>(t, stats,
+                            [&](auto& policy, auto& obs) TRAILBVH_HOT_LAMBDA { return q(tree, policy, obs); });
   });
 }
 

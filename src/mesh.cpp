@@ -60,7 +60,7 @@ void MeshBvh::check_closest_point(const Vec3& q, const ClosestPointOptions& o) {
 // both descents in the loop, and 8-wide camera rays took 1.02-1.09x the time they take now
 // (docs/RESULTS.md, "The single-ray call").
 Hit MeshBvh::intersect(const Ray& ray, const RayOptions& o) const {
-  return detail::dispatch(trees_, o.traversal, o.stats, [&](const auto& tree, auto& p, auto& obs) {
+  return detail::dispatch(trees_, o.traversal, o.stats, [&](const auto& tree, auto& p, auto& obs) TRAILBVH_HOT_LAMBDA {
     using Tree = std::remove_cvref_t<decltype(tree)>;
     using Policy = std::remove_cvref_t<decltype(p)>;
     using Observer = std::remove_cvref_t<decltype(obs)>;
@@ -71,14 +71,16 @@ Hit MeshBvh::intersect(const Ray& ray, const RayOptions& o) const {
 }
 
 bool MeshBvh::occluded(const Ray& ray, const RayOptions& o) const {
-  return detail::dispatch(trees_, o.traversal, o.stats,
-                          [&](const auto& tree, auto& p, auto& obs) { return occluded_on(tree, ray, p, obs); });
+  return detail::dispatch(trees_, o.traversal, o.stats, [&](const auto& tree, auto& p, auto& obs) TRAILBVH_HOT_LAMBDA {
+    return occluded_on(tree, ray, p, obs);
+  });
 }
 
 ClosestPoint MeshBvh::closest_point(const Vec3& q, const ClosestPointOptions& o) const {
   check_closest_point(q, o);
-  return detail::dispatch(trees_, o.traversal, o.stats,
-                          [&](const auto& tree, auto& p, auto& obs) { return closest_point_on(tree, q, o, p, obs); });
+  return detail::dispatch(trees_, o.traversal, o.stats, [&](const auto& tree, auto& p, auto& obs) TRAILBVH_HOT_LAMBDA {
+    return closest_point_on(tree, q, o, p, obs);
+  });
 }
 
 // Rays are checked when constructed, so the ray batches check only their output. Every batch

@@ -63,14 +63,15 @@ void PointBvh::check_radius(const Vec3& q, float r) {
 
 std::size_t PointBvh::knn(const Vec3& q, std::size_t k, std::span<Neighbor> out, const KnnOptions& o) const {
   check_knn(q, k, out.size(), o);
-  return detail::dispatch(trees_, o.traversal, o.stats,
-                          [&](const auto& tree, auto& p, auto& obs) { return knn_on(tree, q, k, out, o, p, obs); });
+  return detail::dispatch(trees_, o.traversal, o.stats, [&](const auto& tree, auto& p, auto& obs) TRAILBVH_HOT_LAMBDA {
+    return knn_on(tree, q, k, out, o, p, obs);
+  });
 }
 
 void PointBvh::radius(const Vec3& q, float r, std::vector<Neighbor>& out, const RadiusOptions& o) const {
   check_radius(q, r);
   out.clear();
-  detail::dispatch(trees_, o.traversal, o.stats, [&](const auto& tree, auto& p, auto& obs) {
+  detail::dispatch(trees_, o.traversal, o.stats, [&](const auto& tree, auto& p, auto& obs) TRAILBVH_HOT_LAMBDA {
     radius_on(tree, q, r, out, o, p, obs);
     return 0;
   });

@@ -116,20 +116,20 @@ class MeshBvh : public IndexTrees {
   // Incoherent (RayOptions::incoherent) a constant, so that each traversal is compiled for one
   // value and never reads it at a node.
   template <bool Incoherent = false, class Tree, class Policy, class Observer>
-  Hit intersect_on(const Tree& tree, const Ray& ray, Policy& policy, Observer& obs) const {
+  TRAILBVH_HOT Hit intersect_on(const Tree& tree, const Ray& ray, Policy& policy, Observer& obs) const {
     auto v = hit_visitor(ray, Incoherent);
     traverse(tree, v, policy, obs);
     return v.hit();
   }
   template <class Tree, class Policy, class Observer>
-  bool occluded_on(const Tree& tree, const Ray& ray, Policy& policy, Observer& obs) const {
+  TRAILBVH_HOT bool occluded_on(const Tree& tree, const Ray& ray, Policy& policy, Observer& obs) const {
     auto v = any_hit_visitor(ray);
     traverse(tree, v, policy, obs);
     return v.found();
   }
   template <class Tree, class Policy, class Observer>
-  ClosestPoint closest_point_on(const Tree& tree, const Vec3& q, const ClosestPointOptions& options, Policy& policy,
-                                Observer& obs) const {
+  TRAILBVH_HOT ClosestPoint closest_point_on(const Tree& tree, const Vec3& q, const ClosestPointOptions& options,
+                                             Policy& policy, Observer& obs) const {
     auto v = closest_point_visitor(q, options.max_distance);
     traverse(tree, v, policy, obs);
     return v.result();

@@ -133,7 +133,7 @@ class PointBvh : public IndexTrees {
   }
   // f.template operator()<C>() with C the candidate list a kNN of k keeps under choice c.
   template <class F>
-  static decltype(auto) with_candidates(std::size_t k, Candidates c, F&& f) {
+  TRAILBVH_HOT static decltype(auto) with_candidates(std::size_t k, Candidates c, F&& f) {
     if (uses_heap(k, c)) return f.template operator()<HeapCandidates>();
     return f.template operator()<SortedCandidates>();
   }
@@ -147,11 +147,11 @@ class PointBvh : public IndexTrees {
   }
   // kNN into out (min(k, size()) entries at least), without checks; returns the count found.
   template <class Tree, class Policy, class Observer>
-  std::size_t knn_on(const Tree& tree, const Vec3& q, std::size_t k, std::span<Neighbor> out, const KnnOptions& o,
-                     Policy& policy, Observer& obs) const {
+  TRAILBVH_HOT std::size_t knn_on(const Tree& tree, const Vec3& q, std::size_t k, std::span<Neighbor> out,
+                                  const KnnOptions& o, Policy& policy, Observer& obs) const {
     k = std::min(k, points_.size());
     if (k == 0) return 0;
-    return with_candidates(k, o.candidates, [&]<class C>() {
+    return with_candidates(k, o.candidates, [&]<class C>() TRAILBVH_HOT_LAMBDA {
       auto v = knn_visitor<C>(q, out, k, o.max_radius * o.max_radius);
       traverse(tree, v, policy, obs);
       return v.finish();
@@ -159,8 +159,8 @@ class PointBvh : public IndexTrees {
   }
   // Radius search appended to out (the nearest max_count when it is > 0), without checks.
   template <class Tree, class Policy, class Observer>
-  void radius_on(const Tree& tree, const Vec3& q, float r, std::vector<Neighbor>& out, const RadiusOptions& o,
-                 Policy& policy, Observer& obs) const {
+  TRAILBVH_HOT void radius_on(const Tree& tree, const Vec3& q, float r, std::vector<Neighbor>& out,
+                              const RadiusOptions& o, Policy& policy, Observer& obs) const {
     if (o.max_count > 0) {
       // The nearest max_count within r: a kNN bounded by the radius, in the vector's tail.
       const std::size_t first = out.size();

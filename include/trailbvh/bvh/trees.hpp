@@ -107,7 +107,7 @@ class Trees {
   }
   /// f(tree) for the tree of the built arity.
   template <class F>
-  decltype(auto) visit(F&& f) const {
+  TRAILBVH_HOT decltype(auto) visit(F&& f) const {
     if (arity_ == 4) return quantized_ ? f(quant4_) : f(wide4_);
     if (arity_ == 8) return quantized_ ? f(quant8_) : f(wide8_);
     return f(binary_);

@@ -14,10 +14,16 @@
 /// with the attribute, on 2 busy cores; the test command's sanitizer builds now use -O1 -g1).
 #if defined(__OPTIMIZE__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
 #define TRAILBVH_HOT [[gnu::always_inline]]
+/// TRAILBVH_HOT for a lambda (after its parameter list, where the standard attribute would
+/// apply to the type): the single queries' dispatch to a tree and a traversal (select.hpp,
+/// src/dispatch.hpp), inlined so that a call is one function around the traversal rather than
+/// four nested ones (docs/RESULTS.md, "The single call's dispatch, inlined").
+#define TRAILBVH_HOT_LAMBDA __attribute__((always_inline))
 /// Unrolls the loop that follows over a wide node's slots (same builds as TRAILBVH_HOT).
 #define TRAILBVH_UNROLL_SLOTS _Pragma("GCC unroll 8")
 #else
 #define TRAILBVH_HOT
+#define TRAILBVH_HOT_LAMBDA
 #define TRAILBVH_UNROLL_SLOTS
 #endif
 

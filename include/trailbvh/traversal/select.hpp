@@ -49,8 +49,8 @@ inline Traversal parse_traversal(std::string_view s) {
 /// stack is not zeroed, and is not copied — a full stack is up to 3.5 KB, and clearing or copying
 /// it per query cost more than a short query).
 template <int Arity, class F>
-decltype(auto) with_policy(Traversal t, F&& f) {
-  auto run = [&]<class P>() -> decltype(auto) {
+TRAILBVH_HOT inline decltype(auto) with_policy(Traversal t, F&& f) {
+  auto run = [&]<class P>() TRAILBVH_HOT_LAMBDA -> decltype(auto) {
     P policy;
     return f(policy);
   };
@@ -98,8 +98,8 @@ namespace trailbvh {
 /// Runs one query under the chosen traversal: calls f(policy, observer) with a fresh policy and
 /// with a counting observer when `stats` is given (added to it, queries += 1), else with NoStats.
 template <int Arity, class F>
-decltype(auto) run_query(Traversal t, TraversalStats* stats, F&& f) {
-  return with_policy<Arity>(t, [&](auto& policy) {
+TRAILBVH_HOT inline decltype(auto) run_query(Traversal t, TraversalStats* stats, F&& f) {
+  return with_policy<Arity>(t, [&](auto& policy) TRAILBVH_HOT_LAMBDA {
     if (stats) {
       Stats s;
       auto result = f(policy, s);
