@@ -117,12 +117,12 @@ void run_batch(const Trees& trees, Traversal t, std::size_t n, int threads, int 
         stats->queries += n;
       };
       if (lanes.group == 1) {
-        // One query after the other: the single query's own loop (traverse(), the instance
-        // MeshBvh::intersect() and the others run), with the visitor and the policy in locals
-        // rather than in a slot, and no observer unless counters are asked for. Through a slot
-        // of one, closest-hit rays took 1.03-1.21x the single queries' time on Sibenik (binary
-        // and 8-wide; docs/RESULTS.md, "Batches of one query in flight"). The steps are the same
-        // either way, so answers and counters are too.
+        // One query after the other: the single query's own loop (traverse(), which
+        // MeshBvh::intersect() and the others call or inline), with the visitor and the policy
+        // in locals rather than in a slot, and no observer unless counters are asked for. Through
+        // a slot of one, closest-hit rays took 1.03-1.21x the single queries' time on Sibenik
+        // (binary and 8-wide; docs/RESULTS.md, "Batches of one query in flight"). The steps are
+        // the same either way, so answers and counters are too.
         parallel_for(n, lanes.threads, [&](std::size_t b, std::size_t e, int worker) {
           const auto lane = static_cast<std::size_t>(worker);
           auto run = [&](auto& obs) {
