@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # Sets up, builds and runs trailbvh on a fresh Debian 12 machine (as root, or with sudo).
 #   scripts/quickstart.sh demo   installs what is missing, builds, runs the photon density demo
-#   scripts/quickstart.sh test   installs what is missing, builds, runs the whole test suite,
-#                                then again under AddressSanitizer and UndefinedBehaviorSanitizer,
-#                                then the core tests built for this CPU (its SIMD lanes), the
+#   scripts/quickstart.sh test   installs what is missing, builds for this CPU (-march=native: its
+#                                SIMD lanes) and runs the whole test suite, then again portable
+#                                under AddressSanitizer and UndefinedBehaviorSanitizer, then the
 #                                multithreaded tests under ThreadSanitizer, the Python package
 #                                (pip install . into the virtual environment build-venv/, then
 #                                its pytest suite against scipy and numpy), every fuzz target
@@ -44,12 +44,11 @@ if [ ${#missing[@]} -gt 0 ]; then
   $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}"
 fi
 
-# build DIR [cmake options...]: configure once, then build incrementally.
+# build DIR [cmake options...]: configure (again, so that a folder made with other options gets
+# these; a few seconds, and nothing is rebuilt when they are the same), then build incrementally.
 build() {
   local dir=$1; shift
-  if [ ! -f "$dir/build.ninja" ]; then
-    cmake -S . -B "$dir" -G Ninja "$@"
-  fi
+  cmake -S . -B "$dir" -G Ninja "$@"
   cmake --build "$dir" -j "$jobs"
 }
 
@@ -90,7 +89,9 @@ python_tests() {
   "$py" -m pip install -q --disable-pip-version-check --no-build-isolation .
   # A test that hangs (a stalled Dask worker, say) fails after 15 minutes with every thread's
   # stack printed, instead of holding CI until its own limit.
-  (cd build && "../$py" -m pytest -q --timeout=900 --timeout-method=thread ../python/tests)
+  # (run from a folder of their own, away from the source tree)
+  mkdir -p build-venv/run
+  (cd build-venv/run && ../bin/python -m pytest -q --timeout=900 --timeout-method=thread ../../python/tests)
 }
 
 # The fuzz targets (tests/fuzz): built with clang and the sanitizers, the readers only.
@@ -124,22 +125,20 @@ case "$mode" in
     ./build/apps/photon_demo --out photon.png
     ;;
   test)
-    stage "release build and tests"
-    build build -DCMAKE_BUILD_TYPE=Release
-    (cd build && ctest -j "$jobs" --output-on-failure)
+    # The whole suite built for this CPU (-march=native, as the benchmark and docs/RESULTS.md are):
+    # the SIMD lanes it selects (AVX where the CPU has it) are what Wide.SimdLanesEqualTheScalarTest
+    # compares with the scalar test. The portable build's lanes (SSE) are tested by the sanitizer
+    # build below, which is built without -march=native, and the portable -O3 build by the Python
+    # package's tests (pip builds it as a user's install does). One optimised build instead of a
+    # portable and a native one keeps the test command well under an hour on 2 cores.
+    stage "release build for this CPU and tests"
+    build build-native -DCMAKE_BUILD_TYPE=Release -DTRAILBVH_NATIVE=ON -DTRAILBVH_BUILD_TESTS=ON \
+          -DTRAILBVH_BUILD_APPS=ON -DTRAILBVH_BUILD_BENCH=ON -DTRAILBVH_WITH_OPENMESH=ON
+    (cd build-native && ctest -j "$jobs" --output-on-failure)
     # (trailbench is left out here: it has no tests, and its peers compile for minutes under ASan)
     stage "AddressSanitizer and UndefinedBehaviorSanitizer build and tests"
     build build-sanitize "${sanitize_flags[@]}" -DTRAILBVH_SANITIZE=address,undefined -DTRAILBVH_BUILD_BENCH=OFF
     (cd build-sanitize && ctest -j "$jobs" --output-on-failure)
-    # The core tests once more for this CPU (-march=native): the lanes it selects (AVX where the CPU
-    # has it) are what Wide.SimdLanesEqualTheScalarTest then compares with the scalar test.
-    stage "native build and core tests"
-    build build-native -DCMAKE_BUILD_TYPE=Release -DTRAILBVH_NATIVE=ON -DTRAILBVH_BUILD_APPS=OFF \
-          -DTRAILBVH_WITH_OPENMESH=OFF
-    (cd build-native && ctest -j "$jobs" --output-on-failure)
-    # ThreadSanitizer over the core library's multithreaded tests: many threads on one shared
-    # index, and every batch on several workers (no file input: PCL's OpenNI dependency trips
-    # TSan in its static initialisation).
     stage "ThreadSanitizer build and tests"
     build build-tsan "${sanitize_flags[@]}" -DTRAILBVH_SANITIZE=thread -DTRAILBVH_BUILD_APPS=OFF \
           -DTRAILBVH_WITH_OPENMESH=OFF
@@ -152,7 +151,7 @@ case "$mode" in
     stage "trailbench --quick"
     # The benchmark as a smoke test: small, on the shared scenes when they are there; it fails
     # when a peer's answers differ from trailbvh's.
-    ./build/apps/trailbench --quick --data "$(data_dir)" --out build/bench-quick
+    ./build-native/apps/trailbench --quick --data "$(data_dir)" --out build-native/bench-quick
     stage "done"
     ;;
   fuzz)
