@@ -71,8 +71,19 @@ std::size_t PointBvh::knn(const Vec3& q, std::size_t k, std::span<Neighbor> out,
 void PointBvh::radius(const Vec3& q, float r, std::vector<Neighbor>& out, const RadiusOptions& o) const {
   check_radius(q, r);
   out.clear();
+  if (o.max_count > 0) {
+    // The nearest max_count within r: knn() bounded by the radius (as radius_on()), called
+    // rather than compiled into this function a second time.
+    KnnOptions ko;
+    ko.max_radius = r;
+    ko.traversal = o.traversal;
+    ko.stats = o.stats;
+    out.resize(std::min(o.max_count, size()));
+    out.resize(knn(q, o.max_count, out, ko));
+    return;
+  }
   detail::dispatch(trees_, o.traversal, o.stats, [&](const auto& tree, auto& p, auto& obs) TRAILBVH_HOT_LAMBDA {
-    radius_on(tree, q, r, out, o, p, obs);
+    radius_all_on(tree, q, r, out, p, obs);
     return 0;
   });
 }
@@ -105,15 +116,35 @@ void PointBvh::knn_batch(std::span<const Vec3> queries, std::size_t k, std::span
     std::fill(out.begin(), out.end(), missing);
     return;
   }
+  // Row q of the table is out[q * k, q * k + k); the neighbours missing from it are marked.
+  struct Table {
+    std::span<Neighbor> out;
+    std::size_t k;
+    Neighbor missing;
+  } table{out, k, missing};
+  const KnnRows rows{&table,
+                     [](void* c, std::size_t i, std::size_t) {
+                       const Table& t = *static_cast<const Table*>(c);
+                       return t.out.subspan(i * t.k, t.k);
+                     },
+                     [](void* c, std::size_t i, std::size_t, std::size_t found) {
+                       const Table& t = *static_cast<const Table*>(c);
+                       const std::span<Neighbor> row = t.out.subspan(i * t.k, t.k);
+                       std::fill(row.begin() + static_cast<std::ptrdiff_t>(found), row.end(), t.missing);
+                     }};
+  knn_rows_batch(queries, kk, g, o, rows);
+}
+
+void PointBvh::knn_rows_batch(std::span<const Vec3> queries, std::size_t k, int interleave, const KnnOptions& o,
+                              const KnnRows& rows) const {
   const float max_d2 = o.max_radius * o.max_radius;
-  with_candidates(kk, o.candidates, [&]<class C>() {
+  with_candidates(k, o.candidates, [&]<class C>() {
     detail::run_batch(
-        trees_, o.traversal, queries.size(), o.threads, g, o.stats,
-        [&](std::size_t i, std::size_t) { return knn_visitor<C>(queries[i], out.subspan(i * k, k), kk, max_d2); },
-        [&](std::size_t i, std::size_t, KnnVisitor<C>& v) {
-          const std::span<Neighbor> row = out.subspan(i * k, k);
-          std::fill(row.begin() + static_cast<std::ptrdiff_t>(v.finish()), row.end(), missing);
-        });
+        trees_, o.traversal, queries.size(), o.threads, interleave, o.stats,
+        [&](std::size_t i, std::size_t lane) {
+          return knn_visitor<C>(queries[i], rows.row(rows.context, i, lane), k, max_d2);
+        },
+        [&](std::size_t i, std::size_t lane, KnnVisitor<C>& v) { rows.done(rows.context, i, lane, v.finish()); });
   });
 }
 
@@ -145,16 +176,28 @@ void PointBvh::radius_batch(std::span<const Vec3> queries, float r, NeighborList
         },
         [&](std::size_t i, std::size_t lane, RadiusVisitor& v) { keep(i, lane, v.finish()); });
   } else if (kk > 0) {
-    // The nearest max_count within r: a kNN bounded by the radius (as radius_on).
-    with_candidates(kk, Candidates::automatic, [&]<class C>() {
-      detail::run_batch(
-          trees_, o.traversal, queries.size(), o.threads, g, o.stats,
-          [&](std::size_t i, std::size_t lane) {
-            lists[lane].resize(kk);
-            return knn_visitor<C>(queries[i], lists[lane], kk, r2);
-          },
-          [&](std::size_t i, std::size_t lane, KnnVisitor<C>& v) { keep(i, lane, v.finish()); });
-    });
+    // The nearest max_count within r: a kNN bounded by the radius (as radius_on), through
+    // knn_batch()'s instantiation, each query into its lane's list.
+    struct Lanes {
+      std::vector<std::vector<Neighbor>>& list;
+      std::size_t kk;
+      decltype(keep)& kept;
+    } ctx{lists, kk, keep};
+    const KnnRows rows{&ctx,
+                       [](void* c, std::size_t, std::size_t lane) {
+                         std::vector<Neighbor>& l = static_cast<Lanes*>(c)->list[lane];
+                         l.resize(static_cast<Lanes*>(c)->kk);
+                         return std::span<Neighbor>(l);
+                       },
+                       [](void* c, std::size_t i, std::size_t lane, std::size_t found) {
+                         static_cast<Lanes*>(c)->kept(i, lane, found);
+                       }};
+    KnnOptions ko;
+    ko.max_radius = r;
+    ko.traversal = o.traversal;
+    ko.stats = o.stats;
+    ko.threads = o.threads;
+    knn_rows_batch(queries, kk, g, ko, rows);
   }
   out.offsets.resize(queries.size() + 1);
   out.offsets[0] = 0;

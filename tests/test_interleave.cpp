@@ -68,7 +68,7 @@ TEST(Interleave, PointBatchesEqualSingleQueries) {
         const std::size_t k = 10;
         const float r = 0.04f;
         std::vector<std::vector<Neighbor>> knn1, rad1, cap1;
-        TraversalStats single;
+        TraversalStats single, single_capped;
         for (const Vec3& q : qs) {
           KnnOptions ko;
           ko.traversal = t;
@@ -78,8 +78,10 @@ TEST(Interleave, PointBatchesEqualSingleQueries) {
           ro.traversal = t;
           rad1.push_back(bvh.radius(q, r, ro));
           ro.max_count = 5;
+          ro.stats = &single_capped;
           cap1.push_back(bvh.radius(q, r, ro));
         }
+        EXPECT_EQ(single_capped.queries, qs.size()) << "each capped radius query counted once";
         for (int g : kGroups) {
           for (int threads : {1, 2}) {
             if (threads == 2 && g != 8) continue;
@@ -103,7 +105,10 @@ TEST(Interleave, PointBatchesEqualSingleQueries) {
             ro.threads = threads;
             const NeighborLists lists = bvh.radius_batch(qs, r, ro);
             ro.max_count = 5;
+            TraversalStats batch_capped;
+            ro.stats = &batch_capped;
             const NeighborLists capped = bvh.radius_batch(qs, r, ro);
+            expect_same_counts(batch_capped, single_capped, label + " max_count");
             for (std::size_t i = 0; i < qs.size(); ++i) {
               const std::vector<Neighbor> row(table.begin() + static_cast<std::ptrdiff_t>(i * k),
                                               table.begin() + static_cast<std::ptrdiff_t>(i * k + knn1[i].size()));

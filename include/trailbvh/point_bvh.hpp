@@ -171,10 +171,32 @@ class PointBvh : public IndexTrees {
       out.resize(first + n);
       return;
     }
+    radius_all_on(tree, q, r, out, policy, obs);
+  }
+  // Every point within r appended to out, without checks: radius_on() without max_count.
+  template <class Tree, class Policy, class Observer>
+  TRAILBVH_HOT void radius_all_on(const Tree& tree, const Vec3& q, float r, std::vector<Neighbor>& out, Policy& policy,
+                                  Observer& obs) const {
     auto v = radius_visitor(q, r * r, out);
     traverse(tree, v, policy, obs);
     v.finish();
   }
+
+  // Where a kNN batch's query i, in lane `lane` (see detail::BatchLanes), writes its neighbours
+  // (row), and what it found there (done): knn_batch()'s table rows, radius_batch()'s lane lists
+  // under max_count. Function pointers rather than lambdas, so that both batches run the one
+  // instantiation of every traversal x arity x candidate list that knn_rows_batch() makes: with a
+  // lambda each, the library compiled each of them twice (points.cpp).
+  struct KnnRows {
+    void* context;                                                                    ///< what row and done read
+    std::span<Neighbor> (*row)(void* context, std::size_t i, std::size_t lane);       ///< query i's row
+    void (*done)(void* context, std::size_t i, std::size_t lane, std::size_t found);  ///< its count
+  };
+  // The kNN of every query, k (at least 1, at most size()) into rows.row(i, lane), each count
+  // given to rows.done(); options' max_radius, candidates, traversal, threads and stats apply,
+  // with `interleave` already resolved. No checks.
+  void knn_rows_batch(std::span<const Vec3> queries, std::size_t k, int interleave, const KnnOptions& options,
+                      const KnnRows& rows) const;
 
   std::vector<Vec3> points_;
 };
