@@ -69,8 +69,11 @@ endif()
 set(_trailbvh_sources src/build.cpp src/collapse.cpp src/quantize.cpp src/procedural.cpp src/triangle_mesh.cpp)
 if(NOT TRAILBVH_FUZZ)
   # The compiled queries. The fuzz build tests the file readers, which call none of them, and
-  # mesh.cpp and points.cpp (every traversal x visitor x tree) are its slowest units by far.
-  list(APPEND _trailbvh_sources src/mesh.cpp src/interleave.cpp src/points.cpp)
+  # these (every traversal x visitor x tree) are its slowest units by far. The single queries and
+  # each query's batch are files of their own, so that they compile side by side.
+  list(APPEND _trailbvh_sources src/mesh.cpp src/mesh_intersect_batch.cpp src/mesh_occluded_batch.cpp
+       src/mesh_closest_point_batch.cpp src/interleave.cpp src/points.cpp src/points_knn_batch.cpp
+       src/points_radius_batch.cpp)
 endif()
 add_library(trailbvh ${_trailbvh_sources})
 add_library(trailbvh::trailbvh ALIAS trailbvh)

@@ -62,8 +62,9 @@ data_dir() {
 
 # The sanitizer builds (ASan/UBSan, TSan, the fuzz targets) at -O1 with line tables, as the
 # sanitizers' own documentation recommends: at RelWithDebInfo's -O2 -g, GCC took over 17 minutes
-# and 7-8 GB for each of src/mesh.cpp and src/points.cpp (every traversal x visitor x arity), at
-# -O1 -g1 about 5 minutes and 3 GB, which keeps the test command under an hour.
+# and 7-8 GB for each of src/mesh.cpp and src/points.cpp (every traversal x visitor x arity, when
+# the batches were still in them), at -O1 -g1 about 5 minutes and 3 GB, which keeps the test
+# command under an hour.
 sanitize_flags=(-DCMAKE_BUILD_TYPE=RelWithDebInfo "-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O1 -g1 -DNDEBUG")
 
 # stage NAME: prints how long the previous stage took (the test command's log says where its

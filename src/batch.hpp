@@ -32,6 +32,12 @@ inline void check_query_points(std::span<const Vec3> points, const char* what = 
     if (!points[i].allFinite()) throw_not_finite(points[i], std::string(what) + " " + std::to_string(i));
 }
 
+/// Throws InvalidInput unless a closest-point query's max_distance is >= 0.
+inline void check_max_distance(double d) {
+  if (std::isnan(d) || d < 0.0)
+    throw InvalidInput("closest point: max_distance must be >= 0 (got " + std::to_string(d) + ")");
+}
+
 /// Throws InvalidInput unless a batch's output has `expected` entries.
 inline void check_output_size(std::size_t got, std::size_t expected, const char* what) {
   if (got != expected)

@@ -42,16 +42,9 @@ MeshBvh::MeshBvh(const TriangleMesh& mesh, const BuildOptions& options) : triang
   }
 }
 
-namespace {
-void check_max_distance(double d) {
-  if (std::isnan(d) || d < 0.0)
-    throw InvalidInput("closest point: max_distance must be >= 0 (got " + std::to_string(d) + ")");
-}
-}  // namespace
-
 void MeshBvh::check_closest_point(const Vec3& q, const ClosestPointOptions& o) {
   detail::check_query_point(q, "closest-point query");
-  check_max_distance(o.max_distance);
+  detail::check_max_distance(o.max_distance);
 }
 
 // RayOptions::incoherent goes into the visitor as a constant: only the traversal that can take
@@ -81,57 +74,6 @@ ClosestPoint MeshBvh::closest_point(const Vec3& q, const ClosestPointOptions& o)
   return detail::dispatch(trees_, o.traversal, o.stats, [&](const auto& tree, auto& p, auto& obs) TRAILBVH_HOT_LAMBDA {
     return closest_point_on(tree, q, o, p, obs);
   });
-}
-
-// Rays are checked when constructed, so the ray batches check only their output. Every batch
-// runs interleaved (detail::run_batch): each thread keeps options.interleave queries in flight.
-void MeshBvh::intersect_batch(std::span<const Ray> rays, std::span<Hit> out, const RayOptions& o) const {
-  detail::check_output_size(out.size(), rays.size(), "intersect_batch");
-  const int g = detail::resolve_interleave(o.interleave, memory_bytes(), /*rays=*/true);
-  detail::run_batch(
-      trees_, o.traversal, rays.size(), o.threads, g, o.stats,
-      [&](std::size_t i, std::size_t) { return hit_visitor(rays[i], o.incoherent); },
-      [&](std::size_t i, std::size_t, const ClosestHitVisitor& v) { out[i] = v.hit(); });
-}
-
-void MeshBvh::occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t> out, const RayOptions& o) const {
-  detail::check_output_size(out.size(), rays.size(), "occluded_batch");
-  const int g = detail::resolve_interleave(o.interleave, memory_bytes(), /*rays=*/true);
-  detail::run_batch(
-      trees_, o.traversal, rays.size(), o.threads, g, o.stats,
-      [&](std::size_t i, std::size_t) { return any_hit_visitor(rays[i]); },
-      [&](std::size_t i, std::size_t, const AnyHitVisitor& v) { out[i] = static_cast<std::uint8_t>(v.found()); });
-}
-
-void MeshBvh::closest_point_batch(std::span<const Vec3> queries, std::span<ClosestPoint> out,
-                                  const ClosestPointOptions& o) const {
-  detail::check_output_size(out.size(), queries.size(), "closest_point_batch");
-  check_max_distance(o.max_distance);
-  const int g = detail::resolve_interleave(o.interleave, memory_bytes());
-  detail::check_query_points(queries);
-  detail::run_batch(
-      trees_, o.traversal, queries.size(), o.threads, g, o.stats,
-      [&](std::size_t i, std::size_t) { return closest_point_visitor(queries[i], o.max_distance); },
-      [&](std::size_t i, std::size_t, const ClosestPointVisitor& v) { out[i] = v.result(); });
-}
-
-std::vector<Hit> MeshBvh::intersect_batch(std::span<const Ray> rays, const RayOptions& o) const {
-  std::vector<Hit> out(rays.size());
-  intersect_batch(rays, out, o);
-  return out;
-}
-
-std::vector<std::uint8_t> MeshBvh::occluded_batch(std::span<const Ray> rays, const RayOptions& o) const {
-  std::vector<std::uint8_t> out(rays.size());
-  occluded_batch(rays, out, o);
-  return out;
-}
-
-std::vector<ClosestPoint> MeshBvh::closest_point_batch(std::span<const Vec3> queries,
-                                                       const ClosestPointOptions& o) const {
-  std::vector<ClosestPoint> out(queries.size());
-  closest_point_batch(queries, out, o);
-  return out;
 }
 
 }  // namespace trailbvh
