@@ -186,7 +186,7 @@ class PointBvh : public IndexTrees {
   // (row), and what it found there (done): knn_batch()'s table rows, radius_batch()'s lane lists
   // under max_count. Function pointers rather than lambdas, so that both batches run the one
   // instantiation of every traversal x arity x candidate list that knn_rows_batch() makes: with a
-  // lambda each, the library compiled each of them twice (points.cpp).
+  // lambda each, the library compiled each of them twice (src/points_knn_batch.cpp).
   struct KnnRows {
     void* context;                                                                    ///< what row and done read
     std::span<Neighbor> (*row)(void* context, std::size_t i, std::size_t lane);       ///< query i's row
