@@ -140,6 +140,9 @@ case "$mode" in
     stage "AddressSanitizer and UndefinedBehaviorSanitizer build and tests"
     build build-sanitize "${sanitize_flags[@]}" -DTRAILBVH_SANITIZE=address,undefined -DTRAILBVH_BUILD_BENCH=OFF
     (cd build-sanitize && ctest -j "$jobs" --output-on-failure)
+    # ThreadSanitizer over the core library's multithreaded tests: many threads on one shared
+    # index, and every batch on several workers (no file input: PCL's OpenNI dependency trips
+    # TSan in its static initialisation).
     stage "ThreadSanitizer build and tests"
     build build-tsan "${sanitize_flags[@]}" -DTRAILBVH_SANITIZE=thread -DTRAILBVH_BUILD_APPS=OFF \
           -DTRAILBVH_WITH_OPENMESH=OFF
