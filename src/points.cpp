@@ -64,12 +64,8 @@ void PointBvh::radius(const Vec3& q, float r, std::vector<Neighbor>& out, const 
   if (o.max_count > 0) {
     // The nearest max_count within r: knn() bounded by the radius (as radius_on()), called
     // rather than compiled into this function a second time.
-    KnnOptions ko;
-    ko.max_radius = r;
-    ko.traversal = o.traversal;
-    ko.stats = o.stats;
     out.resize(std::min(o.max_count, size()));
-    out.resize(knn(q, o.max_count, out, ko));
+    out.resize(knn(q, o.max_count, out, capped_knn_options(r, o)));
     return;
   }
   detail::dispatch(trees_, o.traversal, o.stats, [&](const auto& tree, auto& p, auto& obs) TRAILBVH_HOT_LAMBDA {

@@ -70,12 +70,7 @@ void PointBvh::radius_batch(std::span<const Vec3> queries, float r, NeighborList
                        [](void* c, std::size_t i, std::size_t lane, std::size_t found) {
                          static_cast<Lanes*>(c)->kept(i, lane, found);
                        }};
-    KnnOptions ko;
-    ko.max_radius = r;
-    ko.traversal = o.traversal;
-    ko.stats = o.stats;
-    ko.threads = o.threads;
-    knn_rows_batch(queries, kk, g, ko, rows);
+    knn_rows_batch(queries, kk, g, capped_knn_options(r, o), rows);
   }
   out.offsets.resize(queries.size() + 1);
   out.offsets[0] = 0;

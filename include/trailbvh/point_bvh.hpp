@@ -157,6 +157,17 @@ class PointBvh : public IndexTrees {
       return v.finish();
     });
   }
+  // A radius search capped at o.max_count as the kNN that answers it: the radius bounds it, and
+  // the traversal, stats and threads are the search's (radius_on(), radius(), radius_batch()).
+  static KnnOptions capped_knn_options(float r, const RadiusOptions& o) {
+    KnnOptions ko;
+    ko.max_radius = r;
+    ko.traversal = o.traversal;
+    ko.stats = o.stats;
+    ko.threads = o.threads;
+    ko.interleave = o.interleave;
+    return ko;
+  }
   // Radius search appended to out (the nearest max_count when it is > 0), without checks.
   template <class Tree, class Policy, class Observer>
   TRAILBVH_HOT void radius_on(const Tree& tree, const Vec3& q, float r, std::vector<Neighbor>& out,
@@ -165,9 +176,8 @@ class PointBvh : public IndexTrees {
       // The nearest max_count within r: a kNN bounded by the radius, in the vector's tail.
       const std::size_t first = out.size();
       out.resize(first + std::min(o.max_count, points_.size()));
-      KnnOptions ko;
-      ko.max_radius = r;
-      const std::size_t n = knn_on(tree, q, o.max_count, std::span<Neighbor>(out).subspan(first), ko, policy, obs);
+      const std::size_t n =
+          knn_on(tree, q, o.max_count, std::span<Neighbor>(out).subspan(first), capped_knn_options(r, o), policy, obs);
       out.resize(first + n);
       return;
     }
