@@ -272,6 +272,45 @@ TEST(Radius, CappedEqualsKnnWithMaxRadius) {
     }
 }
 
+// The policy form with max_count (radius_on(), through the same bounded kNN options as the
+// compiled call): the capped brute-force answer, and the same nodes and box tests as the compiled
+// call under the matching traversal, at every arity.
+TEST(Radius, PolicyFormCappedEqualsCompiledAndBruteForce) {
+  const auto pts = scene::points(PointDistribution::clustered, 20000, 6);
+  const float r = 0.01f;
+  const auto qs = make_queries(pts, 20, 8);
+  auto check = [&]<class Policy>(const PointBvh& bvh, Traversal t, const std::string& what) {
+    for (std::size_t cap : {1u, 5u, 40u}) {
+      RadiusOptions o;
+      o.max_count = cap;
+      o.traversal = t;
+      for (std::size_t i = 0; i < qs.size(); ++i) {
+        Policy policy;
+        Stats form;
+        std::vector<Neighbor> out(3);  // cleared by the call
+        bvh.radius(qs[i], r, out, o, policy, form);
+        ASSERT_EQ(out, brute_force_knn(pts, qs[i], cap, r * r)) << what << " cap " << cap << " query " << i;
+        TraversalStats compiled;
+        o.stats = &compiled;
+        ASSERT_EQ(bvh.radius(qs[i], r, o), out) << what << " cap " << cap << " query " << i;
+        o.stats = nullptr;
+        EXPECT_EQ(form.s.nodes_visited, compiled.nodes_visited) << what << " cap " << cap << " query " << i;
+        EXPECT_EQ(form.s.box_tests, compiled.box_tests) << what << " cap " << cap << " query " << i;
+      }
+    }
+  };
+  auto at = [&]<int A>() {
+    const PointBvh bvh(pts, test_util::with_arity(A, PointBvh::default_build_options()));
+    const std::string what = "arity " + std::to_string(A);
+    check.template operator()<FullStackPolicy<A>>(bvh, Traversal::stack, what + " stack");
+    check.template operator()<ShortStackTrail<A, 3>>(bvh, Traversal::short3, what + " short3");
+    check.template operator()<PathTrail<A>>(bvh, Traversal::trail2, what + " trail2");
+  };
+  at.template operator()<2>();
+  at.template operator()<4>();
+  at.template operator()<8>();
+}
+
 TEST(Radius, BadInput) {
   const PointBvh bvh(scene::points(PointDistribution::uniform, 100, 1));
   EXPECT_THROW((void)bvh.radius(Vec3(0, 0, 0), -0.1f), InvalidInput);
