@@ -158,7 +158,8 @@ class PointBvh : public IndexTrees {
     });
   }
   // A radius search capped at o.max_count as the kNN that answers it: the radius bounds it, and
-  // the traversal, stats and threads are the search's (radius_on(), radius(), radius_batch()).
+  // the run fields (traversal, stats, threads, interleave) are the search's. For radius_on(),
+  // radius() and radius_batch(); the batch passes its resolved interleave on its own.
   static KnnOptions capped_knn_options(float r, const RadiusOptions& o) {
     KnnOptions ko;
     ko.max_radius = r;
