@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cstring>
 #include <map>
 
 #include "trailbvh/error.hpp"
@@ -305,6 +306,41 @@ TEST(Radius, PolicyFormCappedEqualsCompiledAndBruteForce) {
     check.template operator()<FullStackPolicy<A>>(bvh, Traversal::stack, what + " stack");
     check.template operator()<ShortStackTrail<A, 3>>(bvh, Traversal::short3, what + " short3");
     check.template operator()<PathTrail<A>>(bvh, Traversal::trail2, what + " trail2");
+  };
+  at.template operator()<2>();
+  at.template operator()<4>();
+  at.template operator()<8>();
+}
+
+TEST(Knn, TrailsRunOnTheirOwnPolicyObject) {
+  // traverse() runs a LocalStatePolicy (every trail) on a local object of its own and leaves the
+  // caller's untouched; the full stack uses the caller's. The answers are brute force's either way.
+  static_assert(LocalStatePolicy<ShortStackTrail<2, 3>> && LocalStatePolicy<PathTrail<8>> &&
+                LocalStatePolicy<StacklessTrail<4>> && LocalStatePolicy<TwoBitTrail>);
+  static_assert(!LocalStatePolicy<FullStackPolicy<2>> && !LocalStatePolicy<FullStackPolicy<8>>);
+  const auto pts = scene::points(PointDistribution::clustered, 20000, 21);
+  const auto qs = make_queries(pts, 20, 22);
+  auto check = [&]<class Policy>(const PointBvh& bvh, bool untouched, const std::string& what) {
+    for (std::size_t i = 0; i < qs.size(); ++i) {
+      Policy policy;
+      std::memset(static_cast<void*>(&policy), 0xA5, sizeof(policy));
+      unsigned char before[sizeof(Policy)];
+      std::memcpy(before, static_cast<const void*>(&policy), sizeof(policy));
+      NoStats none;
+      std::vector<Neighbor> out(8);
+      out.resize(bvh.knn(qs[i], 8, out, KnnOptions{}, policy, none));
+      ASSERT_EQ(out, brute_force_knn(pts, qs[i], 8, std::numeric_limits<float>::infinity())) << what << " query " << i;
+      EXPECT_EQ(std::memcmp(before, static_cast<const void*>(&policy), sizeof(policy)) == 0, untouched)
+          << what << " query " << i;
+    }
+  };
+  auto at = [&]<int A>() {
+    const PointBvh bvh(pts, test_util::with_arity(A, PointBvh::default_build_options()));
+    const std::string what = "arity " + std::to_string(A);
+    check.template operator()<FullStackPolicy<A>>(bvh, false, what + " stack");
+    check.template operator()<ShortStackTrail<A, 3>>(bvh, true, what + " short3");
+    check.template operator()<StacklessTrail<A>>(bvh, true, what + " trail");
+    check.template operator()<PathTrail<A>>(bvh, true, what + " trail2");
   };
   at.template operator()<2>();
   at.template operator()<4>();

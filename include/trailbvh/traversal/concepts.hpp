@@ -156,6 +156,15 @@ concept MaskDescentPolicy = requires(P& p, unsigned mask, const float* keys, Nod
   { p.descend_mask(mask, keys, child, obs) } -> std::same_as<NodeId>;
 };
 
+/// Optional policy hook: `static constexpr bool kLocalState = true` says that a query's policy
+/// object holds nothing a caller reads after traverse() and that begin() sets everything a query
+/// reads (the trails). traverse() then runs the query on a local object of its own, whose fields
+/// the compiler can keep in registers, and leaves the caller's object as it was.
+template <class P>
+concept LocalStatePolicy = std::default_initializable<P> && requires {
+  requires P::kLocalState;
+};
+
 /// Optional visitor hook: `static constexpr bool kSortByNetwork = true` says that the branches of
 /// an insertion sort cannot guess the visitor's child order (point queries: many children hold
 /// the query point, key 0). The engine then sorts an 8-wide node's children with a sorting

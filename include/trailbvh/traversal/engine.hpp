@@ -215,7 +215,8 @@ inline constexpr bool kOctantDescent = false;
 /// test on the queries that miss the whole tree. Only a leaf root, whose primitives would be
 /// tested next, has its box tested.
 template <TraversalTree Tree, TraversalVisitor V, class Policy, TraversalObserver O>
-bool traverse_begin(const Tree& tree, const V& vis, Policy& policy, O& obs, typename Tree::NodeId& id) {
+TRAILBVH_HOT inline bool traverse_begin(const Tree& tree, const V& vis, Policy& policy, O& obs,
+                                        typename Tree::NodeId& id) {
   if (tree.empty()) return false;
   id = tree.root();
   if (tree.is_leaf(id)) {
@@ -309,12 +310,31 @@ requires TraversalPolicy<Policy, typename Tree::NodeId, Tree::arity, O> TRAILBVH
 
 /// Runs one query: walks `tree` under `policy`, reporting to `obs`, with `vis` deciding the order,
 /// the culling and what leaves do.
+///
+/// A LocalStatePolicy (the trails) is run on a policy object of this function's own, begun here;
+/// the one passed in only names the type and is left as it was. A query's policy is begun afresh
+/// and nothing reads it afterwards, so no answer changes. What changes is where its registers
+/// live: when traverse() is compiled out of line (the library's compiled queries), the caller's
+/// object is reached through a reference, and the compiler kept every field of it in memory,
+/// a load and a store per field at each node (the trail, the level, the path). In a local
+/// object whose address never leaves this function they stay in registers. That was most of
+/// the binary short stack's gap between the library's call and the same policy compiled in the
+/// caller: binary short3 camera rays ran at 0.76-0.87x the time before (docs/RESULTS.md, "The
+/// trails' state in registers"). The full stack keeps the caller's object: its stack is an
+/// array in memory either way, and a local made no difference to it.
 template <TraversalTree Tree, TraversalVisitor V, class Policy, TraversalObserver O = NoStats>
 requires TraversalPolicy<Policy, typename Tree::NodeId, Tree::arity, O>
-void traverse(const Tree& tree, V& vis, Policy& policy, O& obs) {
+void traverse(const Tree& tree, V& vis, [[maybe_unused]] Policy& policy, O& obs) {
   typename Tree::NodeId id;
-  if (!traverse_begin(tree, vis, policy, obs, id)) return;
-  while (traverse_step(tree, vis, policy, obs, id)) {
+  if constexpr (LocalStatePolicy<Policy>) {
+    Policy local;
+    if (!traverse_begin(tree, vis, local, obs, id)) return;
+    while (traverse_step(tree, vis, local, obs, id)) {
+    }
+  } else {
+    if (!traverse_begin(tree, vis, policy, obs, id)) return;
+    while (traverse_step(tree, vis, policy, obs, id)) {
+    }
   }
 }
 

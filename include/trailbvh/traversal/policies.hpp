@@ -231,6 +231,9 @@ class TrailPolicy {
   static constexpr NodeId kNone = std::numeric_limits<NodeId>::max();  ///< "no node": descend() found none
   static constexpr int kArity = Arity;                                 ///< the branching factor it is written for
   static constexpr int kStackSize = StackSize;                         ///< short-stack entries (0: stackless)
+  /// LocalStatePolicy: begin() sets all a query reads and nothing reads the state afterwards, so
+  /// traverse() runs each query on a local policy whose registers stay in registers.
+  static constexpr bool kLocalState = true;
   /// Bytes of traversal state a query keeps: the registers (the path under RecordPath and, with a
   /// short stack and without LevelKeys, the refill level), the least lost key, the short stack,
   /// the index of its bottom entry and its size; under LevelKeys a least key per level in place of
