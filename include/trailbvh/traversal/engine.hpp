@@ -214,6 +214,9 @@ inline constexpr bool kOctantDescent = false;
 /// secondary ray takes on Conference; docs/RESULTS.md, "Per-query set-up") to save one node's
 /// test on the queries that miss the whole tree. Only a leaf root, whose primitives would be
 /// tested next, has its box tested.
+///
+/// Always inlined, like traverse_step(): traverse()'s local policy stays in registers only while
+/// no call takes its address.
 template <TraversalTree Tree, TraversalVisitor V, class Policy, TraversalObserver O>
 TRAILBVH_HOT inline bool traverse_begin(const Tree& tree, const V& vis, Policy& policy, O& obs,
                                         typename Tree::NodeId& id) {
@@ -320,8 +323,10 @@ requires TraversalPolicy<Policy, typename Tree::NodeId, Tree::arity, O> TRAILBVH
 /// object whose address never leaves this function they stay in registers. That was most of
 /// the binary short stack's gap between the library's call and the same policy compiled in the
 /// caller: binary short3 camera rays ran at 0.76-0.87x the time before (docs/RESULTS.md, "The
-/// trails' state in registers"). The full stack keeps the caller's object: its stack is an
-/// array in memory either way, and a local made no difference to it.
+/// trails' state in registers"). Nothing is copied back: an aggregate copy of the local into the
+/// caller's object put the fields back in memory (no instruction saved). The full stack keeps the
+/// caller's object: its stack is an array in memory either way, and a local made no difference
+/// to it (0.99-1.04x).
 template <TraversalTree Tree, TraversalVisitor V, class Policy, TraversalObserver O = NoStats>
 requires TraversalPolicy<Policy, typename Tree::NodeId, Tree::arity, O>
 void traverse(const Tree& tree, V& vis, [[maybe_unused]] Policy& policy, O& obs) {
