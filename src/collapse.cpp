@@ -1,4 +1,5 @@
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -36,10 +37,19 @@ class Collapser {
   // Builds the wide node for binary inner node `bin` at wide depth `w`; returns its reference.
   std::uint32_t build(WideBvh<N>& out, std::uint32_t bin, int w) {
     const BvhNode& n = b_.nodes[bin];
-    if (n.is_leaf() || count_[bin] <= max_leaf_) return leaf_ref(out, bin, w);
+    if (n.is_leaf() || (sah_ ? (dec_[bin] & 1u) != 0 : count_[bin] <= max_leaf_)) return leaf_ref(out, bin, w);
     const int remaining = WideBvh<N>::kMaxDepth - w;  // wide inner levels left, this one included
-    std::vector<std::uint32_t> kids = {n.index, n.index + 1};
-    greedy(kids);
+    std::vector<std::uint32_t> kids;
+    if (sah_) {
+      const std::uint64_t d = dec_[bin];
+      const int slots = static_cast<int>(d >> 1 & 7u) + 1;
+      const int k = static_cast<int>(d >> 4 & 7u);
+      gather(n.index, k, kids);
+      gather(n.index + 1, slots - k, kids);
+    } else {
+      kids = {n.index, n.index + 1};
+      greedy(kids);
+    }
     const bool fits =
         std::all_of(kids.begin(), kids.end(), [&](std::uint32_t c) { return height_[c] <= log2n * (remaining - 1); });
     if (!fits) {
@@ -111,6 +121,98 @@ class Collapser {
     }
   }
 
+  // The SAH collapse (wide_bvh.hpp, collapse()): for each binary node n and i = 1..N, the least
+  // cost C(n, i) of n's subtree as at most i children of a wide node, bottom up, and the choices
+  // that reach it in dec_[n]:
+  //  - bit 0: C(n, 1) is a leaf;
+  //  - bits 1-3: the slots (less one) that n's own wide node gives its two binary children, and
+  //    bits 4-6 how many of those the left one takes;
+  //  - from bit 8, for i = 2..N, 4 bits each: bit 0 set when C(n, i) = C(n, i - 1), else bits 1-3
+  //    the slots k of those i given to the left child (the right gets i - k).
+  // Areas are in double, from the corners in double: a float half area of a box 1e20 wide is
+  // infinite. Every k is one of 1..i-1 even where costs tie or are infinite.
+  using Costs = std::array<double, N + 1>;
+  Costs solve(std::uint32_t bin) {
+    const BvhNode& n = b_.nodes[bin];
+    const Eigen::Vector3d e = n.hi.cast<double>() - n.lo.cast<double>();
+    const double area = e.x() * e.y() + e.y() * e.z() + e.z() * e.x();
+    Costs c;
+    const bool leaf_ok = n.is_leaf() || count_[bin] <= max_leaf_;
+    const double leaf = leaf_ok ? area * kBlockCost * ((count_[bin] + 3) / 4) : kInf;
+    if (n.is_leaf()) {
+      c.fill(leaf);
+      dec_[bin] = 1u;
+      for (int i = 2; i <= N; ++i) dec_[bin] |= std::uint64_t{1} << (4 * i);
+      return c;
+    }
+    const Costs l = solve(n.index), r = solve(n.index + 1);
+    std::uint64_t d = 0;
+    double dist[N + 1];
+    int ks[N + 1];
+    for (int i = 2; i <= N; ++i) {
+      dist[i] = l[1] + r[static_cast<std::size_t>(i - 1)];
+      ks[i] = 1;
+      for (int k = 2; k < i; ++k)
+        if (const double v = l[static_cast<std::size_t>(k)] + r[static_cast<std::size_t>(i - k)]; v < dist[i]) {
+          dist[i] = v;
+          ks[i] = k;
+        }
+    }
+    int best = 2;
+    for (int i = 3; i <= N; ++i)
+      if (dist[i] < dist[best]) best = i;
+    const double inner = area * kNodeCost + dist[best];
+    c[1] = leaf <= inner ? leaf : inner;
+    d |= leaf <= inner ? 1u : 0u;
+    d |= static_cast<std::uint64_t>(best - 1) << 1 | static_cast<std::uint64_t>(ks[best]) << 4;
+    for (int i = 2; i <= N; ++i) {
+      const auto at = static_cast<std::size_t>(i);
+      if (c[at - 1] <= dist[i]) {
+        c[at] = c[at - 1];
+        d |= std::uint64_t{1} << (4 * i);
+      } else {
+        c[at] = dist[i];
+        d |= static_cast<std::uint64_t>(ks[i]) << (4 * i + 1);
+      }
+    }
+    dec_[bin] = d;
+    return c;
+  }
+  // The slots k of i that binary node bin's left child takes (dec_, i >= 2).
+  int split(std::uint32_t bin, int i) const { return static_cast<int>(dec_[bin] >> (4 * i + 1) & 7u); }
+  // Appends the wide children that binary node bin's subtree becomes in at most i slots.
+  void gather(std::uint32_t bin, int i, std::vector<std::uint32_t>& out) const {
+    while (i >= 2 && (dec_[bin] >> (4 * i) & 1u) != 0) --i;
+    if (i == 1) {
+      out.push_back(bin);
+      return;
+    }
+    const BvhNode& n = b_.nodes[bin];
+    const int k = split(bin, i);
+    gather(n.index, k, out);
+    gather(n.index + 1, i - k, out);
+  }
+
+ public:
+  // Solves the SAH collapse's costs and choices (dec_) for every binary node; build() then follows them.
+  void use_sah() {
+    sah_ = true;
+    dec_.assign(b_.nodes.size(), 0);
+    solve(0);
+  }
+
+ private:
+  static constexpr double kInf = std::numeric_limits<double>::infinity();
+  // A wide node's cost and a leaf's per block of four primitives, for a box of unit area: a block
+  // weighs half an 8-wide node and one 4-wide node. A leaf block takes about twice an 8-wide
+  // node's instructions, but weighed so (2) the trees entered more nodes, for fewer triangles, and
+  // ran slower where nodes miss the cache (the dragon's rays 1.03-1.06x the greedy tree's time);
+  // at 0.5 they entered as many nodes as the greedy tree's or fewer and were faster on every
+  // scene's rays. A 4-wide node tests half the boxes, and there a block weighing one node cut
+  // more instructions than 0.5 did (docs/RESULTS.md, "The wide trees collapsed by the SAH").
+  static constexpr double kNodeCost = 1.0, kBlockCost = 4.0 / N;
+  bool sah_ = false;
+  std::vector<std::uint64_t> dec_;
   static constexpr std::uint32_t kNotOneRange = std::numeric_limits<std::uint32_t>::max();
   const Bvh& b_;
   std::uint32_t max_leaf_;
@@ -145,21 +247,25 @@ void set_octant_orders(WideBvh<N>& wide) {
 }
 
 template <int N>
-WideBvh<N> collapse(const Bvh& binary, std::uint32_t max_leaf_size) {
+WideBvh<N> collapse(const Bvh& binary, std::uint32_t max_leaf_size, WideCollapse how) {
+  if (how != WideCollapse::sah && how != WideCollapse::greedy)
+    throw InvalidInput("collapse: WideCollapse must be sah or greedy (got " + std::to_string(static_cast<int>(how)) +
+                       ")");
   WideBvh<N> out;
   if (binary.empty()) return out;
   if (binary.depth > kMaxTrailDepth) throw InvalidInput("collapse: binary tree deeper than the trail allows");
   out.bounds = binary.nodes[0].box();
   out.nodes.reserve(binary.nodes.size() / 2);
   Collapser<N> c(binary, max_leaf_size);
+  if (how == WideCollapse::sah) c.use_sah();
   out.root_ref = c.build(out, 0, 0);
   if (WideBvh<N>::is_leaf(out.root_ref)) out.depth = 0;
   set_octant_orders(out);
   return out;
 }
 
-template WideBvh<4> collapse<4>(const Bvh&, std::uint32_t);
-template WideBvh<8> collapse<8>(const Bvh&, std::uint32_t);
+template WideBvh<4> collapse<4>(const Bvh&, std::uint32_t, WideCollapse);
+template WideBvh<8> collapse<8>(const Bvh&, std::uint32_t, WideCollapse);
 
 namespace {
 

@@ -350,20 +350,79 @@ TEST(Wide, CollapsedTreesAreValidAndFitTheTrail) {
   check_collapsed(deep, collapse<8>(deep));
 }
 
-TEST(Wide, EightWideMeshTreesTakeSmallSubtreesAsLeaves) {
-  // BuildOptions::wide_leaf_size 0 (the default): subtrees of up to 8 triangles become one leaf of
-  // an 8-wide tree; a 4-wide tree, or wide_leaf_size 1, keeps the binary leaves.
+TEST(Wide, WideMeshTreesTakeSmallSubtreesAsLeaves) {
+  // BuildOptions::wide_leaf_size 0 (the default): subtrees of up to 8 triangles may become one
+  // leaf of a wide tree (the SAH collapse's choice); a greedy 4-wide tree, or wide_leaf_size 1,
+  // keeps the binary leaves.
   const TriangleMesh m = scene::random_triangles(20000, 4, 0.02f);
   const MeshBvh eight(m, test_util::with_arity(8)), four(m, test_util::with_arity(4));
   BuildOptions as_built = test_util::with_arity(8);
   as_built.wide_leaf_size = 1;
   const MeshBvh kept(m, as_built);
+  BuildOptions greedy = test_util::with_arity(4);
+  greedy.wide_collapse = WideCollapse::greedy;
+  const MeshBvh four_greedy(m, greedy);
   const std::size_t binary_leaves = eight.bvh().leaf_count();
   check_collapsed(eight.bvh(), eight.trees().get<8>(), 8);
+  check_collapsed(four.bvh(), four.trees().get<4>(), 8);
   EXPECT_LT(eight.trees().get<8>().leaves.size(), binary_leaves * 9 / 10);
   EXPECT_LT(eight.trees().get<8>().nodes.size(), kept.trees().get<8>().nodes.size() * 3 / 4);
-  EXPECT_EQ(four.trees().get<4>().leaves.size(), binary_leaves);
+  EXPECT_LT(four.trees().get<4>().leaves.size(), binary_leaves);
+  EXPECT_EQ(four_greedy.trees().get<4>().leaves.size(), binary_leaves);
   EXPECT_EQ(kept.trees().get<8>().leaves.size(), binary_leaves);
+}
+
+namespace {
+
+// The cost collapse() minimises under WideCollapse::sah (wide_bvh.hpp): each inner node's box
+// area, and each leaf's times 4 / N per block of four primitives; half areas, as the builder takes.
+template <int N>
+double collapse_cost(const WideBvh<N>& w) {
+  double cost = 0.0;
+  std::function<void(std::uint32_t, const Box&)> walk = [&](std::uint32_t id, const Box& box) {
+    const double area = box.half_area();
+    if (WideBvh<N>::is_leaf(id)) {
+      cost += 4.0 / N * area * ((w.leaf(id).count + 3) / 4);
+      return;
+    }
+    cost += area;
+    for (std::uint32_t s = 0; s < w.nodes[id].count(); ++s) walk(w.nodes[id].child[s], w.child_box(id, s));
+  };
+  walk(w.root(), w.bounds);
+  return cost;
+}
+
+}  // namespace
+
+TEST(Wide, SahCollapseCostsNoMoreThanTheGreedyOne) {
+  // Every tree the greedy collapse makes (below the trail's depth limit) is one the SAH collapse
+  // weighs: binary nodes as wide nodes, children that cover each one's subtree, subtrees within
+  // the leaf size as leaves. So the SAH collapse's tree costs no more, at every leaf size, and
+  // less where the two differ; both are valid trees (check_collapsed).
+  const TriangleMesh scenes[] = {scene::random_triangles(30000, 3, 0.02f), scene::random_triangles(20000, 9, 0.1f)};
+  for (const TriangleMesh& m : scenes) {
+    std::vector<Vec3> centroids;
+    const std::vector<Box> bounds = test_util::triangle_bounds(m, centroids);
+    const Bvh bin = build_bvh(bounds, centroids, {});
+    for (const std::uint32_t k : {1u, 4u, 8u}) {
+      const WideBvh<4> s4 = collapse<4>(bin, k), g4 = collapse<4>(bin, k, WideCollapse::greedy);
+      const WideBvh<8> s8 = collapse<8>(bin, k), g8 = collapse<8>(bin, k, WideCollapse::greedy);
+      check_collapsed(bin, s4, k);
+      check_collapsed(bin, s8, k);
+      EXPECT_LE(collapse_cost(s4), collapse_cost(g4) * (1.0 + 1e-12)) << "leaf size " << k;
+      EXPECT_LE(collapse_cost(s8), collapse_cost(g8) * (1.0 + 1e-12)) << "leaf size " << k;
+    }
+    EXPECT_LT(collapse_cost(collapse<8>(bin, 8)), 0.99 * collapse_cost(collapse<8>(bin, 8, WideCollapse::greedy)));
+  }
+  // Boxes whose float areas overflow: the costs are taken in double, and the tree is still whole.
+  TriangleMesh huge = scene::random_triangles(3000, 5, 0.05f);
+  for (Vec3& v : huge.vertices) v *= 1e30f;
+  std::vector<Vec3> centroids;
+  const std::vector<Box> bounds = test_util::triangle_bounds(huge, centroids);
+  const Bvh bin = build_bvh(bounds, centroids, {});
+  check_collapsed(bin, collapse<4>(bin, 8), 8);
+  check_collapsed(bin, collapse<8>(bin, 8), 8);
+  EXPECT_THROW((void)collapse<8>(bin, 8, static_cast<WideCollapse>(2)), InvalidInput);
 }
 
 TEST(Wide, MeshLeavesArePackedIntoBlocks) {
@@ -532,6 +591,9 @@ TEST(Wide, RuntimeArityAndTraversalSelection) {
   BuildOptions negative;
   negative.wide_leaf_size = -1;
   EXPECT_THROW(MeshBvh(m, negative), InvalidInput);
+  BuildOptions unknown = test_util::with_arity(8);
+  unknown.wide_collapse = static_cast<WideCollapse>(7);
+  EXPECT_THROW(MeshBvh(m, unknown), InvalidInput);
   // A policy of another arity than the one built is an error, not a crash.
   const MeshBvh two(m, test_util::with_arity(2));
   TrailPolicy<4, 0> p4;

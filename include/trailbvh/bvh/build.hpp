@@ -9,6 +9,18 @@
 
 namespace trailbvh {
 
+/// How a 4- or 8-wide tree is made from the binary SAH tree (BuildOptions::wide_collapse, collapse()).
+enum class WideCollapse {
+  /// The least surface-area cost (the default): every binary node's subtree is solved bottom up
+  /// as at most 1..N children of a wide node, and each wide node, each wide leaf and how many
+  /// slots each part of a node gets follow from the least total (Ylitie, Karras and Laine 2017).
+  sah,
+  /// Each wide node starts from a binary node's two children and pulls in the inner child of
+  /// largest surface area until it holds N; subtrees of at most wide_leaf_size primitives are
+  /// leaves. trailbvh's collapse up to 1.5.
+  greedy,
+};
+
 /// Options of build_bvh, and of the index builds of MeshBvh and PointBvh.
 struct BuildOptions {
   int bins = 16;                   ///< SAH bins per axis, 2 to 64 (16 to 32 is customary)
@@ -23,15 +35,22 @@ struct BuildOptions {
   /// box, rounded outwards (QuantizedWideBvh): a 4-wide node in one cache line, an 8-wide node in
   /// two. Same answers; the boxes are looser, so more nodes are visited, in less memory.
   bool quantize = false;
-  /// Arity 4 or 8 only: a binary subtree of at most this many primitives becomes one leaf of the
-  /// wide tree; 1 keeps the binary tree's leaves as they are; 0 (the default) picks by arity: 8
-  /// for an 8-wide tree, 1 for a 4-wide one. The binary SAH splits down to leaves of about two
-  /// triangles, which left 8-wide nodes half full (4.3 children on average on the shared scenes);
-  /// taking subtrees of up to 8 triangles (two four-lane triangle tests) as leaves fills them to
-  /// 6.6-7.0 children and halves their number, and made rays 1.00-1.14x as fast (closest points
-  /// 0.95-1.09x). At arity 4 the same with 4 or 8 was no faster (docs/RESULTS.md, "Fuller wide
-  /// nodes"). Ignored for arity 2; negative values are an error.
+  /// Arity 4 or 8 only: a binary subtree of at most this many primitives may become one leaf of
+  /// the wide tree (under WideCollapse::sah, where the cost says so; under greedy, always); 1 keeps
+  /// the binary tree's leaves as they are; 0 (the default) picks 8, but 1 for a greedy 4-wide
+  /// tree. The binary SAH splits down to leaves of about two triangles, which left 8-wide nodes
+  /// half full (4.3 children on average on the shared scenes); taking subtrees of up to 8
+  /// triangles (two four-lane triangle tests) as leaves fills them to 6.6-7.0 children and halves
+  /// their number, and made rays 1.00-1.14x as fast (closest points 0.95-1.09x). At arity 4 the
+  /// same with 4 or 8 was no faster under the greedy collapse (docs/RESULTS.md, "Fuller wide
+  /// nodes"); the SAH collapse chooses where a leaf pays. Ignored for arity 2; negative values are
+  /// an error.
   int wide_leaf_size = 0;
+  /// Arity 4 or 8 only: how the wide tree is collapsed from the binary one. The SAH collapse
+  /// (the default) took 0.90-0.98x the instructions of the greedy one on the shared scenes' rays
+  /// and closest points at arity 8, but for Conference's rays (1.02) and Sponza's closest points
+  /// (1.04) (docs/RESULTS.md, "The wide trees collapsed by the SAH"). Same answers.
+  WideCollapse wide_collapse = WideCollapse::sah;
   /// Triangle meshes only (MeshBvh, build_triangle_bvh): spatial splits (SBVH, Stich et al.
   /// 2009), as Embree's HIGH quality and tinybvh's BuildHQ build them. Where two children's boxes
   /// would overlap, a node may instead be split by a plane, and a triangle that crosses it is

@@ -31,20 +31,22 @@ class Trees {
       : arity_(o.arity), quantized_(o.quantize) {
     check(o);
     binary_ = std::move(binary);
-    const auto wide_leaf = static_cast<std::uint32_t>(o.wide_leaf_size > 0 ? o.wide_leaf_size : o.arity == 8 ? 8 : 1);
+    const bool greedy4 = o.arity == 4 && o.wide_collapse == WideCollapse::greedy;
+    const auto wide_leaf = static_cast<std::uint32_t>(o.wide_leaf_size > 0 ? o.wide_leaf_size : greedy4 ? 1 : 8);
     const bool order = o.occlusion_order && !prim_area.empty();
     if (o.arity == 4) {
-      wide4_ = collapse<4>(binary_, wide_leaf);
+      wide4_ = collapse<4>(binary_, wide_leaf, o.wide_collapse);
       if (order) order_for_occlusion(wide4_, binary_, prim_area);
       if (o.quantize) quant4_ = quantize(std::exchange(wide4_, {}));
     }
     if (o.arity == 8) {
-      wide8_ = collapse<8>(binary_, wide_leaf);
+      wide8_ = collapse<8>(binary_, wide_leaf, o.wide_collapse);
       if (order) order_for_occlusion(wide8_, binary_, prim_area);
       if (o.quantize) quant8_ = quantize(std::exchange(wide8_, {}));
     }
   }
-  /// Throws InvalidInput for the tree options Trees checks (arity, quantize, wide_leaf_size);
+  /// Throws InvalidInput for the tree options Trees checks (arity, quantize, wide_leaf_size,
+  /// wide_collapse);
   /// call it before a long build to fail first.
   static void check(const BuildOptions& o) {
     if (o.arity != 2 && o.arity != 4 && o.arity != 8)
@@ -52,6 +54,9 @@ class Trees {
     if (o.quantize && o.arity == 2) throw InvalidInput("quantize needs a wide tree: arity 4 or 8 (got arity 2)");
     if (o.wide_leaf_size < 0)
       throw InvalidInput("wide_leaf_size must be >= 0 (got " + std::to_string(o.wide_leaf_size) + ")");
+    if (o.wide_collapse != WideCollapse::sah && o.wide_collapse != WideCollapse::greedy)
+      throw InvalidInput("wide_collapse must be WideCollapse::sah or WideCollapse::greedy (got " +
+                         std::to_string(static_cast<int>(o.wide_collapse)) + ")");
   }
 
   /// Packs the leaf positions into blocks of `block` (pack_leaves()), by the leaves of the tree

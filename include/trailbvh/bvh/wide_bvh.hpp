@@ -10,6 +10,7 @@
 #include <utility>
 #include <vector>
 
+#include "trailbvh/bvh/build.hpp"
 #include "trailbvh/bvh/bvh.hpp"
 #include "trailbvh/bvh/depth.hpp"
 #include "trailbvh/bvh/prefetch.hpp"
@@ -123,20 +124,35 @@ class WideBvh : public WideTreeBase<N, WideNode<N>> {
   }
 };
 
-/// Collapses a binary BVH into an N-wide one: each wide node starts from a binary node's two
-/// children and repeatedly pulls in the inner child of largest surface area until it holds N.
-/// Where that would leave a child too tall for the N-ary trail's depth limit, the node takes
-/// whole binary levels instead, which shortens every path by log2(N) levels per wide level; a
-/// binary tree of depth <= 62 always fits (62 <= 2 * 31 and <= 3 * 21).
+/// Collapses a binary BVH into an N-wide one. Every wide node is a binary node, and its children
+/// are binary nodes below it that together cover its subtree (a binary node between them is
+/// dropped); children keep the binary tree's order.
 ///
-/// A binary subtree of at most max_leaf_size primitives becomes one wide leaf (its leaves are
-/// consecutive in leaf order, so the wide leaf is one range); 0 or 1 keeps the binary leaves as
-/// they are. BuildOptions::wide_leaf_size says why (Trees passes it, for MeshBvh and PointBvh).
+/// WideCollapse::sah (the default) picks them by the surface-area heuristic, after Ylitie,
+/// Karras and Laine, "Efficient Incoherent Ray Traversal on GPUs Through Compressed Wide BVHs"
+/// (HPG 2017): bottom up, C(n, i) is the least cost of binary node n's subtree as at most i
+/// children of a wide node, where a wide node costs its box's area A and a wide leaf A times 4 / N
+/// nodes per block of four primitives (entering a node, which misses the cache more often than a
+/// leaf's triangles do, weighs more than its instructions); a wide node from n costs A(n) plus
+/// the best split of N slots (or fewer)
+/// between n's two children, and C(n, i) takes the cheapest of a leaf (if allowed), a wide node,
+/// or the split of i slots between the children. `greedy` starts each wide node from a binary
+/// node's two children and repeatedly pulls in the inner child of largest surface area until it
+/// holds N.
+///
+/// Where the children chosen would leave one too tall for the N-ary trail's depth limit, the
+/// node takes whole binary levels instead, which shortens every path by log2(N) levels per wide
+/// level; a binary tree of depth <= 62 always fits (62 <= 2 * 31 and <= 3 * 21).
+///
+/// A binary subtree of at most max_leaf_size primitives may become one wide leaf (its leaves are
+/// consecutive in leaf order, so the wide leaf is one range): under sah where it costs least,
+/// under greedy always; 0 or 1 keeps the binary leaves as they are. BuildOptions::wide_leaf_size
+/// says why (Trees passes it, for MeshBvh and PointBvh).
 template <int N>
-WideBvh<N> collapse(const Bvh& binary, std::uint32_t max_leaf_size = 0);
+WideBvh<N> collapse(const Bvh& binary, std::uint32_t max_leaf_size = 0, WideCollapse how = WideCollapse::sah);
 
-extern template WideBvh<4> collapse<4>(const Bvh&, std::uint32_t);
-extern template WideBvh<8> collapse<8>(const Bvh&, std::uint32_t);
+extern template WideBvh<4> collapse<4>(const Bvh&, std::uint32_t, WideCollapse);
+extern template WideBvh<8> collapse<8>(const Bvh&, std::uint32_t, WideCollapse);
 
 /// Fills every inner node's octant orders (WideNode::order) from its boxes: for octant o, the
 /// used slots ranked by the dot of the octant's diagonal (+1 on an axis whose bit is set, -1
