@@ -46,10 +46,11 @@ struct BuildOptions {
   /// nodes"); the SAH collapse chooses where a leaf pays. Ignored for arity 2; negative values are
   /// an error.
   int wide_leaf_size = 0;
-  /// Arity 4 or 8 only: how the wide tree is collapsed from the binary one. The SAH collapse
-  /// (the default) took 0.90-0.98x the instructions of the greedy one on the shared scenes' rays
-  /// and closest points at arity 8, but for Conference's rays (1.02) and Sponza's closest points
-  /// (1.04) (docs/RESULTS.md, "The wide trees collapsed by the SAH"). Same answers.
+  /// Arity 4 or 8 only: how the wide tree is collapsed from the binary one. On the shared scenes
+  /// the SAH collapse (the default) took 0.88-0.98x the greedy tree's time on 8-wide camera rays
+  /// and 0.87-0.93x on closest points near the surface (Sponza's 1.07x under the full stack), and
+  /// at arity 4 0.88-0.96x and 0.79-0.91x (docs/RESULTS.md, "The wide trees collapsed by the
+  /// SAH"). Same answers.
   WideCollapse wide_collapse = WideCollapse::sah;
   /// Triangle meshes only (MeshBvh, build_triangle_bvh): spatial splits (SBVH, Stich et al.
   /// 2009), as Embree's HIGH quality and tinybvh's BuildHQ build them. Where two children's boxes
