@@ -375,12 +375,14 @@ TEST(Wide, WideMeshTreesTakeSmallSubtreesAsLeaves) {
 namespace {
 
 // The cost collapse() minimises under WideCollapse::sah (wide_bvh.hpp): each inner node's box
-// area, and each leaf's times 4 / N per block of four primitives; half areas, as the builder takes.
+// area, and each leaf's times 4 / N per block of four primitives; half areas in double from the
+// corners in double, as the collapse takes them.
 template <int N>
 double collapse_cost(const WideBvh<N>& w) {
   double cost = 0.0;
   std::function<void(std::uint32_t, const Box&)> walk = [&](std::uint32_t id, const Box& box) {
-    const double area = box.half_area();
+    const Eigen::Vector3d e = box.max.cast<double>() - box.min.cast<double>();
+    const double area = e.x() * e.y() + e.y() * e.z() + e.z() * e.x();
     if (WideBvh<N>::is_leaf(id)) {
       cost += 4.0 / N * area * ((w.leaf(id).count + 3) / 4);
       return;

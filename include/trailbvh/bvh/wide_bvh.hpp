@@ -134,11 +134,10 @@ class WideBvh : public WideTreeBase<N, WideNode<N>> {
 /// children of a wide node, where a wide node costs its box's area A and a wide leaf A times 4 / N
 /// nodes per block of four primitives (entering a node, which misses the cache more often than a
 /// leaf's triangles do, weighs more than its instructions); a wide node from n costs A(n) plus
-/// the best split of N slots (or fewer)
-/// between n's two children, and C(n, i) takes the cheapest of a leaf (if allowed), a wide node,
-/// or the split of i slots between the children. `greedy` starts each wide node from a binary
-/// node's two children and repeatedly pulls in the inner child of largest surface area until it
-/// holds N.
+/// the best split of N slots (or fewer) between n's two children, and C(n, i) takes the cheapest
+/// of a leaf (if allowed), a wide node, or the split of i slots between the children. `greedy`
+/// starts each wide node from a binary node's two children and repeatedly pulls in the inner
+/// child of largest surface area until it holds N.
 ///
 /// Where the children chosen would leave one too tall for the N-ary trail's depth limit, the
 /// node takes whole binary levels instead, which shortens every path by log2(N) levels per wide
