@@ -11,6 +11,13 @@
 namespace trailbvh {
 namespace {
 
+// A box's surface area, in double from its corners in double (a float area of a box 1e20 wide
+// is infinite): the SAH collapse's costs and order_for_occlusion()'s chances.
+double surface_area(const Vec3& lo, const Vec3& hi) {
+  const Eigen::Vector3d e = (hi.cast<double>() - lo.cast<double>()).cwiseMax(0.0);
+  return 2.0 * (e.x() * e.y() + e.y() * e.z() + e.z() * e.x());
+}
+
 template <int N>
 class Collapser {
  public:
@@ -129,13 +136,11 @@ class Collapser {
   //    bits 4-6 how many of those the left one takes;
   //  - from bit 8, for i = 2..N, 4 bits each: bit 0 set when C(n, i) = C(n, i - 1), else bits 1-3
   //    the slots k of those i given to the left child (the right gets i - k).
-  // Areas are in double, from the corners in double: a float half area of a box 1e20 wide is
-  // infinite. Every k is one of 1..i-1 even where costs tie or are infinite.
+  // Areas are surface_area()'s. Every k is one of 1..i-1 even where costs tie or are infinite.
   using Costs = std::array<double, N + 1>;
   Costs solve(std::uint32_t bin) {
     const BvhNode& n = b_.nodes[bin];
-    const Eigen::Vector3d e = n.hi.cast<double>() - n.lo.cast<double>();
-    const double area = e.x() * e.y() + e.y() * e.z() + e.z() * e.x();
+    const double area = surface_area(n.lo, n.hi);
     Costs c;
     const bool leaf_ok = n.is_leaf() || count_[bin] <= max_leaf_;
     const double leaf = leaf_ok ? area * kBlockCost * ((count_[bin] + 3) / 4) : kInf;
@@ -274,11 +279,6 @@ struct OcclusionEstimate {
   double alpha;  // the chance that a ray entering the subtree's box hits one of its primitives
   double cost;   // the expected node visits and leaf blocks of an any-hit walk through it
 };
-
-double surface_area(const Vec3& lo, const Vec3& hi) {
-  const Eigen::Vector3d e = (hi.cast<double>() - lo.cast<double>()).cwiseMax(0.0);
-  return 2.0 * (e.x() * e.y() + e.y() * e.z() + e.z() * e.x());
-}
 
 template <int N>
 class OcclusionOrder {
