@@ -266,16 +266,13 @@ namespace detail {
 // Returns the lanes whose triangle has zero area, which that function measures by its edges.
 using Double4 = double __attribute__((vector_size(32)));
 using Mask4 = long long __attribute__((vector_size(32)));
-using Float4 = float __attribute__((vector_size(16)));
 
 TRAILBVH_HOT inline unsigned block_points_lanes(const Eigen::Vector3d& p, const TriangleBlock& t, BlockPoints& out) {
+  // One vcvtps2pd a row: GCC 12 lowered __builtin_convertvector() of a four-float vector to two
+  // halves through the stack (about 45 instructions a block against 9; docs/RESULTS.md).
   Double4 v[3][3];
   for (int k = 0; k < 3; ++k)
-    for (int a = 0; a < 3; ++a) {
-      Float4 f;
-      std::memcpy(&f, t.v[k][a], sizeof(f));
-      v[k][a] = __builtin_convertvector(f, Double4);
-    }
+    for (int a = 0; a < 3; ++a) v[k][a] = reinterpret_cast<Double4>(_mm256_cvtps_pd(_mm_load_ps(t.v[k][a])));
   const Double4 zero = {}, one = zero + 1.0;
   const Double4 px = p.x() + zero, py = p.y() + zero, pz = p.z() + zero;
   const Double4 abx = v[1][0] - v[0][0], aby = v[1][1] - v[0][1], abz = v[1][2] - v[0][2];
@@ -333,9 +330,7 @@ TRAILBVH_HOT inline unsigned block_points_lanes(const Eigen::Vector3d& p, const 
   std::memcpy(out.z, &z, sizeof(z));
   std::memcpy(out.u, &u, sizeof(u));
   std::memcpy(out.v, &w, sizeof(w));
-  unsigned flat_lanes = 0;
-  for (int l = 0; l < 4; ++l) flat_lanes |= static_cast<unsigned>(flat[l] != 0) << l;
-  return flat_lanes;
+  return static_cast<unsigned>(_mm256_movemask_pd(reinterpret_cast<__m256d>(flat)));  // a lane's sign bit
 }
 
 }  // namespace detail
