@@ -27,12 +27,17 @@ struct Common {
   int threads = 0;
   int interleave = 0;  // 0: automatic
   bool quantize = false;
+  std::string wide_collapse = "sah";
+  float spatial_splits = 0.0f;  // meshes only
   std::string stats_json;
 
-  // The build options: the index's defaults with --arity, --quantize and --threads applied.
+  // The build options: the index's defaults with --arity, --quantize, --wide-collapse,
+  // --spatial-splits and --threads applied.
   [[nodiscard]] tb::BuildOptions build_options(tb::BuildOptions o) const {
     if (arity != 0) o.arity = arity;
     o.quantize = quantize;
+    o.wide_collapse = wide_collapse == "greedy" ? tb::WideCollapse::greedy : tb::WideCollapse::sah;
+    o.spatial_splits = spatial_splits;
     o.threads = threads;
     return o;
   }
@@ -47,11 +52,22 @@ struct Common {
   }
 };
 
-void add_common(CLI::App* cmd, Common& c) {
+// The options every subcommand takes; a mesh's (`mesh`) also --spatial-splits.
+void add_common(CLI::App* cmd, Common& c, bool mesh) {
   cmd->add_option("--traversal", c.traversal, "stack, short1 ... short8, trail or trail2")->capture_default_str();
   cmd->add_option("--arity", c.arity, "children per node: 2, 4 or 8 (default: 8 for meshes, 4 for points)")
       ->check(CLI::IsMember({2, 4, 8}));
   cmd->add_flag("--quantize", c.quantize, "arity 4 or 8: child boxes as 8-bit planes (same answers, less memory)");
+  cmd->add_option("--wide-collapse", c.wide_collapse,
+                  "arity 4 or 8: how the wide tree is made from the binary one, sah (least cost) or greedy "
+                  "(same answers)")
+      ->check(CLI::IsMember({"sah", "greedy"}))
+      ->capture_default_str();
+  if (mesh)
+    cmd->add_option("--spatial-splits", c.spatial_splits,
+                    "split triangles across node planes: up to 1 + this many references a triangle (0: none; same "
+                    "answers)")
+        ->capture_default_str();
   cmd->add_option("--threads", c.threads, "worker threads (0: all cores)")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
@@ -281,7 +297,7 @@ int main(int argc, char** argv) {
   raycast->add_option("--mesh", mesh, "mesh file (OBJ, PLY, OFF, STL)")->required();
   raycast->add_option("--rays", rays, "rays CSV: ox,oy,oz,dx,dy,dz[,tmin,tmax]")->required();
   raycast->add_option("--out", out, "output CSV: ray,prim,t,u,v")->required();
-  add_common(raycast, rc);
+  add_common(raycast, rc, true);
 
   Common kc;
   PointArgs ka;
@@ -294,7 +310,7 @@ int main(int argc, char** argv) {
   knn->add_option("--max-radius", knn_max_radius, "only neighbours within this distance");
   knn->add_option("--out", ka.out, "output CSV: query,rank,index,distance")->required();
   knn->add_flag("--drop-nonfinite", ka.drop_non_finite, "drop NaN/inf points (organized PCD) instead of failing");
-  add_common(knn, kc);
+  add_common(knn, kc, false);
 
   Common rdc;
   PointArgs ra;
@@ -307,7 +323,7 @@ int main(int argc, char** argv) {
   radius->add_option("--max-count", max_count, "at most this many per query, the nearest ones");
   radius->add_option("--out", ra.out, "output CSV: query,rank,index,distance")->required();
   radius->add_flag("--drop-nonfinite", ra.drop_non_finite, "drop NaN/inf points (organized PCD) instead of failing");
-  add_common(radius, rdc);
+  add_common(radius, rdc, false);
 
   Common cc;
   PointArgs ca;
@@ -318,7 +334,7 @@ int main(int argc, char** argv) {
   closest->add_option("--queries", ca.queries, "query points (XYZ, PLY, PCD)")->required();
   closest->add_option("--max-distance", max_distance, "only points within this distance");
   closest->add_option("--out", ca.out, "output CSV: query,prim,distance,x,y,z,u,v")->required();
-  add_common(closest, cc);
+  add_common(closest, cc, true);
 
   Common rr;
   std::string rmesh, rout = "trailbvh.png";
@@ -328,7 +344,7 @@ int main(int argc, char** argv) {
   render->add_option("--width", width, "image width")->capture_default_str();
   render->add_option("--height", height, "image height")->capture_default_str();
   render->add_option("--out", rout, "output PNG")->capture_default_str();
-  add_common(render, rr);
+  add_common(render, rr, true);
 
   try {
     app.parse(argc, argv);

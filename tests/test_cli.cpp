@@ -286,6 +286,39 @@ TEST(Cli, ArityAndTrail2) {
     EXPECT_EQ(slurp(out), reference) << variant;
     EXPECT_EQ(slurp(kout), knn_reference) << variant;
   }
+  // The build's shape options change the tree, never the answers.
+  for (const std::string& variant :
+       {std::string("--arity 8 --wide-collapse greedy"), std::string("--arity 4 --spatial-splits 0.5"),
+        std::string("--arity 8 --spatial-splits 1 --wide-collapse greedy --traversal short3")}) {
+    const fs::path out = dir() / "out.csv";
+    ASSERT_EQ(run("raycast --mesh " + mesh + " --rays " + rays + " " + variant + " --out " + out.string()), 0)
+        << variant << ": " << slurp(dir() / "log.txt");
+    EXPECT_EQ(slurp(out), reference) << variant;
+  }
+  EXPECT_EQ(run("knn --points " + pts + " --queries " + qs + " -k 5 --wide-collapse greedy --out " +
+                (dir() / "k.csv").string()),
+            0);
+  EXPECT_EQ(slurp(dir() / "k.csv"), knn_reference);
+  // ... and reach the build: the greedy tree is another tree, so its traversal counters differ.
+  auto counters = [&](const std::string& variant) {
+    const fs::path stats = dir() / "stats.json";
+    EXPECT_EQ(run("closest --mesh " + mesh + " --queries " + qs + " --out /dev/null --stats-json " + stats.string() +
+                  " " + variant),
+              0)
+        << variant << ": " << slurp(dir() / "log.txt");
+    const std::string json = slurp(stats);
+    return json.substr(0, json.find("\"build_seconds\""));  // the counters, without the times
+  };
+  const std::string sah_counters = counters("--arity 8");
+  EXPECT_NE(sah_counters.find("\"nodes_visited\""), std::string::npos) << sah_counters;
+  EXPECT_EQ(counters("--arity 8 --wide-collapse sah"), sah_counters);
+  EXPECT_NE(counters("--arity 8 --wide-collapse greedy"), sah_counters);
+  EXPECT_NE(counters("--arity 8 --spatial-splits 1"), sah_counters);
+  EXPECT_NE(run("raycast --mesh " + mesh + " --rays " + rays + " --wide-collapse best --out /dev/null"), 0);
+  EXPECT_NE(run("raycast --mesh " + mesh + " --rays " + rays + " --spatial-splits -1 --out /dev/null"), 0);
+  EXPECT_NE(slurp(dir() / "log.txt").find("spatial_splits must be finite and >= 0"), std::string::npos)
+      << slurp(dir() / "log.txt");
+  EXPECT_NE(run("knn --points " + pts + " --queries " + qs + " -k 5 --spatial-splits 0.5 --out /dev/null"), 0);
   EXPECT_NE(run("raycast --mesh " + mesh + " --rays " + rays + " --traversal trail3 --out /dev/null"), 0);
   EXPECT_NE(slurp(dir() / "log.txt").find("unknown traversal 'trail3'"), std::string::npos) << slurp(dir() / "log.txt");
   EXPECT_NE(run("closest --mesh " + mesh + " --queries " + qs + " --arity 3 --out /dev/null"), 0);

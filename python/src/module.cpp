@@ -88,9 +88,16 @@ Options run_options(const std::string& traversal, int threads, int interleave, t
   return o;
 }
 
-tb::BuildOptions build_options(tb::BuildOptions b, int arity, int leaf_size, int threads, bool quantize, bool points) {
+tb::BuildOptions build_options(tb::BuildOptions b, int arity, int leaf_size, int threads, bool quantize,
+                               const std::string& wide_collapse, bool points) {
   b.arity = arity;
   b.quantize = quantize;
+  if (wide_collapse == "sah")
+    b.wide_collapse = tb::WideCollapse::sah;
+  else if (wide_collapse == "greedy")
+    b.wide_collapse = tb::WideCollapse::greedy;
+  else
+    throw tb::InvalidInput("wide_collapse must be 'sah' or 'greedy' (got '" + wide_collapse + "')");
   if (leaf_size > 0) {
     b.max_leaf_size = leaf_size;
     // Points: the SAH never splits a node that fits a leaf (full leaves, PointBvh's default).
@@ -104,10 +111,11 @@ tb::BuildOptions build_options(tb::BuildOptions b, int arity, int leaf_size, int
 
 class PointIndex {
  public:
-  PointIndex(const Points& points, int arity, int leaf_size, int threads, bool quantize) {
+  PointIndex(const Points& points, int arity, int leaf_size, int threads, bool quantize,
+             const std::string& wide_collapse) {
     const std::span<const tb::Vec3> p = as_points(points);
     const tb::BuildOptions b =
-        build_options(tb::PointBvh::default_build_options(), arity, leaf_size, threads, quantize, true);
+        build_options(tb::PointBvh::default_build_options(), arity, leaf_size, threads, quantize, wide_collapse, true);
     nb::gil_scoped_release release;
     index_ = std::make_unique<tb::PointBvh>(p, b);
   }
@@ -250,7 +258,7 @@ class PointIndex {
 class MeshIndex {
  public:
   MeshIndex(const Points& vertices, const In<std::int64_t, -1, 3>& faces, int arity, int leaf_size, int threads,
-            bool quantize, float spatial_splits) {
+            bool quantize, float spatial_splits, const std::string& wide_collapse) {
     tb::TriangleMesh mesh;
     const std::span<const tb::Vec3> v = as_points(vertices);
     mesh.vertices.assign(v.begin(), v.end());
@@ -265,7 +273,7 @@ class MeshIndex {
         mesh.triangles[t][c] = static_cast<std::uint32_t>(x);
       }
     tb::BuildOptions b =
-        build_options(tb::MeshBvh::default_build_options(), arity, leaf_size, threads, quantize, false);
+        build_options(tb::MeshBvh::default_build_options(), arity, leaf_size, threads, quantize, wide_collapse, false);
     b.spatial_splits = spatial_splits;
     nb::gil_scoped_release release;
     index_ = std::make_unique<tb::MeshBvh>(mesh, b);
@@ -434,8 +442,8 @@ NB_MODULE(_trailbvh, m) {
   });
   m.attr("max_interleave") = tb::kMaxInterleave;
   nb::class_<PointIndex>(m, "PointIndex")
-      .def(nb::init<const Points&, int, int, int, bool>(), nb::arg("points"), nb::arg("arity"), nb::arg("leaf_size"),
-           nb::arg("threads"), nb::arg("quantize"))
+      .def(nb::init<const Points&, int, int, int, bool, const std::string&>(), nb::arg("points"), nb::arg("arity"),
+           nb::arg("leaf_size"), nb::arg("threads"), nb::arg("quantize"), nb::arg("wide_collapse") = "sah")
       .def_prop_ro("size", &PointIndex::size)
       .def_prop_ro("arity", &PointIndex::arity)
       .def_prop_ro("quantized", &PointIndex::quantized)
@@ -444,9 +452,9 @@ NB_MODULE(_trailbvh, m) {
       .def("radius", &PointIndex::radius)
       .def("radius_lists", &PointIndex::radius_lists);
   nb::class_<MeshIndex>(m, "MeshIndex")
-      .def(nb::init<const Points&, const In<std::int64_t, -1, 3>&, int, int, int, bool, float>(), nb::arg("vertices"),
-           nb::arg("faces"), nb::arg("arity"), nb::arg("leaf_size"), nb::arg("threads"), nb::arg("quantize"),
-           nb::arg("spatial_splits"))
+      .def(nb::init<const Points&, const In<std::int64_t, -1, 3>&, int, int, int, bool, float, const std::string&>(),
+           nb::arg("vertices"), nb::arg("faces"), nb::arg("arity"), nb::arg("leaf_size"), nb::arg("threads"),
+           nb::arg("quantize"), nb::arg("spatial_splits"), nb::arg("wide_collapse") = "sah")
       .def_prop_ro("size", &MeshIndex::size)
       .def_prop_ro("arity", &MeshIndex::arity)
       .def_prop_ro("quantized", &MeshIndex::quantized)

@@ -167,6 +167,23 @@ def test_quantized_mesh_gives_the_same_answers(arity):
         trailbvh.MeshIndex(v, f, arity=2, quantize=True)
 
 
+@pytest.mark.parametrize("arity", [4, 8])
+def test_greedy_wide_collapse_gives_the_same_answers(arity):
+    v, f = mesh(7)
+    sah = trailbvh.MeshIndex(v, f, arity=arity)
+    greedy = trailbvh.MeshIndex(v, f, arity=arity, wide_collapse="greedy")
+    assert_same_answers(greedy, sah, np.random.default_rng(10))
+    # The option reaches the build: another tree, so the same queries take other steps.
+    q = np.random.default_rng(11).random((200, 3))
+    counters = []
+    for index in (sah, greedy):
+        index.closest_point(q, stats=True)
+        counters.append({k: v for k, v in index.last_stats.items() if k != "seconds"})
+    assert counters[0]["nodes_visited"] > 0 and counters[0] != counters[1]
+    with pytest.raises(ValueError, match="wide_collapse"):
+        trailbvh.MeshIndex(v, f, wide_collapse="best")
+
+
 @pytest.mark.parametrize("arity", [2, 8])
 def test_spatial_splits_give_the_same_answers(arity):
     v, f = mesh(7)

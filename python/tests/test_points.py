@@ -171,3 +171,19 @@ def test_quantized_index_gives_the_same_answers(points, queries, arity):
         assert all(g == w for g, w in zip(got, want))
     with pytest.raises(ValueError, match="quantize"):
         trailbvh.PointIndex(points, arity=2, quantize=True)
+
+
+@pytest.mark.parametrize("arity", [4, 8])
+def test_greedy_wide_collapse_gives_the_same_answers(points, queries, arity):
+    sah = trailbvh.PointIndex(points, arity=arity)
+    greedy = trailbvh.PointIndex(points, arity=arity, wide_collapse="greedy")
+    counters = []  # the option reaches the build: another tree, so the same queries take other steps
+    for index in (sah, greedy):
+        index.query(queries, k=6, stats=True)
+        counters.append({k: v for k, v in index.last_stats.items() if k != "seconds"})
+    assert counters[0]["nodes_visited"] > 0 and counters[0] != counters[1]
+    for tr in ("stack", "short3", "trail2"):
+        for got, want in zip(greedy.query(queries, k=6, traversal=tr), sah.query(queries, k=6, traversal=tr)):
+            np.testing.assert_array_equal(got, want)
+    with pytest.raises(ValueError, match="wide_collapse"):
+        trailbvh.PointIndex(points, wide_collapse="Greedy")

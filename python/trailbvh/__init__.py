@@ -40,6 +40,12 @@ def _threads(workers: int) -> int:
     return int(workers)
 
 
+def _wide_collapse(wide_collapse: str) -> str:
+    if wide_collapse not in ("sah", "greedy"):
+        raise ValueError(f"wide_collapse must be 'sah' or 'greedy' (got {wide_collapse!r})")
+    return str(wide_collapse)
+
+
 def _interleave(interleave: int) -> int:
     if not isinstance(interleave, numbers.Integral) or not 0 <= interleave <= _trailbvh.max_interleave:
         raise ValueError(
@@ -91,6 +97,10 @@ class PointIndex:
     quantize : bool
         Arity 4 or 8 only: store child boxes as 8-bit planes (a 4-wide node in one cache line);
         the same answers in less memory, usually a little slower (default False).
+    wide_collapse : {"sah", "greedy"}
+        Arity 4 or 8: how the wide tree is made from the binary one, by the least SAH cost
+        (default) or by the older greedy rule; the same answers. See docs/RESULTS.md, "The wide
+        trees collapsed by the SAH".
 
     Attributes
     ----------
@@ -107,14 +117,22 @@ class PointIndex:
     """
 
     def __init__(
-        self, points: ArrayLike, arity: int = 4, leaf_size: int = 16, workers: int = -1, quantize: bool = False
+        self,
+        points: ArrayLike,
+        arity: int = 4,
+        leaf_size: int = 16,
+        workers: int = -1,
+        quantize: bool = False,
+        wide_collapse: str = "sah",
     ):
         data, lead = _points(points, "points")
         if len(lead) != 1:
             raise ValueError(f"points must have shape (n, 3) (got {np.shape(points)})")
         if arity not in (2, 4, 8):
             raise ValueError(f"arity must be 2, 4 or 8 (got {arity!r})")
-        self._core = _trailbvh.PointIndex(data, int(arity), int(leaf_size), _threads(workers), bool(quantize))
+        self._core = _trailbvh.PointIndex(
+            data, int(arity), int(leaf_size), _threads(workers), bool(quantize), _wide_collapse(wide_collapse)
+        )
         self.n = int(data.shape[0])
         self.m = 3
         self.arity = int(arity)
@@ -330,6 +348,8 @@ class MeshIndex:
         bounding only its part, up to ``1 + spatial_splits`` references a triangle (default 0: none).
         A slower build (3-10x) for faster rays and closest points where large triangles
         overlap; the same answers. See docs/RESULTS.md, "Spatial splits".
+    wide_collapse : {"sah", "greedy"}
+        As for ``PointIndex`` (default "sah").
 
     Attributes
     ----------
@@ -346,6 +366,7 @@ class MeshIndex:
         workers: int = -1,
         quantize: bool = False,
         spatial_splits: float = 0.0,
+        wide_collapse: str = "sah",
     ):
         v, lead = _points(vertices, "vertices")
         if len(lead) != 1:
@@ -357,7 +378,14 @@ class MeshIndex:
             raise ValueError(f"arity must be 2, 4 or 8 (got {arity!r})")
         f = np.ascontiguousarray(f, dtype=np.int64)
         self._core = _trailbvh.MeshIndex(
-            v, f, int(arity), int(leaf_size), _threads(workers), bool(quantize), float(spatial_splits)
+            v,
+            f,
+            int(arity),
+            int(leaf_size),
+            _threads(workers),
+            bool(quantize),
+            float(spatial_splits),
+            _wide_collapse(wide_collapse),
         )
         self.arity = int(arity)
         self.quantized = bool(self._core.quantized)

@@ -8,7 +8,13 @@ max_interleave: int
 
 class PointIndex:
     def __init__(
-        self, points: npt.NDArray[np.float32], arity: int, leaf_size: int, threads: int, quantize: bool
+        self,
+        points: npt.NDArray[np.float32],
+        arity: int,
+        leaf_size: int,
+        threads: int,
+        quantize: bool,
+        wide_collapse: str = "sah",
     ) -> None: ...
     @property
     def size(self) -> int: ...
@@ -62,6 +68,8 @@ class MeshIndex:
         leaf_size: int,
         threads: int,
         quantize: bool,
+        spatial_splits: float,
+        wide_collapse: str = "sah",
     ) -> None: ...
     @property
     def size(self) -> int: ...
