@@ -4,6 +4,7 @@
 #include <limits>
 #include <stdexcept>
 #include <string>
+#include <utility>
 
 #include "trailbvh/bvh/wide_bvh.hpp"
 #include "trailbvh/error.hpp"
@@ -44,13 +45,11 @@ class Collapser {
   // Builds the wide node for binary inner node `bin` at wide depth `w`; returns its reference.
   std::uint32_t build(WideBvh<N>& out, std::uint32_t bin, int w) {
     const BvhNode& n = b_.nodes[bin];
-    if (n.is_leaf() || (sah_ ? (dec_[bin] & 1u) != 0 : count_[bin] <= max_leaf_)) return leaf_ref(out, bin, w);
+    if (n.is_leaf() || (sah_ ? (dec_[bin] & 1u) != 0 : may_be_leaf(bin))) return leaf_ref(out, bin, w);
     const int remaining = WideBvh<N>::kMaxDepth - w;  // wide inner levels left, this one included
     std::vector<std::uint32_t> kids;
     if (sah_) {
-      const std::uint64_t d = dec_[bin];
-      const int slots = static_cast<int>(d >> 1 & 7u) + 1;
-      const int k = static_cast<int>(d >> 4 & 7u);
+      const auto [slots, k] = own_split(bin);
       gather(n.index, k, kids);
       gather(n.index + 1, slots - k, kids);
     } else {
@@ -98,6 +97,10 @@ class Collapser {
   }
 
  private:
+  // Whether binary node bin's subtree may become one wide leaf: a binary leaf, or a subtree of at
+  // most max_leaf_ primitives in one range (greedy makes it one; sah weighs it).
+  bool may_be_leaf(std::uint32_t bin) const { return b_.nodes[bin].is_leaf() || count_[bin] <= max_leaf_; }
+
   // A wide leaf for binary node `bin`: a binary leaf, or a whole subtree of at most max_leaf_
   // primitives taken as one leaf.
   std::uint32_t leaf_ref(WideBvh<N>& out, std::uint32_t bin, int w) {
@@ -142,8 +145,7 @@ class Collapser {
     const BvhNode& n = b_.nodes[bin];
     const double area = surface_area(n.lo, n.hi);
     Costs c;
-    const bool leaf_ok = n.is_leaf() || count_[bin] <= max_leaf_;
-    const double leaf = leaf_ok ? area * kBlockCost * ((count_[bin] + 3) / 4) : kInf;
+    const double leaf = may_be_leaf(bin) ? area * kBlockCost * ((count_[bin] + 3) / 4) : kInf;
     if (n.is_leaf()) {
       c.fill(leaf);
       dec_[bin] = 1u;
@@ -185,6 +187,10 @@ class Collapser {
   }
   // The slots k of i that binary node bin's left child takes (dec_, i >= 2).
   int split(std::uint32_t bin, int i) const { return static_cast<int>(dec_[bin] >> (4 * i + 1) & 7u); }
+  // The slots of binary node bin's own wide node, and how many of them its left child takes (dec_).
+  std::pair<int, int> own_split(std::uint32_t bin) const {
+    return {static_cast<int>(dec_[bin] >> 1 & 7u) + 1, static_cast<int>(dec_[bin] >> 4 & 7u)};
+  }
   // Appends the wide children that binary node bin's subtree becomes in at most i slots.
   void gather(std::uint32_t bin, int i, std::vector<std::uint32_t>& out) const {
     while (i >= 2 && (dec_[bin] >> (4 * i) & 1u) != 0) --i;
