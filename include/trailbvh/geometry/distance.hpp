@@ -78,35 +78,32 @@ inline TrianglePoint closest_point_on_triangle(const Eigen::Vector3d& p, const E
     if (e2.distance_squared < best.distance_squared) best = e2;
     return best;
   }
-  auto make = [&](const Eigen::Vector3d& x, double u, double v) {
+  // Every region's point is made by one formula from its barycentrics, a + ab u + ac v (a vertex
+  // or an edge is the face's formula at those weights), so that block_closest_points() can select
+  // the weights alone and make one point a lane: the same bits as here.
+  auto make = [&](double u, double v) {
+    const Eigen::Vector3d x = a + ab * u + ac * v;
     return TrianglePoint{x, u, v, (p - x).squaredNorm()};
   };
   const double d1 = ab.dot(ap), d2 = ac.dot(ap);
-  if (d1 <= 0.0 && d2 <= 0.0) return make(a, 0.0, 0.0);
+  if (d1 <= 0.0 && d2 <= 0.0) return make(0.0, 0.0);
   const Eigen::Vector3d bp = p - b;
   const double d3 = ab.dot(bp), d4 = ac.dot(bp);
-  if (d3 >= 0.0 && d4 <= d3) return make(b, 1.0, 0.0);
+  if (d3 >= 0.0 && d4 <= d3) return make(1.0, 0.0);
   const double vc = d1 * d4 - d3 * d2;
-  if (vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0) {
-    const double v = d1 / (d1 - d3);
-    return make(a + v * ab, v, 0.0);
-  }
+  if (vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0) return make(d1 / (d1 - d3), 0.0);
   const Eigen::Vector3d cp = p - c;
   const double d5 = ab.dot(cp), d6 = ac.dot(cp);
-  if (d6 >= 0.0 && d5 <= d6) return make(c, 0.0, 1.0);
+  if (d6 >= 0.0 && d5 <= d6) return make(0.0, 1.0);
   const double vb = d5 * d2 - d1 * d6;
-  if (vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0) {
-    const double w = d2 / (d2 - d6);
-    return make(a + w * ac, 0.0, w);
-  }
+  if (vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0) return make(0.0, d2 / (d2 - d6));
   const double va = d3 * d6 - d5 * d4;
   if (va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0) {
     const double w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
-    return make(b + w * (c - b), 1.0 - w, w);
+    return make(1.0 - w, w);
   }
   const double denom = 1.0 / (va + vb + vc);
-  const double v = vb * denom, w = vc * denom;
-  return make(a + ab * v + ac * w, v, w);
+  return make(vb * denom, vc * denom);
 }
 
 }  // namespace trailbvh

@@ -303,25 +303,21 @@ TRAILBVH_HOT inline unsigned block_points_lanes(const Eigen::Vector3d& p, const 
   num = r3 ? d1 : num;
   den = r3 ? d1 - d3 : den;
   const Double4 q = num / den;
-  const Double4 fv = vb * q, fw = vc * q;
-  // The face's point and barycentrics, then each region's where it holds, from the last region to
-  // the first, so the first to hold wins; each as closest_point_on_triangle() makes it.
-  Double4 x = (v[0][0] + abx * fv) + acx * fw, y = (v[0][1] + aby * fv) + acy * fw, z = (v[0][2] + abz * fv) + acz * fw;
-  Double4 u = fv, w = fw;
-  auto take = [&](Mask4 r, Double4 rx, Double4 ry, Double4 rz, Double4 ru, Double4 rw) {
-    x = r ? rx : x;
-    y = r ? ry : y;
-    z = r ? rz : z;
+  // The barycentrics: the face's, then each region's where it holds, from the last region to the
+  // first, so the first to hold wins; then one point from them, as closest_point_on_triangle()
+  // makes every region's.
+  Double4 u = vb * q, w = vc * q;
+  auto take = [&](Mask4 r, Double4 ru, Double4 rw) {
     u = r ? ru : u;
     w = r ? rw : w;
   };
-  take(r6, v[1][0] + q * (v[2][0] - v[1][0]), v[1][1] + q * (v[2][1] - v[1][1]), v[1][2] + q * (v[2][2] - v[1][2]),
-       one - q, q);
-  take(r5, v[0][0] + q * acx, v[0][1] + q * acy, v[0][2] + q * acz, zero, q);
-  take(r4, v[2][0], v[2][1], v[2][2], zero, one);
-  take(r3, v[0][0] + q * abx, v[0][1] + q * aby, v[0][2] + q * abz, q, zero);
-  take(r2, v[1][0], v[1][1], v[1][2], one, zero);
-  take(r1, v[0][0], v[0][1], v[0][2], zero, zero);
+  take(r6, one - q, q);
+  take(r5, zero, q);
+  take(r4, zero, one);
+  take(r3, q, zero);
+  take(r2, one, zero);
+  take(r1, zero, zero);
+  const Double4 x = (v[0][0] + abx * u) + acx * w, y = (v[0][1] + aby * u) + acy * w, z = (v[0][2] + abz * u) + acz * w;
   const Double4 dx = px - x, dy = py - y, dz = pz - z;
   const Double4 d = (dx * dx + dy * dy) + dz * dz;
   std::memcpy(out.distance_squared, &d, sizeof(d));
