@@ -75,6 +75,27 @@ def test_quantized_partitions_answer_as_one_machine(client):
         tbd.PointIndex(pts, partitions=2, arity=2, quantize=True)
 
 
+def test_greedy_wide_collapse_partitions_answer_as_one_machine(client):
+    pts = clustered_with_duplicates(20_000, 10)
+    greedy = tbd.PointIndex(da.from_array(pts, chunks=3_000), partitions=5, arity=8, wide_collapse="greedy")
+    sah = tbd.PointIndex(da.from_array(pts, chunks=3_000), partitions=5, arity=8)
+    local = trailbvh.PointIndex(pts)
+    q = np.concatenate([uniform(1000, 11), pts[::50]]).astype(np.float32)
+    for k in (1, 7):
+        check_knn(greedy, local, q, k)
+    # The option reaches each partition's build, and survives the pickling that gather() does
+    # (the index is rebuilt where a partition is unpickled): another tree, other steps.
+    g, s = client.gather([greedy._parts[0], sah._parts[0]])
+    assert (g.wide_collapse, s.wide_collapse) == ("greedy", "sah")
+    counters = []
+    for part in (g, s):
+        part.index.query(q, k=6, stats=True)
+        counters.append({k: v for k, v in part.index.last_stats.items() if k != "seconds"})
+    assert counters[0]["nodes_visited"] > 0 and counters[0] != counters[1]
+    with pytest.raises(ValueError, match="wide_collapse"):
+        tbd.PointIndex(pts, partitions=2, wide_collapse="Greedy")
+
+
 def test_k_larger_than_a_partition_and_than_all(client):
     pts = clustered_with_duplicates(2_000, 9)
     index = tbd.PointIndex(da.from_array(pts, chunks=500), partitions=16)

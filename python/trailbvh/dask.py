@@ -40,6 +40,7 @@ import dask.array as da
 from dask.sizeof import sizeof
 
 from . import PointIndex as _LocalIndex
+from . import _wide_collapse
 
 __all__ = ["PointIndex"]
 
@@ -52,14 +53,27 @@ class _Partition:
     trailbvh index over them. Pickles as the points and indices; the index is rebuilt where it
     is unpickled (when Dask moves or spills a partition)."""
 
-    def __init__(self, points: np.ndarray, ids: np.ndarray, arity: int, leaf_size: int, quantize: bool = False):
-        self.points, self.ids, self.arity, self.leaf_size, self.quantize = points, ids, arity, leaf_size, quantize
+    def __init__(
+        self,
+        points: np.ndarray,
+        ids: np.ndarray,
+        arity: int,
+        leaf_size: int,
+        quantize: bool = False,
+        wide_collapse: str = "sah",
+    ):
+        self.points, self.ids, self.arity, self.leaf_size = points, ids, arity, leaf_size
+        self.quantize, self.wide_collapse = quantize, wide_collapse
         self.index = (
-            _LocalIndex(points, arity=arity, leaf_size=leaf_size, workers=1, quantize=quantize) if len(ids) else None
+            _LocalIndex(
+                points, arity=arity, leaf_size=leaf_size, workers=1, quantize=quantize, wide_collapse=wide_collapse
+            )
+            if len(ids)
+            else None
         )
 
     def __getstate__(self):
-        return self.points, self.ids, self.arity, self.leaf_size, self.quantize
+        return self.points, self.ids, self.arity, self.leaf_size, self.quantize, self.wide_collapse
 
     def __setstate__(self, state):
         self.__init__(*state)
@@ -168,10 +182,10 @@ def _split(block: np.ndarray, start: int, cells: _Cells, parts: int) -> tuple:
     return tuple((b[order[bounds[p] : bounds[p + 1]]], ids[bounds[p] : bounds[p + 1]]) for p in range(parts))
 
 
-def _gather(arity: int, leaf_size: int, quantize: bool, *pieces) -> _Partition:
+def _gather(arity: int, leaf_size: int, quantize: bool, wide_collapse: str, *pieces) -> _Partition:
     pts = np.concatenate([p[0] for p in pieces]) if pieces else np.zeros((0, 3), np.float32)
     ids = np.concatenate([p[1] for p in pieces]) if pieces else np.zeros(0, np.int64)
-    return _Partition(np.ascontiguousarray(pts, dtype=np.float32), ids, arity, leaf_size, quantize)
+    return _Partition(np.ascontiguousarray(pts, dtype=np.float32), ids, arity, leaf_size, quantize, wide_collapse)
 
 
 def _summary(part: _Partition):
@@ -363,9 +377,10 @@ class PointIndex:
         workers' threads.
     client : distributed.Client, optional
         Default: the current client (``distributed.get_client()``).
-    arity, leaf_size, quantize :
+    arity, leaf_size, quantize, wide_collapse :
         As for ``trailbvh.PointIndex`` (``quantize=True``: each partition's tree in about half the
-        memory, same answers).
+        memory, same answers; ``wide_collapse``: how each partition's wide tree is collapsed,
+        same answers).
     sample : int
         Rows drawn (chunk by chunk) to place the split planes.
 
@@ -391,6 +406,7 @@ class PointIndex:
         leaf_size: int = 16,
         sample: int = _SAMPLE,
         quantize: bool = False,
+        wide_collapse: str = "sah",
     ):
         from distributed import get_client, wait
 
@@ -405,6 +421,7 @@ class PointIndex:
             raise ValueError(f"leaf_size must be >= 1 (got {leaf_size!r})")
         if quantize and arity == 2:
             raise ValueError("quantize needs a wide tree: arity 4 or 8 (got arity 2)")
+        wide_collapse = _wide_collapse(wide_collapse)
         self.partitions = P = int(partitions)
         pts = _as_dask_points(points, "points")
         self.n = int(pts.shape[0])
@@ -424,7 +441,7 @@ class PointIndex:
             dask.delayed(_split, nout=P, pure=True)(b, int(starts[j]), cells, P) for j, b in enumerate(blocks)
         ]
         parts = [
-            dask.delayed(_gather, pure=True)(arity, leaf_size, quantize, *[s[p] for s in split]) for p in range(P)
+            dask.delayed(_gather, pure=True)(arity, leaf_size, quantize, wide_collapse, *[s[p] for s in split]) for p in range(P)
         ]
         self._parts = self.client.compute(parts)  # futures: the partitions stay on the workers
         # Where each partition lives: its tasks are pinned there, so that Dask never copies an
