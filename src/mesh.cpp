@@ -35,10 +35,13 @@ MeshBvh::MeshBvh(const TriangleMesh& mesh, const BuildOptions& options) : triang
   // triangle, though no query reads a gap.
   const auto& order = bvh().prim_index;
   blocks_.resize(order.size() / 4);
+  zero_areas_ = false;
   for (std::size_t i = 0; i < order.size(); ++i) {
     const auto& t = mesh.triangles[order[i]];
-    blocks_[i / 4].set(static_cast<int>(i % 4),
-                       LeafTriangle{mesh.vertices[t[0]], mesh.vertices[t[1]], mesh.vertices[t[2]]});
+    const Vec3 &a = mesh.vertices[t[0]], &b = mesh.vertices[t[1]], &c = mesh.vertices[t[2]];
+    blocks_[i / 4].set(static_cast<int>(i % 4), LeafTriangle{a, b, c});
+    // A mesh without zero-area triangles saves each closest-point block that test.
+    zero_areas_ = zero_areas_ || zero_area(a.cast<double>(), b.cast<double>(), c.cast<double>());
   }
 }
 

@@ -409,6 +409,32 @@ TriangleMesh slivers() {
   return m;
 }
 
+TriangleMesh with_zero_areas() {
+  // A soup in which every fifth triangle has zero area (a repeated vertex, three collinear
+  // vertices, or one point), so that those are often the closest: a mesh index measures them by
+  // their edges (zero_area()), a mesh without any skips that test.
+  TriangleMesh m = scene::random_triangles(2000, 11, 0.05f);
+  for (std::size_t i = 0; i < m.triangles.size(); i += 5) {
+    auto& t = m.triangles[i];
+    const Vec3 a = m.vertices[t[0]], b = m.vertices[t[1]];
+    const auto mid = static_cast<std::uint32_t>(m.vertices.size());
+    m.vertices.push_back(Vec3(0.5f * (a + b)));
+    switch (i / 5 % 3) {
+      case 0:
+        t[2] = t[0];
+        break;
+      case 1:
+        t[2] = mid;
+        break;
+      default:
+        t[1] = t[0];
+        t[2] = t[0];
+        break;
+    }
+  }
+  return m;
+}
+
 std::vector<Vec3> near_surface(const TriangleMesh& m, std::size_t n, float spread, std::uint64_t seed) {
   Rng rng(seed);
   std::vector<Vec3> q;
@@ -459,7 +485,7 @@ TEST(ClosestPoint, TriangleRoutineBeatsEverySample) {
 // vertex, three collinear vertices, one point), slivers, and small triangles far from the origin.
 TEST(ClosestPoint, FourTrianglesAtOnceEqualTheTriangleRoutine) {
   Rng rng(3);
-  std::uint64_t flat = 0, checked = 0;
+  std::uint64_t flat = 0, checked = 0, promised_checked = 0;
   for (int trial = 0; trial < 20000; ++trial) {
     TriangleBlock block;
     LeafTriangle tris[4];
@@ -494,8 +520,14 @@ TEST(ClosestPoint, FourTrianglesAtOnceEqualTheTriangleRoutine) {
     for (int s = 0; s < 8; ++s) {
       const Eigen::Vector3d q =
           (centre + 2.0f * size * Vec3(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1))).cast<double>();
-      BlockPoints got;
+      BlockPoints got, promised;
       block_closest_points(q, block, 0xfu, got);
+      // Promised no zero-area lane (what a mesh without any does): the others, bit for bit.
+      unsigned with_area = 0;
+      for (int lane = 0; lane < 4; ++lane)
+        if (!zero_area(tris[lane].v0.cast<double>(), tris[lane].v1.cast<double>(), tris[lane].v2.cast<double>()))
+          with_area |= 1u << lane;
+      block_closest_points(q, block, with_area, promised, false);
       for (int lane = 0; lane < 4; ++lane) {
         const LeafTriangle& t = tris[lane];
         const TrianglePoint c =
@@ -506,6 +538,13 @@ TEST(ClosestPoint, FourTrianglesAtOnceEqualTheTriangleRoutine) {
         ASSERT_EQ(got.z[lane], c.point.z()) << "trial " << trial << " lane " << lane;
         ASSERT_EQ(got.u[lane], c.u) << "trial " << trial << " lane " << lane;
         ASSERT_EQ(got.v[lane], c.v) << "trial " << trial << " lane " << lane;
+        if (with_area >> lane & 1u) {
+          ASSERT_EQ(promised.distance_squared[lane], c.distance_squared) << "trial " << trial << " lane " << lane;
+          ASSERT_EQ(promised.x[lane], c.point.x()) << "trial " << trial << " lane " << lane;
+          ASSERT_EQ(promised.u[lane], c.u) << "trial " << trial << " lane " << lane;
+          ASSERT_EQ(promised.v[lane], c.v) << "trial " << trial << " lane " << lane;
+          ++promised_checked;
+        }
         ++checked;
         const Eigen::Vector3d u = (t.v1 - t.v0).cast<double>(), w = (t.v2 - t.v0).cast<double>();
         flat += u.cross(w).squaredNorm() == 0.0;
@@ -513,15 +552,25 @@ TEST(ClosestPoint, FourTrianglesAtOnceEqualTheTriangleRoutine) {
     }
   }
   EXPECT_EQ(checked, 20000u * 8u * 4u);
-  EXPECT_GT(flat, checked / 10);  // the zero-area cases were reached
+  EXPECT_GT(flat, checked / 10);             // the zero-area cases were reached
+  EXPECT_GT(promised_checked, checked / 2);  // and the promise was held to on most lanes
 }
 
 TEST(ClosestPoint, EveryPolicyMatchesBruteForce) {
-  std::vector<std::pair<std::string, TriangleMesh>> meshes = {
-      {"demo", scene::demo_scene()}, {"soup", scene::random_triangles(4000, 5, 0.05f)}, {"slivers", slivers()}};
+  std::vector<std::pair<std::string, TriangleMesh>> meshes = {{"demo", scene::demo_scene()},
+                                                              {"soup", scene::random_triangles(4000, 5, 0.05f)},
+                                                              {"slivers", slivers()},
+                                                              {"zero areas", with_zero_areas()}};
   for (const auto& [name, m] : meshes) {
     const MeshBvh bvh2(m, test_util::with_arity(2)), bvh4(m, test_util::with_arity(4)), bvh8(m);
     ASSERT_EQ(bvh8.arity(), 8);
+    bool zero_areas = false;  // what the index must have found, which saves a test where false
+    for (const auto& f : m.triangles)
+      zero_areas = zero_areas || zero_area(m.vertices[f[0]].cast<double>(), m.vertices[f[1]].cast<double>(),
+                                           m.vertices[f[2]].cast<double>());
+    ASSERT_EQ(zero_areas, name == "zero areas") << name;
+    ASSERT_EQ(bvh8.zero_area_triangles(), zero_areas) << name;
+    ASSERT_EQ(bvh2.zero_area_triangles(), zero_areas) << name;
     const MeshBvh* by_arity[] = {&bvh2, &bvh4, &bvh8};
     Box b;
     for (const auto& v : m.vertices) b.extend(v);

@@ -100,6 +100,9 @@ class MeshBvh : public IndexTrees {
   /// leaves are packed so that a leaf of up to four triangles lies in one block
   /// (pack_leaves()); positions between leaves are gaps that no leaf holds.
   [[nodiscard]] const std::vector<TriangleBlock>& leaf_blocks() const { return blocks_; }
+  /// Whether a triangle has zero area (zero_area()): closest-point queries measure those by their
+  /// edges, and on a mesh without any skip that test.
+  [[nodiscard]] bool zero_area_triangles() const { return zero_areas_; }
 
  private:
   static void check_closest_point(const Vec3& q, const ClosestPointOptions& options);
@@ -110,7 +113,7 @@ class MeshBvh : public IndexTrees {
   }
   TRAILBVH_HOT AnyHitVisitor any_hit_visitor(const Ray& ray) const { return AnyHitVisitor(ray, blocks_.data()); }
   TRAILBVH_HOT ClosestPointVisitor closest_point_visitor(const Vec3& q, double max_distance) const {
-    return ClosestPointVisitor(q, max_distance * max_distance, blocks_.data(), bvh().prim_index.data());
+    return ClosestPointVisitor(q, max_distance * max_distance, blocks_.data(), bvh().prim_index.data(), zero_areas_);
   }
 
   // Incoherent (RayOptions::incoherent) a constant, so that each traversal is compiled for one
@@ -136,6 +139,7 @@ class MeshBvh : public IndexTrees {
   }
 
   std::vector<TriangleBlock> blocks_;
+  bool zero_areas_ = true;  // whether a triangle of blocks_ has zero area (zero_area())
   std::size_t triangles_ = 0;
   std::size_t references_ = 0;
 };

@@ -62,12 +62,18 @@ inline TrianglePoint closest_point_on_segment(const Eigen::Vector3d& p, const Ei
   return {c, t, 0.0, (p - c).squaredNorm()};
 }
 
-/// Ericson's region test (Real-Time Collision Detection, 5.1.5); a zero-area triangle falls back to
-/// its three edges.
+/// Whether closest_point_on_triangle() measures triangle (a, b, c) by its three edges: its edge
+/// vectors' cross product is zero in double (a zero-area triangle).
+inline bool zero_area(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c) {
+  return (b - a).cross(c - a).squaredNorm() == 0.0;
+}
+
+/// Ericson's region test (Real-Time Collision Detection, 5.1.5); a zero-area triangle (zero_area())
+/// falls back to its three edges.
 inline TrianglePoint closest_point_on_triangle(const Eigen::Vector3d& p, const Eigen::Vector3d& a,
                                                const Eigen::Vector3d& b, const Eigen::Vector3d& c) {
   const Eigen::Vector3d ab = b - a, ac = c - a, ap = p - a;
-  if (ab.cross(ac).squaredNorm() == 0.0) {
+  if (zero_area(a, b, c)) {
     TrianglePoint e0 = closest_point_on_segment(p, a, b);  // u = t
     TrianglePoint e1 = closest_point_on_segment(p, a, c);  // v = t
     TrianglePoint e2 = closest_point_on_segment(p, b, c);  // b -> c: u = 1 - t, v = t

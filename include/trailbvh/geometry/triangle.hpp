@@ -263,11 +263,13 @@ namespace detail {
 // types). Every region of Ericson's test is computed in every lane and the first that holds is
 // selected, in closest_point_on_triangle()'s order and with its operations (one division a lane,
 // of the winning region's quotient), so each lane's value is that function's, bit for bit.
-// Returns the lanes whose triangle has zero area, which that function measures by its edges.
+// Returns the lanes whose triangle has zero area, which that function measures by its edges
+// (none tested, 0, when `zero_areas` is false: the caller knows there are none).
 using Double4 = double __attribute__((vector_size(32)));
 using Mask4 = long long __attribute__((vector_size(32)));
 
-TRAILBVH_HOT inline unsigned block_points_lanes(const Eigen::Vector3d& p, const TriangleBlock& t, BlockPoints& out) {
+TRAILBVH_HOT inline unsigned block_points_lanes(const Eigen::Vector3d& p, const TriangleBlock& t, BlockPoints& out,
+                                                bool zero_areas) {
   // One vcvtps2pd a row: GCC 12 lowered __builtin_convertvector() of a four-float vector to two
   // halves through the stack (about 45 instructions a block against 9; docs/RESULTS.md).
   Double4 v[3][3];
@@ -278,8 +280,14 @@ TRAILBVH_HOT inline unsigned block_points_lanes(const Eigen::Vector3d& p, const 
   const Double4 abx = v[1][0] - v[0][0], aby = v[1][1] - v[0][1], abz = v[1][2] - v[0][2];
   const Double4 acx = v[2][0] - v[0][0], acy = v[2][1] - v[0][1], acz = v[2][2] - v[0][2];
   const Double4 apx = px - v[0][0], apy = py - v[0][1], apz = pz - v[0][2];
-  const Double4 nx = aby * acz - abz * acy, ny = abz * acx - abx * acz, nz = abx * acy - aby * acx;
-  const Mask4 flat = (nx * nx + ny * ny) + nz * nz == 0.0;
+  // The zero-area lanes, by zero_area()'s test (about 17 instructions a block): only where the
+  // caller says the blocks may hold one.
+  unsigned flat = 0;
+  if (zero_areas) {
+    const Double4 nx = aby * acz - abz * acy, ny = abz * acx - abx * acz, nz = abx * acy - aby * acx;
+    const Mask4 zero_lanes = (nx * nx + ny * ny) + nz * nz == 0.0;
+    flat = static_cast<unsigned>(_mm256_movemask_pd(reinterpret_cast<__m256d>(zero_lanes)));  // a lane's sign bit
+  }
   const Double4 d1 = (abx * apx + aby * apy) + abz * apz, d2 = (acx * apx + acy * apy) + acz * apz;
   const Double4 bpx = px - v[1][0], bpy = py - v[1][1], bpz = pz - v[1][2];
   const Double4 d3 = (abx * bpx + aby * bpy) + abz * bpz, d4 = (acx * bpx + acy * bpy) + acz * bpz;
@@ -326,7 +334,7 @@ TRAILBVH_HOT inline unsigned block_points_lanes(const Eigen::Vector3d& p, const 
   std::memcpy(out.z, &z, sizeof(z));
   std::memcpy(out.u, &u, sizeof(u));
   std::memcpy(out.v, &w, sizeof(w));
-  return static_cast<unsigned>(_mm256_movemask_pd(reinterpret_cast<__m256d>(flat)));  // a lane's sign bit
+  return flat;
 }
 
 }  // namespace detail
@@ -346,9 +354,11 @@ inline constexpr bool kBlockClosestPoints = false;
 /// lanes are measured together, without the region test's branches (a lane whose triangle has
 /// zero area is measured by that function); otherwise each lane in `lanes` is measured by that
 /// function. (Two SSE2 lanes of doubles, which have no blend instruction, ran 0.6-1.1x as fast as
-/// that function's branches: docs/RESULTS.md, "Closest points four at once".)
+/// that function's branches: docs/RESULTS.md, "Closest points four at once".) `zero_areas` false
+/// promises that no lane in `lanes` has zero area (zero_area()), and skips that test; the answers
+/// are the same.
 TRAILBVH_HOT inline void block_closest_points(const Eigen::Vector3d& p, const TriangleBlock& t, unsigned lanes,
-                                              BlockPoints& out) {
+                                              BlockPoints& out, bool zero_areas = true) {
   auto one_lane = [&](int l) {
     const LeafTriangle tri = t.triangle(l);
     const TrianglePoint c =
@@ -361,7 +371,7 @@ TRAILBVH_HOT inline void block_closest_points(const Eigen::Vector3d& p, const Tr
     out.v[l] = c.v;
   };
 #if defined(TRAILBVH_BLOCK_CLOSEST_POINTS)
-  for (unsigned flat = detail::block_points_lanes(p, t, out) & lanes; flat != 0; flat &= flat - 1)
+  for (unsigned flat = detail::block_points_lanes(p, t, out, zero_areas) & lanes; flat != 0; flat &= flat - 1)
     one_lane(std::countr_zero(flat));
 #else
   for (; lanes != 0; lanes &= lanes - 1) one_lane(std::countr_zero(lanes));

@@ -235,9 +235,11 @@ class ClosestPointVisitor : public PointKeys {
   static constexpr bool kSortByNetwork = true;
   /// A query for `q` within max_distance_squared over the triangles in `blocks` (leaf position i:
   /// block_triangle(blocks, i)), whose primitive indices are `prims` (one per leaf position).
+  /// `zero_areas` false promises that no triangle in `blocks` has zero area (zero_area()), which
+  /// saves block_closest_points() that test; the answers are the same.
   TRAILBVH_HOT ClosestPointVisitor(const Vec3& q, double max_distance_squared, const TriangleBlock* blocks,
-                                   const std::uint32_t* prims)
-      : PointKeys(q), qd_(q.cast<double>()), blocks_(blocks), prims_(prims) {
+                                   const std::uint32_t* prims, bool zero_areas = true)
+      : PointKeys(q), qd_(q.cast<double>()), blocks_(blocks), prims_(prims), zero_areas_(zero_areas) {
     best_.distance_squared = max_distance_squared;
     bound_ = widen_bound(max_distance_squared);
   }
@@ -256,7 +258,7 @@ class ClosestPointVisitor : public PointKeys {
       for (std::uint32_t b = first >> 2; b <= (end - 1) >> 2; ++b) {
         const unsigned in_leaf = block_lanes(b, first, end);
         BlockPoints c;
-        block_closest_points(qd_, blocks_[b], in_leaf, c);
+        block_closest_points(qd_, blocks_[b], in_leaf, c, zero_areas_);
         for (unsigned lanes = in_leaf; lanes != 0; lanes &= lanes - 1) {
           const int l = std::countr_zero(lanes);
           consider(b * 4u + static_cast<std::uint32_t>(l), c.distance_squared[l],
@@ -289,6 +291,7 @@ class ClosestPointVisitor : public PointKeys {
   Eigen::Vector3d qd_;
   const TriangleBlock* blocks_;
   const std::uint32_t* prims_;
+  bool zero_areas_;
   ClosestPoint best_;
   float bound_;
 };
