@@ -358,7 +358,7 @@ inline constexpr bool kBlockClosestPoints = false;
 /// promises that no lane in `lanes` has zero area (zero_area()), and skips that test; the answers
 /// are the same.
 TRAILBVH_HOT inline void block_closest_points(const Eigen::Vector3d& p, const TriangleBlock& t, unsigned lanes,
-                                              BlockPoints& out, bool zero_areas = true) {
+                                              BlockPoints& out, [[maybe_unused]] bool zero_areas = true) {
   auto one_lane = [&](int l) {
     const LeafTriangle tri = t.triangle(l);
     const TrianglePoint c =
