@@ -546,8 +546,7 @@ TEST(ClosestPoint, FourTrianglesAtOnceEqualTheTriangleRoutine) {
           ++promised_checked;
         }
         ++checked;
-        const Eigen::Vector3d u = (t.v1 - t.v0).cast<double>(), w = (t.v2 - t.v0).cast<double>();
-        flat += u.cross(w).squaredNorm() == 0.0;
+        flat += !(with_area >> lane & 1u);
       }
     }
   }

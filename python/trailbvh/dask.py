@@ -441,7 +441,8 @@ class PointIndex:
             dask.delayed(_split, nout=P, pure=True)(b, int(starts[j]), cells, P) for j, b in enumerate(blocks)
         ]
         parts = [
-            dask.delayed(_gather, pure=True)(arity, leaf_size, quantize, wide_collapse, *[s[p] for s in split]) for p in range(P)
+            dask.delayed(_gather, pure=True)(arity, leaf_size, quantize, wide_collapse, *[s[p] for s in split])
+            for p in range(P)
         ]
         self._parts = self.client.compute(parts)  # futures: the partitions stay on the workers
         # Where each partition lives: its tasks are pinned there, so that Dask never copies an
