@@ -81,7 +81,7 @@ int main(int argc, char** argv) {
   app.add_option("--height", o.height, "image height")->capture_default_str();
   app.add_option("--light-samples", o.light_samples, "shadow rays per pixel")->capture_default_str();
   app.add_option("--traversal", traversal,
-                 "stack, short1 ... short8, trail or trail2; every one gives the same picture")
+                 "stack, short1 ... short8, trail, trail2 or best; every one gives the same picture")
       ->capture_default_str();
   app.add_option("--arity", o.arity, "children per node: 2, 4 or 8")->capture_default_str();
   app.add_option("--threads", o.threads, "worker threads (0: all cores)")->capture_default_str();

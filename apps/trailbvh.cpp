@@ -54,7 +54,7 @@ struct Common {
 
 // The options every subcommand takes; a mesh's (`mesh`) also --spatial-splits.
 void add_common(CLI::App* cmd, Common& c, bool mesh) {
-  cmd->add_option("--traversal", c.traversal, "stack, short1 ... short8, trail or trail2")->capture_default_str();
+  cmd->add_option("--traversal", c.traversal, "stack, short1 ... short8, trail, trail2 or best")->capture_default_str();
   cmd->add_option("--arity", c.arity, "children per node: 2, 4 or 8 (default: 8 for meshes, 4 for points)")
       ->check(CLI::IsMember({2, 4, 8}));
   cmd->add_flag("--quantize", c.quantize, "arity 4 or 8: child boxes as 8-bit planes (same answers, less memory)");

@@ -20,7 +20,7 @@ long allocations(F&& f) {
   return heap_count::calls.load() - before;
 }
 
-const Traversal kSome[] = {Traversal::stack, Traversal::short3, Traversal::trail, Traversal::trail2};
+const Traversal kSome[] = {Traversal::stack, Traversal::short3, Traversal::trail, Traversal::trail2, Traversal::best};
 
 }  // namespace
 

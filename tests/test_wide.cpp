@@ -196,6 +196,9 @@ void for_each_policy(F&& f) {
   f(TrailPolicy<A, 3, std::uint32_t, true, true>{}, "short3+path");
   f(TrailPolicy<A, 1, std::uint32_t, true, true, true>{}, "short1+keys");
   f(TrailPolicy<A, 3, std::uint32_t, true, true, true>{}, "short3+keys");
+  f(BestFirstPolicy<A>{}, "best");
+  // Eight runs fill up on most queries: the depth-first fallback is exercised too.
+  f(BestFirstPolicy<A, std::uint32_t, 8>{}, "best, 8 runs");
 }
 
 template <int A>
@@ -517,6 +520,64 @@ TEST(Wide, MatrixOnPointSets) {
     quantized.quantize = true;
     point_matrix<4>(pts, qs, 0.02f, quantized);
     point_matrix<8>(pts, qs, 0.02f, quantized);
+  }
+}
+
+// Leaves entered by closest-point queries under policy P, summed over `qs`.
+template <class P>
+std::uint64_t closest_point_leaves(const MeshBvh& bvh, const std::vector<Vec3>& qs) {
+  Stats s;
+  for (const Vec3& q : qs) {
+    P p;
+    (void)bvh.closest_point(q, {}, p, s);
+  }
+  return s.s.leaves_visited;
+}
+
+// Queries near the demo room's walls and uniform in a box 10x its own: closest points there.
+std::vector<Vec3> near_and_far_queries(const TriangleMesh& m) {
+  Box b;
+  for (const auto& v : m.vertices) b.extend(v);
+  Rng rng(21);
+  std::vector<Vec3> qs;
+  for (int i = 0; i < 400; ++i) {
+    const Vec3& v = m.vertices[rng.below(m.vertices.size())];
+    qs.push_back(v + 0.01f * b.extent().norm() * Vec3(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1)));
+    qs.push_back(b.center() +
+                 5.0f * b.extent().cwiseProduct(Vec3(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1))));
+  }
+  return qs;
+}
+
+TEST(BestFirst, EntersFewerLeavesThanTheFullStack) {
+  // Best-first enters a node only while it is nearer than every pending one, so it skips the
+  // leaves that depth-first order enters before a nearer sibling's answer culls them. (The
+  // answers are the full stack's: the matrix tests.)
+  const TriangleMesh m = scene::demo_scene();
+  const auto qs = near_and_far_queries(m);
+  const MeshBvh b4(m, test_util::with_arity(4)), b8(m, test_util::with_arity(8));
+  EXPECT_LT(closest_point_leaves<BestFirstPolicy<4>>(b4, qs), closest_point_leaves<FullStackPolicy<4>>(b4, qs));
+  EXPECT_LT(closest_point_leaves<BestFirstPolicy<8>>(b8, qs), closest_point_leaves<FullStackPolicy<8>>(b8, qs));
+}
+
+TEST(BestFirst, GoesDepthFirstWhenItsRunsAreFull) {
+  // With eight runs the policy falls back to its stack on the binary tree's deeper queries, and
+  // then enters leaves that the 64-run policy's order skips; no leaf is entered twice, and the
+  // answers are the full stack's.
+  const TriangleMesh m = scene::demo_scene();
+  const auto qs = near_and_far_queries(m);
+  const MeshBvh b2(m, test_util::with_arity(2));
+  EXPECT_GT((closest_point_leaves<BestFirstPolicy<2, std::uint32_t, 8>>(b2, qs)),
+            closest_point_leaves<BestFirstPolicy<2>>(b2, qs));
+  for (const Vec3& q : qs) {
+    BestFirstPolicy<2, std::uint32_t, 8> p;
+    FullStackPolicy<2> f;
+    LeafCounter c;
+    NoStats none;
+    const ClosestPoint got = b2.closest_point(q, {}, p, c), want = b2.closest_point(q, {}, f, none);
+    ASSERT_EQ(got.prim, want.prim);
+    ASSERT_EQ(got.distance_squared, want.distance_squared);
+    ASSERT_LE(c.max_leaf_visits(), 1);
   }
 }
 

@@ -114,9 +114,19 @@ constexpr float kBenchSpatialSplits = 0.5f;
 const Config kSpatialConfigs[] = {{2, Traversal::stack, kBenchSpatialSplits},
                                   {4, Traversal::stack, kBenchSpatialSplits},
                                   {8, Traversal::stack, kBenchSpatialSplits}};
-// The mesh tables' configurations: kConfigs, then kSpatialConfigs.
-std::vector<Config> mesh_configs() {
+// The point tables (closest point, kNN and radius) add best-first at arities 4 and 8: a policy
+// for point queries (docs/RESULTS.md, "Best-first closest points").
+const Config kBestConfigs[] = {{4, Traversal::best}, {8, Traversal::best}};
+// The point tables' configurations without spatial splits: kConfigs, then kBestConfigs.
+std::vector<Config> point_configs() {
   std::vector<Config> v(std::begin(kConfigs), std::end(kConfigs));
+  v.insert(v.end(), std::begin(kBestConfigs), std::end(kBestConfigs));
+  return v;
+}
+// The mesh tables' configurations: kConfigs (point_configs() for closest points), then
+// kSpatialConfigs.
+std::vector<Config> mesh_configs(bool points = false) {
+  std::vector<Config> v = points ? point_configs() : std::vector<Config>(std::begin(kConfigs), std::end(kConfigs));
   v.insert(v.end(), std::begin(kSpatialConfigs), std::end(kSpatialConfigs));
   return v;
 }
@@ -274,7 +284,7 @@ Table closest_speed(const Options& o, const std::vector<MeshScene>& scenes, bool
     progress(fmt::format("speed: {} closest point, building trailbvh's trees", s.name));
     const MeshTrees trees(s.mesh);
     std::vector<double> reference[2];
-    for (const Config& c : mesh_configs()) {
+    for (const Config& c : mesh_configs(true)) {
       const IndexByArity<MeshBvh>& tree_of = trees.of(c);
       const MeshBvh* bvh = &tree_of(c.arity);
       ClosestPointOptions co;
@@ -365,7 +375,7 @@ Table point_speed(const Options& o, const std::vector<PointSet>& sets, bool& mis
       // (throughputs()): results into reused per-thread buffers, no allocation per query.
       std::vector<Speeds> ours, theirs;
       std::vector<std::function<void(std::size_t)>> runs;
-      for (const Config& c : kConfigs) {
+      for (const Config& c : point_configs()) {
         const PointBvh& bvh = tree_of(c.arity);
         ours.push_back(Speeds{c.name(), 0, 0, tree_of.seconds(c.arity)});
         KnnOptions ko;

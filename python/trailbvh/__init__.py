@@ -24,7 +24,7 @@ __all__ = ["PointIndex", "MeshIndex", "load_mesh", "load_points", "TRAVERSALS", 
 __version__ = "1.5.0"
 
 #: The traversal policies every query accepts; every one gives the same answers.
-TRAVERSALS = ("stack",) + tuple(f"short{i}" for i in range(1, 9)) + ("trail", "trail2")
+TRAVERSALS = ("stack",) + tuple(f"short{i}" for i in range(1, 9)) + ("trail", "trail2", "best")
 
 ArrayLike = Any
 

@@ -1,11 +1,12 @@
 #pragma once
 /// @file
-/// Traversal policies: the full stack (the baseline), and the restart trail with a short stack of
-/// StackSize entries (StackSize = 0: stackless, exactly Laine's algorithm).
+/// Traversal policies: the full stack (the baseline), best-first, and the restart trail with a short
+/// stack of StackSize entries (StackSize = 0: stackless, exactly Laine's algorithm).
 #include <algorithm>
 #include <array>
 #include <bit>
 #include <cstdint>
+#include <cstring>
 #include <limits>
 
 #include "trailbvh/bvh/depth.hpp"
@@ -165,6 +166,155 @@ class FullStackPolicy {
   // the last pushed one.
   std::array<Entry, kCapacity + (Arity == 8 ? 8 : 0)> stack_;
   std::uint32_t size_ = 0;
+};
+
+/// Best-first: the pending child with the least key is entered next, wherever it is in the tree,
+/// so a point query enters only the nodes nearer than the answer (and those nearer than the
+/// bound at the time they are reached); a depth-first stack also enters, in the subtree it is
+/// in, nodes that a nearer sibling's answer would have culled (docs/RESULTS.md, "Best-first
+/// closest points": 0.68-0.96x the instructions of the full stack on 8-wide trees).
+///
+/// Each inner node's sorted survivors are kept as one run, and the runs' first pending keys (their
+/// heads) in an array whose least is found by a scan, in eight-lane steps where the build has AVX;
+/// a node's nearest survivor is entered at once when no head is nearer, as a stack would. This
+/// took 0.84x the full stack's instructions on the dragon's far closest-point queries, where a
+/// binary heap of pending children took 1.5x its time: its sifts are branches that cannot be
+/// guessed. When `Runs` runs are pending the policy goes depth-first, on a full stack of its own,
+/// until the subtree it was in is finished, so its state is bounded and no node is entered twice.
+/// Equal keys are taken in a fixed order, and leaves break ties by primitive index, so answers
+/// are those of every other policy.
+template <int Arity, class NodeId = std::uint32_t, int Runs = 64>
+class BestFirstPolicy {
+  static_assert(Runs > 0 && Runs % 8 == 0, "runs come in eight-lane steps");
+
+ public:
+  static constexpr NodeId kNone = std::numeric_limits<NodeId>::max();  ///< "no node": descend() found none
+  static constexpr int kArity = Arity;                                 ///< the branching factor it is written for
+  /// A query's state is set by begin() and read by nobody after it (LocalStatePolicy).
+  static constexpr bool kLocalState = true;
+  /// Bytes of traversal state a query keeps (the runs, their heads and the fallback stack).
+  static constexpr std::size_t state_bytes() { return sizeof(BestFirstPolicy); }
+
+  /// Starts a query.
+  void begin(NodeId) {
+    runs_ = 0;
+    pending_ = 0;
+    least_ = std::numeric_limits<float>::infinity();
+    depth_first_ = false;
+  }
+
+  /// Enters the nearest survivor when no pending child is nearer (keeping the others as a run);
+  /// otherwise keeps them all and returns kNone, so that finish() takes the least pending key.
+  template <class O>
+  TRAILBVH_HOT NodeId descend(const Children<NodeId, Arity>& ch, O& obs) {
+    if (ch.count == 0) return kNone;
+    if (depth_first_) return stack_.descend(ch, obs);
+    const bool nearest = !(least_ < ch.key[0]);
+    if (nearest && ch.count == 1) return ch.id[0];
+    if (runs_ == Runs) {
+      // Full: the subtree of this node goes depth-first (finish() comes back when it is done).
+      depth_first_ = true;
+      return stack_.descend(ch, obs);
+    }
+    if (runs_ % 8 == 0)
+      for (int i = 0; i < 8; ++i) head_[runs_ + i] = std::numeric_limits<float>::infinity();  // the scan's lanes
+    Run& r = run_[runs_];
+    // Whole arrays (slots past the survivors may be unset: memcpy copies them as bytes).
+    std::memcpy(r.key, ch.key, sizeof(r.key));
+    std::memcpy(r.id, ch.id, sizeof(r.id));
+    r.count = ch.count;
+    r.at = nearest ? 1 : 0;
+    const float head = ch.key[r.at];
+    if (head < least_) {  // equal keys: the older run stays the least
+      least_ = head;
+      least_at_ = runs_;
+    }
+    head_[runs_++] = head;
+    for (int i = r.at; i < ch.count; ++i) obs.push(++pending_);
+    return nearest ? ch.id[0] : kNone;
+  }
+
+  /// Sets `node` to the pending child with the least key (the first run's at equal keys); false
+  /// when none is left within `bound` (every other pending key is at least that one).
+  template <class O>
+  TRAILBVH_HOT bool finish(NodeId& node, float bound, O& obs) {
+    if (depth_first_) {
+      if (stack_.finish(node, bound, obs)) return true;
+      depth_first_ = false;
+    }
+    if (runs_ == 0) return false;
+    if (culled(least_, bound)) {
+      for (; pending_ > 0; --pending_) obs.pop();  // discarded: popped, not visited
+      runs_ = 0;
+      return false;
+    }
+    obs.pop();
+    --pending_;
+    // The least run is known before the scan: the node to enter next is read first, and the
+    // scan for the next least runs while that node's memory arrives.
+    const int i = least_at_;
+    Run& r = run_[i];
+    node = r.id[r.at];
+    if (++r.at < r.count) {
+      head_[i] = r.key[r.at];
+      find_least();
+      return true;
+    }
+    // The run is spent: the last one takes its place (the order of equal keys stays fixed, as
+    // it depends only on what came before).
+    --runs_;
+    if (i != runs_) {
+      r = run_[runs_];
+      head_[i] = head_[runs_];
+    }
+    head_[runs_] = std::numeric_limits<float>::infinity();
+    find_least();
+    return true;
+  }
+
+ private:
+  struct Run {
+    float key[Arity];  // the node's survivors, nearest first
+    NodeId id[Arity];
+    int at;     // the next pending one
+    int count;  // survivors
+  };
+  // Sets least_ and least_at_ (the first run with the least head) by a scan. Lanes from runs_ to
+  // the next multiple of eight hold +inf, so the AVX scan reads whole vectors.
+  TRAILBVH_HOT void find_least() {
+#if defined(TRAILBVH_USE_AVX)
+    __m256 m = _mm256_loadu_ps(head_.data());
+    for (int i = 8; i < runs_; i += 8) m = _mm256_min_ps(m, _mm256_loadu_ps(head_.data() + i));
+    m = _mm256_min_ps(m, _mm256_permute2f128_ps(m, m, 1));
+    m = _mm256_min_ps(m, _mm256_shuffle_ps(m, m, 0x4e));
+    m = _mm256_min_ps(m, _mm256_shuffle_ps(m, m, 0xb1));
+    least_ = _mm256_cvtss_f32(m);
+    for (int i = 0;; i += 8) {
+      const auto hit =
+          static_cast<unsigned>(_mm256_movemask_ps(_mm256_cmp_ps(_mm256_loadu_ps(head_.data() + i), m, _CMP_EQ_OQ)));
+      if (hit != 0 || i + 8 >= runs_) {
+        least_at_ = i + std::countr_zero(hit);  // runs_ == 0: every lane +inf, lane 0 matches
+        return;
+      }
+    }
+#else
+    least_ = std::numeric_limits<float>::infinity();
+    for (int i = 0; i < runs_; ++i)
+      if (head_[i] < least_) {
+        least_ = head_[i];
+        least_at_ = i;
+      }
+#endif
+  }
+
+  std::array<float, Runs> head_;  // each run's head key
+  std::array<Run, Runs> run_;
+  int runs_ = 0;
+  float least_ = std::numeric_limits<float>::infinity();  // the least head (+inf without runs)
+  int least_at_ = 0;                                      // the first run with that head
+  std::uint32_t pending_ = 0;                             // children kept in runs (for the observer)
+  bool depth_first_ = false;
+  FullStackPolicy<Arity, NodeId> stack_;
 };
 
 /// Where TrailPolicy's LevelKeys may be on: with the recorded path and the fix for a shrunk bound.

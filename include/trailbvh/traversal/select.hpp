@@ -14,12 +14,13 @@ namespace trailbvh {
 /// How a query walks the tree: a full stack, the restart trail with a short stack of 1 to 8
 /// entries, the stackless restart trail, or the stackless trail with the recorded path (trail2:
 /// restarts walk down without box tests; on a binary tree this is the paper's 2-bit trail).
-enum class Traversal { stack, short1, short2, short3, short4, short5, short6, short7, short8, trail, trail2 };
+/// best: the pending child with the least key next (BestFirstPolicy), for point queries.
+enum class Traversal { stack, short1, short2, short3, short4, short5, short6, short7, short8, trail, trail2, best };
 
 /// Every traversal.
-inline constexpr std::array<Traversal, 11> kAllTraversals = {
+inline constexpr std::array<Traversal, 12> kAllTraversals = {
     Traversal::stack,  Traversal::short1, Traversal::short2, Traversal::short3, Traversal::short4, Traversal::short5,
-    Traversal::short6, Traversal::short7, Traversal::short8, Traversal::trail,  Traversal::trail2};
+    Traversal::short6, Traversal::short7, Traversal::short8, Traversal::trail,  Traversal::trail2, Traversal::best};
 
 /// The traversal every query uses unless its options say otherwise: the full stack, the fastest
 /// policy in every speed table of docs/RESULTS.md (one thread, 1M points and four scenes). Every
@@ -30,19 +31,21 @@ inline constexpr Traversal kDefaultTraversal = Traversal::stack;
 /// arity (trail2 was binary only before).
 inline bool applies(Traversal, int arity) { return arity == 2 || arity == 4 || arity == 8; }
 
-/// "stack", "short1" ... "short8", "trail" or "trail2".
+/// "stack", "short1" ... "short8", "trail", "trail2" or "best".
 inline std::string to_string(Traversal t) {
   if (t == Traversal::stack) return "stack";
+  if (t == Traversal::best) return "best";
   if (t == Traversal::trail) return "trail";
   if (t == Traversal::trail2) return "trail2";
   return "short" + std::to_string(static_cast<int>(t));
 }
 
-/// Parses "stack", "short1" ... "short8", "trail" or "trail2"; anything else throws InvalidInput.
+/// Parses "stack", "short1" ... "short8", "trail", "trail2" or "best"; anything else throws InvalidInput.
 inline Traversal parse_traversal(std::string_view s) {
   for (Traversal t : kAllTraversals)
     if (s == to_string(t)) return t;
-  throw InvalidInput("unknown traversal '" + std::string(s) + "' (expected stack, short1 ... short8, trail or trail2)");
+  throw InvalidInput("unknown traversal '" + std::string(s) +
+                     "' (expected stack, short1 ... short8, trail, trail2 or best)");
 }
 
 /// Calls f(policy) with a policy object of the chosen kind (an lvalue, default-initialised: its
@@ -59,6 +62,8 @@ TRAILBVH_HOT inline decltype(auto) with_policy(Traversal t, F&& f) {
       return run.template operator()<PathTrail<Arity>>();
     case Traversal::stack:
       return run.template operator()<FullStackPolicy<Arity>>();
+    case Traversal::best:
+      return run.template operator()<BestFirstPolicy<Arity>>();
     case Traversal::short1:
       return run.template operator()<ShortStackTrail<Arity, 1>>();
     case Traversal::short2:
