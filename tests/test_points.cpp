@@ -23,6 +23,7 @@ constexpr PointDistribution kAllDistributions[] = {PointDistribution::uniform,  
                                                    PointDistribution::duplicates, PointDistribution::far_from_origin};
 
 using test_util::brute_force_knn;
+using test_util::near_surface;
 
 ClosestPoint brute_closest(const TriangleMesh& m, const Vec3& q) {
   ClosestPoint best;
@@ -433,22 +434,6 @@ TriangleMesh with_zero_areas() {
     }
   }
   return m;
-}
-
-std::vector<Vec3> near_surface(const TriangleMesh& m, std::size_t n, float spread, std::uint64_t seed) {
-  Rng rng(seed);
-  std::vector<Vec3> q;
-  for (std::size_t i = 0; i < n; ++i) {
-    const auto& f = m.triangles[rng.below(m.size())];
-    float u = rng.uniform(), v = rng.uniform();
-    if (u + v > 1) {
-      u = 1 - u;
-      v = 1 - v;
-    }
-    const Vec3 p = (1 - u - v) * m.vertices[f[0]] + u * m.vertices[f[1]] + v * m.vertices[f[2]];
-    q.push_back(p + spread * Vec3(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1)));
-  }
-  return q;
 }
 
 }  // namespace

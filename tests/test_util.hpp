@@ -16,6 +16,7 @@
 #include "trailbvh/geometry/triangle.hpp"
 #include "trailbvh/mesh.hpp"
 #include "trailbvh/point_bvh.hpp"
+#include "trailbvh/random.hpp"
 #include "trailbvh/queries/point_queries.hpp"
 #include "trailbvh/traversal/stats.hpp"
 
@@ -164,6 +165,24 @@ inline ::testing::AssertionResult same_tree(const Bvh& a, const Bvh& b) {
       return ::testing::AssertionFailure() << "node " << i << " differs";
   }
   return ::testing::AssertionSuccess();
+}
+
+/// n query points near the mesh's surface: a uniform point of a random triangle, moved by up to
+/// `spread` along each axis.
+inline std::vector<Vec3> near_surface(const TriangleMesh& m, std::size_t n, float spread, std::uint64_t seed) {
+  Rng rng(seed);
+  std::vector<Vec3> q;
+  for (std::size_t i = 0; i < n; ++i) {
+    const auto& f = m.triangles[rng.below(m.size())];
+    float u = rng.uniform(), v = rng.uniform();
+    if (u + v > 1) {
+      u = 1 - u;
+      v = 1 - v;
+    }
+    const Vec3 p = (1 - u - v) * m.vertices[f[0]] + u * m.vertices[f[1]] + v * m.vertices[f[2]];
+    q.push_back(p + spread * Vec3(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1)));
+  }
+  return q;
 }
 
 /// Build options of arity a (the rest the defaults given).

@@ -534,18 +534,16 @@ std::uint64_t closest_point_leaves(const MeshBvh& bvh, const std::vector<Vec3>& 
   return s.s.leaves_visited;
 }
 
-// Queries near the demo room's walls and uniform in a box 10x its own: closest points there.
+// Queries near the demo room's walls (test_util::near_surface()) and uniform in a box 10x its own:
+// closest points there.
 std::vector<Vec3> near_and_far_queries(const TriangleMesh& m) {
   Box b;
   for (const auto& v : m.vertices) b.extend(v);
-  Rng rng(21);
-  std::vector<Vec3> qs;
-  for (int i = 0; i < 400; ++i) {
-    const Vec3& v = m.vertices[rng.below(m.vertices.size())];
-    qs.push_back(v + 0.01f * b.extent().norm() * Vec3(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1)));
+  std::vector<Vec3> qs = test_util::near_surface(m, 400, 0.01f * b.extent().norm(), 21);
+  Rng rng(22);
+  for (int i = 0; i < 400; ++i)
     qs.push_back(b.center() +
                  5.0f * b.extent().cwiseProduct(Vec3(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1))));
-  }
   return qs;
 }
 

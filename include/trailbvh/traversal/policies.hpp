@@ -16,6 +16,17 @@
 
 namespace trailbvh {
 
+namespace detail {
+#if defined(TRAILBVH_USE_AVX)
+// The least of v's eight lanes, in every lane (three min steps across halves, pairs and lanes).
+TRAILBVH_HOT inline __m256 least_of_lanes(__m256 v) {
+  v = _mm256_min_ps(v, _mm256_permute2f128_ps(v, v, 1));
+  v = _mm256_min_ps(v, _mm256_shuffle_ps(v, v, 0x4e));
+  return _mm256_min_ps(v, _mm256_shuffle_ps(v, v, 0xb1));
+}
+#endif
+}  // namespace detail
+
 /// A stack holding every pending child: the reference every other policy is measured against.
 /// Its capacity covers the deepest tree the builder makes ((Arity - 1) entries per level).
 template <int Arity, class NodeId = std::uint32_t>
@@ -77,9 +88,7 @@ class FullStackPolicy {
     if ((m & (m - 1)) == 0) return child[std::countr_zero(m)];
     // The nearest: the least entry among the survivors, broadcast, then its lowest lane.
     const __m256 masked = _mm256_blendv_ps(_mm256_set1_ps(std::numeric_limits<float>::infinity()), entry, live);
-    __m256 least = _mm256_min_ps(masked, _mm256_permute2f128_ps(masked, masked, 1));
-    least = _mm256_min_ps(least, _mm256_shuffle_ps(least, least, 0x4e));
-    least = _mm256_min_ps(least, _mm256_shuffle_ps(least, least, 0xb1));
+    const __m256 least = detail::least_of_lanes(masked);
     const int nearest =
         std::countr_zero(static_cast<unsigned>(_mm256_movemask_ps(_mm256_cmp_ps(masked, least, _CMP_EQ_OQ))) & m);
     const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
@@ -285,9 +294,7 @@ class BestFirstPolicy {
 #if defined(TRAILBVH_USE_AVX)
     __m256 m = _mm256_loadu_ps(head_.data());
     for (int i = 8; i < runs_; i += 8) m = _mm256_min_ps(m, _mm256_loadu_ps(head_.data() + i));
-    m = _mm256_min_ps(m, _mm256_permute2f128_ps(m, m, 1));
-    m = _mm256_min_ps(m, _mm256_shuffle_ps(m, m, 0x4e));
-    m = _mm256_min_ps(m, _mm256_shuffle_ps(m, m, 0xb1));
+    m = detail::least_of_lanes(m);
     least_ = _mm256_cvtss_f32(m);
     for (int i = 0;; i += 8) {
       const auto hit =
