@@ -1094,8 +1094,8 @@ TEST(Wide, TrailTakesTheSurvivorMaskAsTheListWouldBe) {
 // (which proves a comparator network sorts everything), random inputs equal to std::sort, and the
 // children it makes: the survivors (rounded key within the bound) first, ordered by the key
 // rounded down to a multiple of 8 ulps and then slot, each with its own reference and the rounded
-// key, never above the exact one; and a shrinking bound culls a suffix of that order (what the
-// trail needs).
+// key, never above the exact one; a shrinking bound culls a suffix of that order (what the
+// trail needs); and the nearest child the reduction beside the network finds is the sort's first.
 TEST(Wide, ChildrenSortingNetworkSorts) {
   alignas(32) int v[8];
   for (int m = 0; m < 256; ++m) {
@@ -1123,7 +1123,14 @@ TEST(Wide, ChildrenSortingNetworkSorts) {
       return std::bit_cast<float>(((b ^ flip) & ~7) ^ flip);
     };
     const float bound = rng.uniform(0.0f, 4.0f);
-    const Children<std::uint32_t, 8> ch = detail::network_sorted_children(keys, bound, count, refs);
+    detail::NearestChild nearest{-1, -1.0f};
+    const Children<std::uint32_t, 8> ch = detail::network_sorted_children(keys, bound, count, refs, &nearest);
+    // The nearest child by the reduction beside the network is the one the sort puts first,
+    // with the same rounded key, bit for bit (what NearestDescentPolicy enters).
+    if (ch.count > 0) {
+      ASSERT_EQ(nearest.slot, ch.slot[0]) << trial;
+      ASSERT_EQ(std::bit_cast<std::uint32_t>(nearest.key), std::bit_cast<std::uint32_t>(ch.key[0])) << trial;
+    }
     std::vector<std::pair<float, int>> want;
     for (int i = 0; i < count; ++i)
       if (!std::isnan(keys[i]) && !culled(rounded(keys[i]), bound)) want.push_back({rounded(keys[i]), i});

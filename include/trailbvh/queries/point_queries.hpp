@@ -124,6 +124,11 @@ class PointKeys {
 template <class Candidates>
 class KnnVisitor : public PointKeys {
  public:
+  /// Its child order defeats branch prediction as the closest points' does: at arity 8 the
+  /// sorting network with the nearest child beside it took 0.52-0.77x the insertion sort's time at
+  /// k = 1 and 0.69-0.92x at k = 10 (NetworkSortVisitor; docs/RESULTS.md). Radius search keeps
+  /// the insertion sort: the network took 1.06x its time there.
+  static constexpr bool kSortByNetwork = true;
   /// `out` holds at least k entries.
   KnnVisitor(const Vec3& q, std::span<Neighbor> out, std::size_t k, float max_distance_squared, const Vec3* points,
              const std::uint32_t* ids)

@@ -156,6 +156,15 @@ concept MaskDescentPolicy = requires(P& p, unsigned mask, const float* keys, Nod
   { p.descend_mask(mask, keys, child, obs) } -> std::same_as<NodeId>;
 };
 
+/// Optional policy hook: descend_nearest(ch, nearest, key, obs) is descend(ch, obs) given
+/// ch.id[0] and ch.key[0] (ch.count > 0) as `nearest` and `key` by another path: the engine's
+/// 8-wide sorting network has them before the sorted list is out
+/// (detail::network_sorted_children()), so the next node's load need not wait for the whole sort.
+template <class P, class NodeId, int Arity, class O>
+concept NearestDescentPolicy = requires(P& p, const Children<NodeId, Arity>& ch, NodeId nearest, float key, O& obs) {
+  { p.descend_nearest(ch, nearest, key, obs) } -> std::same_as<NodeId>;
+};
+
 /// Optional policy hook: `static constexpr bool kLocalState = true` says that a query's policy
 /// object holds nothing a caller reads after traverse() and that begin() sets everything a query
 /// reads (the trails). traverse() then runs the query on a local object of its own, whose fields

@@ -166,9 +166,21 @@ TRAILBVH_HOT inline __m256i sort8_network(__m256i v) {
 // key keeps) and is what ch.key[] holds: survivors are the children whose rounded key is within
 // the bound, culled ones sort last, and a shrinking bound culls a suffix of the order. That is
 // all the trail needs (a fixed order per node, culling from the back), so every policy takes it.
+//
+// `nearest`, where given, is set to the child the sort puts first, its slot and its rounded key
+// (meaningful when a child survives): the least of the same integers, by a three-step
+// reduction beside the network. The next node's address then waits for that reduction and not
+// for the whole sort, the permute and a store and reload of the sorted list (NearestDescentPolicy;
+// far closest points took 0.74-0.93x the full stack's time, docs/RESULTS.md, "The nearest child
+// beside the sorting network").
+struct NearestChild {
+  int slot;   // the slot of the child sorted first
+  float key;  // its rounded key, ch.key[0]
+};
 template <class NodeId>
 TRAILBVH_HOT inline Children<NodeId, 8> network_sorted_children(const float* keys, float bound, int count,
-                                                                const NodeId* children) {
+                                                                const NodeId* children,
+                                                                NearestChild* nearest = nullptr) {
   const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
   const __m256 kv = _mm256_load_ps(keys);
   // To ordered integers and back: the same xor (an involution; the sign bit is kept).
@@ -184,6 +196,17 @@ TRAILBVH_HOT inline Children<NodeId, 8> network_sorted_children(const float* key
       _mm256_and_si256(_mm256_castps_si256(within), _mm256_cmpgt_epi32(_mm256_set1_epi32(count), lane));
   const __m256i bits =
       _mm256_blendv_epi8(_mm256_or_si256(_mm256_set1_epi32(0x7ffffff8), lane), _mm256_or_si256(rounded, lane), live);
+  if (nearest != nullptr) {
+    // The network's first lane: the least integer (the slot in its low bits), and back to the
+    // rounded key as rk is made from it (the sign bit says which xor).
+    __m256i m = _mm256_min_epi32(bits, _mm256_permute2x128_si256(bits, bits, 1));
+    m = _mm256_min_epi32(m, _mm256_shuffle_epi32(m, 0x4e));
+    m = _mm256_min_epi32(m, _mm256_shuffle_epi32(m, 0xb1));
+    const auto least = static_cast<std::uint32_t>(_mm256_cvtsi256_si32(m));
+    const std::uint32_t key_bits = (least & ~7u) ^ ((least >> 31) != 0 ? 0x7fffffffu : 0u);
+    nearest->slot = static_cast<int>(least & 7u);
+    nearest->key = std::bit_cast<float>(key_bits);
+  }
   const __m256i slot = _mm256_and_si256(sort8_network(bits), _mm256_set1_epi32(7));
   Children<NodeId, 8> ch;
   _mm256_storeu_si256(
@@ -297,7 +320,14 @@ requires TraversalPolicy<Policy, typename Tree::NodeId, Tree::arity, O> TRAILBVH
           alignas(32) float keys[8];
           const int count = tree.child_count(id);
           detail::child_keys(tree, id, vis, count, keys);
-          next = policy.descend(detail::network_sorted_children(keys, vis.bound(), count, tree.node(id).child), obs);
+          const auto* child = tree.node(id).child;
+          if constexpr (NearestDescentPolicy<Policy, typename Tree::NodeId, 8, O>) {
+            detail::NearestChild nearest;
+            const auto ch = detail::network_sorted_children(keys, vis.bound(), count, child, &nearest);
+            next = policy.descend_nearest(ch, child[nearest.slot], nearest.key, obs);
+          } else {
+            next = policy.descend(detail::network_sorted_children(keys, vis.bound(), count, child), obs);
+          }
         } else
 #endif
           next = policy.descend(sorted_children(tree, id, vis), obs);

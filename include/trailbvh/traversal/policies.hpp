@@ -46,12 +46,19 @@ class FullStackPolicy {
   /// Enters the nearest survivor and pushes the others, farthest first; kNone when there are none.
   template <class O>
   TRAILBVH_HOT NodeId descend(const Children<NodeId, Arity>& ch, O& obs) {
+    return ch.count == 0 ? kNone : descend_nearest(ch, ch.id[0], ch.key[0], obs);
+  }
+
+  /// descend() given ch.id[0] as `nearest` (NearestDescentPolicy): the same pushes, and
+  /// `nearest` entered, as the engine has it before the sorted list.
+  template <class O>
+  TRAILBVH_HOT NodeId descend_nearest(const Children<NodeId, Arity>& ch, NodeId nearest, float, O& obs) {
     if (ch.count == 0) return kNone;
     for (int i = ch.count - 1; i > 0; --i) {
       stack_[size_++] = Entry{ch.id[i], ch.key[i]};
       obs.push(size_);
     }
-    return ch.id[0];
+    return nearest;
   }
 
   /// descend() with the survivors as a mask of slots (MaskDescentPolicy): enters the first and
@@ -216,14 +223,21 @@ class BestFirstPolicy {
   /// otherwise keeps them all and returns kNone, so that finish() takes the least pending key.
   template <class O>
   TRAILBVH_HOT NodeId descend(const Children<NodeId, Arity>& ch, O& obs) {
+    return ch.count == 0 ? kNone : descend_nearest(ch, ch.id[0], ch.key[0], obs);
+  }
+
+  /// descend() given ch.id[0] and ch.key[0] as `first` and `first_key` (NearestDescentPolicy),
+  /// as the engine has them before the sorted list.
+  template <class O>
+  TRAILBVH_HOT NodeId descend_nearest(const Children<NodeId, Arity>& ch, NodeId first, float first_key, O& obs) {
     if (ch.count == 0) return kNone;
-    if (depth_first_) return stack_.descend(ch, obs);
-    const bool nearest = !(least_ < ch.key[0]);
-    if (nearest && ch.count == 1) return ch.id[0];
+    if (depth_first_) return stack_.descend_nearest(ch, first, first_key, obs);
+    const bool nearest = !(least_ < first_key);
+    if (nearest && ch.count == 1) return first;
     if (runs_ == Runs) {
       // Full: the subtree of this node goes depth-first (finish() comes back when it is done).
       depth_first_ = true;
-      return stack_.descend(ch, obs);
+      return stack_.descend_nearest(ch, first, first_key, obs);
     }
     if (runs_ % 8 == 0)
       for (int i = 0; i < 8; ++i) head_[runs_ + i] = std::numeric_limits<float>::infinity();  // the scan's lanes
@@ -240,7 +254,7 @@ class BestFirstPolicy {
     }
     head_[runs_++] = head;
     for (int i = r.at; i < ch.count; ++i) obs.push(++pending_);
-    return nearest ? ch.id[0] : kNone;
+    return nearest ? first : kNone;
   }
 
   /// Sets `node` to the pending child with the least key (the first run's at equal keys); false
@@ -459,6 +473,14 @@ class TrailPolicy {
   /// stack; kNone when the node is finished.
   template <class O>
   TRAILBVH_HOT NodeId descend(const Children<NodeId, Arity>& ch, O& obs) {
+    // No survivor: every case below picks none and changes nothing.
+    return ch.count == 0 ? kNone : descend_nearest(ch, ch.id[0], ch.key[0], obs);
+  }
+
+  /// descend() given ch.id[0] as `nearest` (NearestDescentPolicy), as the engine has it before
+  /// the sorted list: entered where the pick is the nearest survivor (every fresh level).
+  template <class O>
+  TRAILBVH_HOT NodeId descend_nearest(const Children<NodeId, Arity>& ch, NodeId nearest, float, O& obs) {
     const Word cl = Code::child_level(level_);
     const int m = ch.count;
     int pick;
@@ -479,7 +501,7 @@ class TrailPolicy {
     level_ = cl;
     if (pick == m - 1) {
       Code::set_last(trail_, cl);
-      return ch.id[pick];
+      return pick == 0 ? nearest : ch.id[pick];
     }
     // The survivors after `pick` are pending: one entry holds them all (stackless: lost).
     if constexpr (StackSize > 0) {
@@ -497,7 +519,7 @@ class TrailPolicy {
       leave(cl, ch.slot[pick + 1], ch.key[pick + 1], pick + 2 == m, after);
       (void)obs;
     }
-    return ch.id[pick];
+    return pick == 0 ? nearest : ch.id[pick];
   }
 
   /// descend() with the survivors as a mask of slots (MaskDescentPolicy; an unordered visitor's
