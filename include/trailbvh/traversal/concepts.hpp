@@ -157,9 +157,10 @@ concept MaskDescentPolicy = requires(P& p, unsigned mask, const float* keys, Nod
 };
 
 /// Optional policy hook: descend_nearest(ch, nearest, key, obs) is descend(ch, obs) given
-/// ch.id[0] and ch.key[0] (ch.count > 0) as `nearest` and `key` by another path: the engine's
-/// 8-wide sorting network has them before the sorted list is out
-/// (detail::network_sorted_children()), so the next node's load need not wait for the whole sort.
+/// ch.id[0] and ch.key[0] as `nearest` and `key` by another path (they mean something only when
+/// ch.count > 0; with no survivor it returns kNone, as descend() does): the engine's 8-wide
+/// sorting network has them before the sorted list is out (detail::network_sorted_children()),
+/// so the next node's load need not wait for the whole sort.
 template <class P, class NodeId, int Arity, class O>
 concept NearestDescentPolicy = requires(P& p, const Children<NodeId, Arity>& ch, NodeId nearest, float key, O& obs) {
   { p.descend_nearest(ch, nearest, key, obs) } -> std::same_as<NodeId>;
